@@ -1,0 +1,3 @@
+//! The `cellflow` command line.
+
+fn main() {}

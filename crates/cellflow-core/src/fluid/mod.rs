@@ -1,0 +1,1 @@
+//! Fluid boundary conditions and the projection time step (to be written).

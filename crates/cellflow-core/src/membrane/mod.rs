@@ -1,0 +1,1 @@
+//! Triangulated cell membranes (to be written).

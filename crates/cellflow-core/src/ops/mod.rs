@@ -1,0 +1,3 @@
+//! Discrete differential operators on the MAC grid.
+
+pub mod axis;

@@ -1,0 +1,1 @@
+//! Direct solver (to be written).

@@ -1,0 +1,1 @@
+//! Geometric multigrid (to be written).

@@ -1,0 +1,4 @@
+//! # cellflow-io
+//!
+//! Everything that touches files or text formats: case files (TOML, physical units),
+//! VTK and CSV writers, mesh readers and writers. Built on [`cellflow_core`], which does no I/O.
