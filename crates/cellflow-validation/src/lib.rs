@@ -6,3 +6,5 @@
 //! pass/fail verdict per criterion, plus the series to plot.
 
 pub mod report;
+pub mod bench_membrane;
+pub mod stretching;

@@ -1,0 +1,1 @@
+//! Membrane force benchmark (to be written).

@@ -1,0 +1,1 @@
+//! RBC optical-tweezers stretching validation (to be written).
