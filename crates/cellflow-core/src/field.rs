@@ -12,6 +12,8 @@
 
 use std::marker::PhantomData;
 
+use rayon::prelude::*;
+
 use crate::grid::{Center, FaceX, FaceY, FaceZ, Grid, Location};
 use crate::real::Real;
 
@@ -127,11 +129,31 @@ impl<L: Location> Field<L> {
         }
     }
 
-    /// Largest absolute interior value.
+    /// Largest absolute interior value (NaN if any interior value is NaN).
     pub fn max_abs(&self) -> Real {
-        let mut m: Real = 0.0;
-        self.for_each_interior(|_, _, _, v| m = m.max(v.abs()));
-        m
+        self.interior_rows()
+            .map(|row| row.iter().fold(0.0, |m: Real, v| if v.is_nan() || m.is_nan() { Real::NAN } else { m.max(v.abs()) }))
+            .reduce(|| 0.0, |a, b| if a.is_nan() || b.is_nan() { Real::NAN } else { a.max(b) })
+    }
+
+    /// Sum of squares of the interior values.
+    pub fn interior_sum_sq(&self) -> Real {
+        self.interior_rows().map(|row| row.iter().map(|v| v * v).sum::<Real>()).sum()
+    }
+
+    /// Whether every stored value (ghosts included) is finite.
+    pub fn all_finite(&self) -> bool {
+        self.data.par_iter().all(|v| v.is_finite())
+    }
+
+    /// The interior rows (x-lines without ghosts), as a parallel iterator.
+    pub fn interior_rows(&self) -> impl ParallelIterator<Item = &[Real]> + '_ {
+        let s = self.shape;
+        let rows_per_plane = s[1] + 2 * GHOST;
+        self.data.par_chunks(self.stride[1]).enumerate().filter_map(move |(r, row)| {
+            let (jj, kk) = (r % rows_per_plane, r / rows_per_plane);
+            (jj >= GHOST && jj < s[1] + GHOST && kk >= GHOST && kk < s[2] + GHOST).then(|| &row[GHOST..GHOST + s[0]])
+        })
     }
 
     /// Copies the interior values in the box `start .. start + count` (per axis) into `out`

@@ -8,3 +8,14 @@
 pub mod report;
 pub mod bench_membrane;
 pub mod stretching;
+pub mod taylor_green;
+
+/// A named validation: `(name, description, runner)`.
+pub type Validation = (&'static str, &'static str, fn(bool) -> Result<report::Report, String>);
+
+/// Every validation `cellflow validate` knows, in the order `--list` prints them.
+pub fn registry() -> Vec<Validation> {
+    vec![
+        ("taylor-green", "2D Taylor–Green vortex, space and time convergence vs paper Table 1 (§4.1)", taylor_green::taylor_green),
+    ]
+}

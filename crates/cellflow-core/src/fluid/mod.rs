@@ -1,1 +1,7 @@
-//! Fluid boundary conditions and the projection time step (to be written).
+//! The fluid: boundary conditions and the projection time step.
+
+pub mod bc;
+pub mod stepper;
+
+pub use bc::FluidBoundaries;
+pub use stepper::{AdvectionScheme, FluidParams, FluidSolver, FluidState, PressureUpdate, SolverKind, StepStats};

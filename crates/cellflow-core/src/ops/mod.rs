@@ -1,3 +1,4 @@
 //! Discrete differential operators on the MAC grid.
 
 pub mod axis;
+pub mod stencil;

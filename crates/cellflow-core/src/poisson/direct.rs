@@ -1,1 +1,557 @@
-//! Direct solver (to be written).
+//! Direct solver for `(a I + b L) x = r` by exact diagonalisation.
+//!
+//! `L = L_x + L_y + L_z` is a sum of 1D second differences (see [`crate::ops::axis`]), so
+//! it is diagonalised by the tensor product of the 1D eigenbases:
+//!
+//! | axis kind | transform | eigenvalue of mode `k` (`×h²`) |
+//! |---|---|---|
+//! | `Periodic` | real DFT (realfft), packed half-complex | `−4 sin²(πk/m)` |
+//! | `NeumannCell` | DCT-II / DCT-III (rustdct) | `−4 sin²(πk/(2m))` |
+//! | `DirichletNode` | DST-I (rustdct) | `−4 sin²(π(k+1)/(2(m+1)))` |
+//! | `DirichletCell` | dense eigenbasis `D Q` (below) | eigenvalues of `S` |
+//!
+//! If one axis is bounded, it is not transformed: after transforming the others, each
+//! line along it is the tridiagonal system `((a + b μ) I + b L_t) x̂ = r̂` with
+//! `μ = Σ_{a≠t} λ_a`, solved by the Thomas algorithm (diagonally dominant for Helmholtz,
+//! weakly so for Poisson). This is the fast path for the paper's walls-in-y channel:
+//! two FFTs and one tridiagonal solve per line, O(N log N).
+//!
+//! The `DirichletCell` closure (quadratic wall ghost) is not symmetric, but with
+//! `D = diag(2/√3, 1, …, 1, 2/√3)` the matrix `S = D⁻¹ (h² L) D` is symmetric tridiagonal.
+//! Its eigen-decomposition `S = Q Λ Qᵀ` (implicit QL, computed once) gives the transform
+//! pair `x̂ = Qᵀ D⁻¹ x`, `x = D Q x̂` — used only when such an axis is not the line axis.
+//!
+//! Singular case: `a = 0` with every axis periodic or Neumann. The mean of `r` is removed
+//! and the zero mode of the solution is set to zero, so the solution has zero mean.
+//!
+//! Everything (plans, eigenvalues, work array, per-thread line buffers) is allocated in
+//! [`DirectSolver::new`]; [`EllipticSolver::solve`] does not allocate (unless it is called
+//! from a larger rayon pool than the one it was built in, once).
+
+use std::sync::{Arc, Mutex};
+
+use rayon::prelude::*;
+use realfft::num_complex::Complex;
+use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
+use rustdct::{Dst1, TransformType2And3};
+
+use super::{EllipticSolver, SolveStats};
+use crate::error::{BuildError, SolveError};
+use crate::ops::axis::{AxisKind, AxisOperator, OperatorSpec};
+use crate::real::Real;
+
+enum Transform {
+    Identity,
+    Fft {
+        fwd: Arc<dyn RealToComplex<Real>>,
+        inv: Arc<dyn ComplexToReal<Real>>,
+    },
+    Dct2(Arc<dyn TransformType2And3<Real>>),
+    Dst1(Arc<dyn Dst1<Real>>),
+    Dense {
+        /// Row-major `m × m`: `x̂ = fwd · x`.
+        fwd: Vec<Real>,
+        /// Row-major `m × m`: `x = inv · x̂`.
+        inv: Vec<Real>,
+    },
+}
+
+struct AxisPlan {
+    transform: Transform,
+    /// Eigenvalue of each mode in transform order (already divided by `h²`).
+    eig: Vec<Real>,
+    /// `inverse(forward(x)) = scale · x`.
+    scale: Real,
+}
+
+struct Worker {
+    line: Vec<Real>,
+    tmp: Vec<Real>,
+    cplx: Vec<Complex<Real>>,
+    cscratch: Vec<Complex<Real>>,
+    rscratch: Vec<Real>,
+}
+
+impl Worker {
+    fn new(m: usize, clen: usize, cs: usize, rs: usize) -> Self {
+        Worker {
+            line: vec![0.0; m],
+            tmp: vec![0.0; m],
+            cplx: vec![Complex::new(0.0, 0.0); clen],
+            cscratch: vec![Complex::new(0.0, 0.0); cs],
+            rscratch: vec![0.0; rs],
+        }
+    }
+}
+
+/// The FFT / DCT / DST direct solver. See the module documentation.
+pub struct DirectSolver {
+    spec: OperatorSpec,
+    plans: Vec<AxisPlan>,
+    line_axis: Option<usize>,
+    total_scale: Real,
+    work: Vec<Real>,
+    workers: Vec<Mutex<Worker>>,
+    worker_dims: (usize, usize, usize, usize),
+}
+
+impl std::fmt::Debug for DirectSolver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("DirectSolver")
+            .field("spec", &self.spec)
+            .field("line_axis", &self.line_axis)
+            .finish()
+    }
+}
+
+#[derive(Clone, Copy)]
+struct SyncPtr(*mut Real);
+// SAFETY: the pointer is only used to access disjoint lines of one array from different
+// threads inside `for_each_line`, which guarantees the disjointness.
+unsafe impl Send for SyncPtr {}
+unsafe impl Sync for SyncPtr {}
+
+/// Start offset and stride of line `l` along `axis`, and the indices of the line in the
+/// two other axes (`(i, j, k)` with the line axis entry 0).
+#[inline]
+fn line_geometry(dims: [usize; 3], axis: usize, l: usize) -> (usize, usize, [usize; 3]) {
+    let [mx, my, _] = dims;
+    match axis {
+        0 => {
+            let (j, k) = (l % my, l / my);
+            (mx * (j + my * k), 1, [0, j, k])
+        }
+        1 => {
+            let (i, k) = (l % mx, l / mx);
+            (i + mx * my * k, mx, [i, 0, k])
+        }
+        _ => {
+            let (i, j) = (l % mx, l / mx);
+            (i + mx * j, mx * my, [i, j, 0])
+        }
+    }
+}
+
+impl DirectSolver {
+    /// Plans the transforms for `spec`.
+    pub fn new(spec: OperatorSpec) -> Result<DirectSolver, BuildError> {
+        let dims = spec.dims();
+        if dims.contains(&0) {
+            return Err(BuildError::invalid("direct solver", "an axis has no unknowns"));
+        }
+        // Line axis: prefer a DirichletCell axis (it has no fast transform), else any
+        // bounded axis, the last one found.
+        let line_axis = (0..3)
+            .rev()
+            .find(|&a| spec.axes[a].kind == AxisKind::DirichletCell)
+            .or_else(|| (0..3).rev().find(|&a| spec.axes[a].kind != AxisKind::Periodic));
+        let mut rplanner = RealFftPlanner::<Real>::new();
+        let mut dplanner = rustdct::DctPlanner::<Real>::new();
+        let mut plans = Vec::with_capacity(3);
+        let (mut clen, mut cs, mut rs) = (1, 1, 1);
+        for a in 0..3 {
+            let op = spec.axes[a];
+            let plan = if Some(a) == line_axis {
+                AxisPlan { transform: Transform::Identity, eig: vec![0.0; op.m], scale: 1.0 }
+            } else {
+                plan_axis(op, &mut rplanner, &mut dplanner)?
+            };
+            match &plan.transform {
+                Transform::Fft { fwd, inv } => {
+                    clen = clen.max(op.m / 2 + 1);
+                    cs = cs.max(fwd.get_scratch_len()).max(inv.get_scratch_len());
+                }
+                Transform::Dct2(t) => rs = rs.max(t.get_scratch_len()),
+                Transform::Dst1(t) => rs = rs.max(t.get_scratch_len()),
+                _ => {}
+            }
+            plans.push(plan);
+        }
+        let mmax = dims.iter().copied().max().unwrap_or(1);
+        let nthreads = rayon::current_num_threads().max(1);
+        let workers = (0..nthreads).map(|_| Mutex::new(Worker::new(mmax, clen, cs, rs))).collect();
+        let mut solver = DirectSolver {
+            spec,
+            total_scale: 1.0,
+            plans,
+            line_axis,
+            work: vec![0.0; spec.len()],
+            workers,
+            worker_dims: (mmax, clen, cs, rs),
+        };
+        for a in 0..3 {
+            solver.plans[a].scale = solver.measure_scale(a);
+        }
+        solver.total_scale = solver.plans.iter().map(|p| p.scale).product();
+        Ok(solver)
+    }
+
+    /// Which axis (if any) is solved by tridiagonal line solves instead of a transform.
+    pub fn line_axis(&self) -> Option<usize> {
+        self.line_axis
+    }
+
+    fn measure_scale(&self, a: usize) -> Real {
+        let m = self.spec.axes[a].m;
+        let mut w = self.workers[0].lock().unwrap_or_else(|e| e.into_inner());
+        let x: Vec<Real> = (0..m).map(|i| 1.0 + ((i * 7919) % 13) as Real).collect();
+        w.line[..m].copy_from_slice(&x);
+        forward(&self.plans[a], m, &mut w);
+        inverse(&self.plans[a], m, &mut w);
+        let num: Real = w.line[..m].iter().zip(&x).map(|(y, x)| y * x).sum();
+        let den: Real = x.iter().map(|x| x * x).sum();
+        num / den
+    }
+
+    /// Applies `f(line_values, indices_of_line, worker)` to every line along `axis`, in
+    /// parallel, gathering and scattering the strided line.
+    fn for_each_line(
+        work: &mut [Real],
+        dims: [usize; 3],
+        axis: usize,
+        workers: &[Mutex<Worker>],
+        f: &(dyn Fn(&mut Worker, [usize; 3]) + Sync),
+    ) {
+        let m = dims[axis];
+        let nlines = work.len() / m;
+        let ptr = SyncPtr(work.as_mut_ptr());
+        let len = work.len();
+        (0..nlines).into_par_iter().with_min_len(8).for_each(move |l| {
+            let p = ptr;
+            let (base, stride, idx) = line_geometry(dims, axis, l);
+            let t = rayon::current_thread_index().unwrap_or(0) % workers.len();
+            let mut w = workers[t].lock().unwrap_or_else(|e| e.into_inner());
+            debug_assert!(base + stride * (m - 1) < len);
+            for r in 0..m {
+                // SAFETY: lines are disjoint: each (base, stride) pair addresses the
+                // unknowns of exactly one line, all inside `work` (checked above).
+                w.line[r] = unsafe { *p.0.add(base + stride * r) };
+            }
+            f(&mut w, idx);
+            for r in 0..m {
+                // SAFETY: as above.
+                unsafe { *p.0.add(base + stride * r) = w.line[r] };
+            }
+        });
+    }
+
+    fn ensure_workers(&mut self) {
+        let n = rayon::current_num_threads();
+        if n > self.workers.len() {
+            let (m, c, cs, rs) = self.worker_dims;
+            while self.workers.len() < n {
+                self.workers.push(Mutex::new(Worker::new(m, c, cs, rs)));
+            }
+        }
+    }
+}
+
+fn plan_axis(
+    op: AxisOperator,
+    rplanner: &mut RealFftPlanner<Real>,
+    dplanner: &mut rustdct::DctPlanner<Real>,
+) -> Result<AxisPlan, BuildError> {
+    let m = op.m;
+    let h2 = op.h * op.h;
+    let eig_closed = |perm: &dyn Fn(usize) -> usize| -> Vec<Real> {
+        (0..m).map(|p| op.eigenvalue(perm(p)).unwrap_or(0.0)).collect()
+    };
+    Ok(match op.kind {
+        AxisKind::Periodic if m == 1 => AxisPlan { transform: Transform::Identity, eig: vec![0.0], scale: 1.0 },
+        AxisKind::Periodic => AxisPlan {
+            transform: Transform::Fft { fwd: rplanner.plan_fft_forward(m), inv: rplanner.plan_fft_inverse(m) },
+            // Packed layout: p = 0 → k = 0; p = 2k−1, 2k → mode k; p = m−1 (m even) → m/2.
+            eig: eig_closed(&|p| p.div_ceil(2)),
+            scale: 1.0,
+        },
+        AxisKind::NeumannCell => AxisPlan {
+            transform: Transform::Dct2(dplanner.plan_dct2(m)),
+            eig: eig_closed(&|p| p),
+            scale: 1.0,
+        },
+        AxisKind::DirichletNode => AxisPlan {
+            transform: Transform::Dst1(dplanner.plan_dst1(m)),
+            eig: eig_closed(&|p| p),
+            scale: 1.0,
+        },
+        AxisKind::DirichletCell => {
+            // S = D⁻¹ A D, A = h² L_a, symmetric tridiagonal.
+            let d = |r: usize| if r == 0 || r == m - 1 { 2.0 / 3.0_f64.sqrt() } else { 1.0 };
+            let mut diag = vec![0.0; m];
+            let mut off = vec![0.0; m];
+            for r in 0..m {
+                let (_, dd, up) = op.row(r);
+                diag[r] = dd;
+                if r + 1 < m {
+                    off[r] = up * d(r + 1) / d(r);
+                }
+            }
+            let (vals, q) = symmetric_tridiagonal_eigen(&diag, &off[..m - 1])
+                .map_err(|e| BuildError::invalid("direct solver (DirichletCell eigenbasis)", e))?;
+            // fwd = Qᵀ D⁻¹, inv = D Q ; q is column-major: q[r + m c] = Q[r][c].
+            let mut fwd = vec![0.0; m * m];
+            let mut inv = vec![0.0; m * m];
+            for c in 0..m {
+                for r in 0..m {
+                    fwd[c * m + r] = q[r + m * c] / d(r);
+                    inv[r * m + c] = d(r) * q[r + m * c];
+                }
+            }
+            AxisPlan {
+                transform: Transform::Dense { fwd, inv },
+                eig: vals.iter().map(|v| v / h2).collect(),
+                scale: 1.0,
+            }
+        }
+    })
+}
+
+fn forward(plan: &AxisPlan, m: usize, w: &mut Worker) {
+    let Worker { line, tmp, cplx, cscratch, rscratch } = w;
+    let line = &mut line[..m];
+    match &plan.transform {
+        Transform::Identity => {}
+        Transform::Fft { fwd, .. } => {
+            let out = &mut cplx[..m / 2 + 1];
+            // realfft only errors on wrong lengths, which `new` rules out.
+            let _ = fwd.process_with_scratch(line, out, &mut cscratch[..fwd.get_scratch_len()]);
+            line[0] = out[0].re;
+            for k in 1..=(m - 1) / 2 {
+                line[2 * k - 1] = out[k].re;
+                line[2 * k] = out[k].im;
+            }
+            if m % 2 == 0 {
+                line[m - 1] = out[m / 2].re;
+            }
+        }
+        Transform::Dct2(t) => t.process_dct2_with_scratch(line, &mut rscratch[..t.get_scratch_len()]),
+        Transform::Dst1(t) => t.process_dst1_with_scratch(line, &mut rscratch[..t.get_scratch_len()]),
+        Transform::Dense { fwd, .. } => dense_apply(fwd, m, line, &mut tmp[..m]),
+    }
+}
+
+fn inverse(plan: &AxisPlan, m: usize, w: &mut Worker) {
+    let Worker { line, tmp, cplx, cscratch, rscratch } = w;
+    let line = &mut line[..m];
+    match &plan.transform {
+        Transform::Identity => {}
+        Transform::Fft { inv, .. } => {
+            let inp = &mut cplx[..m / 2 + 1];
+            inp[0] = Complex::new(line[0], 0.0);
+            for k in 1..=(m - 1) / 2 {
+                inp[k] = Complex::new(line[2 * k - 1], line[2 * k]);
+            }
+            if m % 2 == 0 {
+                inp[m / 2] = Complex::new(line[m - 1], 0.0);
+            }
+            let _ = inv.process_with_scratch(inp, line, &mut cscratch[..inv.get_scratch_len()]);
+        }
+        Transform::Dct2(t) => t.process_dct3_with_scratch(line, &mut rscratch[..t.get_scratch_len()]),
+        Transform::Dst1(t) => t.process_dst1_with_scratch(line, &mut rscratch[..t.get_scratch_len()]),
+        Transform::Dense { inv, .. } => dense_apply(inv, m, line, &mut tmp[..m]),
+    }
+}
+
+fn dense_apply(mat: &[Real], m: usize, line: &mut [Real], tmp: &mut [Real]) {
+    for (r, t) in tmp.iter_mut().enumerate() {
+        let row = &mat[r * m..(r + 1) * m];
+        *t = row.iter().zip(line.iter()).map(|(a, b)| a * b).sum();
+    }
+    line.copy_from_slice(tmp);
+}
+
+/// Eigen-decomposition of the symmetric tridiagonal matrix with diagonal `d` and
+/// off-diagonal `e` (`e[i]` couples `i` and `i+1`) by the implicit QL algorithm with
+/// Wilkinson shifts (EISPACK `tql2`). Returns eigenvalues and the column-major orthonormal
+/// eigenvector matrix (`q[r + m c]` = component `r` of eigenvector `c`).
+pub fn symmetric_tridiagonal_eigen(d: &[Real], e: &[Real]) -> Result<(Vec<Real>, Vec<Real>), String> {
+    let n = d.len();
+    let mut d = d.to_vec();
+    let mut e: Vec<Real> = e.iter().copied().chain(std::iter::once(0.0)).collect();
+    e.truncate(n);
+    let mut z = vec![0.0; n * n];
+    for i in 0..n {
+        z[i + n * i] = 1.0;
+    }
+    for l in 0..n {
+        let mut iter = 0;
+        loop {
+            let mut mm = l;
+            while mm + 1 < n {
+                let dd = d[mm].abs() + d[mm + 1].abs();
+                if e[mm].abs() <= Real::EPSILON * dd {
+                    break;
+                }
+                mm += 1;
+            }
+            if mm == l {
+                break;
+            }
+            iter += 1;
+            if iter > 60 {
+                return Err("QL iteration did not converge".into());
+            }
+            let mut g = (d[l + 1] - d[l]) / (2.0 * e[l]);
+            let mut r = g.hypot(1.0);
+            g = d[mm] - d[l] + e[l] / (g + r.copysign(g));
+            let (mut s, mut c, mut p) = (1.0, 1.0, 0.0);
+            let mut i = mm;
+            let mut early = false;
+            while i > l {
+                i -= 1;
+                let f = s * e[i];
+                let b = c * e[i];
+                r = f.hypot(g);
+                e[i + 1] = r;
+                if r == 0.0 {
+                    d[i + 1] -= p;
+                    e[mm] = 0.0;
+                    early = true;
+                    break;
+                }
+                s = f / r;
+                c = g / r;
+                g = d[i + 1] - p;
+                r = (d[i] - g) * s + 2.0 * c * b;
+                p = s * r;
+                d[i + 1] = g + p;
+                g = c * r - b;
+                for k in 0..n {
+                    let zf = z[k + n * (i + 1)];
+                    z[k + n * (i + 1)] = s * z[k + n * i] + c * zf;
+                    z[k + n * i] = c * z[k + n * i] - s * zf;
+                }
+            }
+            if early {
+                continue;
+            }
+            d[l] -= p;
+            e[l] = g;
+            e[mm] = 0.0;
+        }
+    }
+    Ok((d, z))
+}
+
+impl EllipticSolver for DirectSolver {
+    fn spec(&self) -> &OperatorSpec {
+        &self.spec
+    }
+
+    fn solve(&mut self, a: Real, b: Real, rhs: &[Real], x: &mut [Real]) -> Result<SolveStats, SolveError> {
+        let n = self.spec.len();
+        if rhs.len() != n || x.len() != n {
+            return Err(SolveError::Size(format!(
+                "direct solver expects {n} unknowns, got rhs {} and x {}",
+                rhs.len(),
+                x.len()
+            )));
+        }
+        self.ensure_workers();
+        let singular = a == 0.0 && self.spec.has_constant_nullspace();
+        let dims = self.spec.dims();
+        let work = &mut self.work;
+        work.par_iter_mut().zip(rhs.par_iter()).for_each(|(w, r)| *w = *r);
+        if singular {
+            let mean = work.par_iter().sum::<Real>() / n as Real;
+            work.par_iter_mut().for_each(|w| *w -= mean);
+        }
+        let plans = &self.plans;
+        let workers = &self.workers;
+        for ax in 0..3 {
+            if Some(ax) != self.line_axis && !matches!(plans[ax].transform, Transform::Identity) {
+                let m = dims[ax];
+                Self::for_each_line(work, dims, ax, workers, &|w, _| forward(&plans[ax], m, w));
+            }
+        }
+        let inv_scale = 1.0 / self.total_scale;
+        match self.line_axis {
+            None => {
+                let [mx, my, _] = dims;
+                let (ex, ey, ez) = (&plans[0].eig, &plans[1].eig, &plans[2].eig);
+                work.par_chunks_mut(mx).enumerate().for_each(|(l, row)| {
+                    let (j, k) = (l % my, l / my);
+                    for (i, v) in row.iter_mut().enumerate() {
+                        let den = a + b * (ex[i] + ey[j] + ez[k]);
+                        *v = if singular && i == 0 && j == 0 && k == 0 { 0.0 } else { *v * inv_scale / den };
+                    }
+                });
+            }
+            Some(t) => {
+                let op = self.spec.axes[t];
+                Self::for_each_line(work, dims, t, workers, &|w, idx| {
+                    let mu: Real = (0..3).filter(|&ax| ax != t).map(|ax| plans[ax].eig[idx[ax]]).sum();
+                    let zero_mode = singular && (0..3).filter(|&ax| ax != t).all(|ax| idx[ax] == 0);
+                    thomas_line(op, a + b * mu, b, inv_scale, zero_mode, w);
+                });
+            }
+        }
+        for ax in 0..3 {
+            if Some(ax) != self.line_axis && !matches!(plans[ax].transform, Transform::Identity) {
+                let m = dims[ax];
+                Self::for_each_line(work, dims, ax, workers, &|w, _| inverse(&plans[ax], m, w));
+            }
+        }
+        if singular {
+            let mean = work.par_iter().sum::<Real>() / n as Real;
+            work.par_iter_mut().for_each(|w| *w -= mean);
+        }
+        x.par_iter_mut().zip(work.par_iter()).for_each(|(x, w)| *x = *w);
+        Ok(SolveStats { iterations: 1, residual: 0.0, convergence_factor: 0.0 })
+    }
+}
+
+/// Solves `(shift I + b L_t) y = scale · line` in place on `w.line` (Thomas algorithm,
+/// `w.tmp` holds the modified super-diagonal). With `pin`, the singular Neumann zero mode
+/// is made regular by fixing `y_0 = 0` (the mean is removed afterwards).
+fn thomas_line(op: AxisOperator, shift: Real, b: Real, scale: Real, pin: bool, w: &mut Worker) {
+    let m = op.m;
+    let s = b / (op.h * op.h);
+    let Worker { line, tmp, .. } = w;
+    let (y, c) = (&mut line[..m], &mut tmp[..m]);
+    let row = |r: usize| {
+        let (lo, d, up) = op.row(r);
+        (s * lo, shift + s * d, s * up)
+    };
+    // Forward sweep.
+    let (_, d0, u0) = row(0);
+    let (d0, u0, y0) = if pin { (1.0, 0.0, 0.0) } else { (d0, u0, y[0] * scale) };
+    c[0] = u0 / d0;
+    y[0] = y0 / d0;
+    for r in 1..m {
+        let (lo, d, up) = row(r);
+        let den = d - lo * c[r - 1];
+        c[r] = up / den;
+        y[r] = (y[r] * scale - lo * y[r - 1]) / den;
+    }
+    for r in (0..m - 1).rev() {
+        y[r] -= c[r] * y[r + 1];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tridiagonal_eigen_reconstructs_the_matrix() {
+        let n = 9;
+        let d: Vec<Real> = (0..n).map(|i| -2.0 - 0.3 * i as Real).collect();
+        let e: Vec<Real> = (0..n - 1).map(|i| 1.0 + 0.1 * i as Real).collect();
+        let (vals, q) = symmetric_tridiagonal_eigen(&d, &e).unwrap();
+        for c in 0..n {
+            for r in 0..n {
+                let mut av = d[r] * q[r + n * c];
+                if r > 0 {
+                    av += e[r - 1] * q[r - 1 + n * c];
+                }
+                if r + 1 < n {
+                    av += e[r] * q[r + 1 + n * c];
+                }
+                assert!((av - vals[c] * q[r + n * c]).abs() < 1e-12, "A q = λ q fails at ({r},{c})");
+            }
+            let norm: Real = (0..n).map(|r| q[r + n * c].powi(2)).sum();
+            assert!((norm - 1.0).abs() < 1e-12);
+        }
+    }
+}

@@ -1,0 +1,464 @@
+//! The incremental pressure-correction projection step (paper eqs. 3.37–3.39, SPEC §1).
+//!
+//! Dimensionless Navier–Stokes with `ν = 1/Re`:
+//! `∂u/∂t + ∇·(u u) + ∇p − ν ∇²u = g + λ`, `∇·u = 0`,
+//! with a uniform body force `g` (pressure-gradient-driven flow) and a face force `λ`
+//! (the fictitious-domain multiplier, supplied per step by the coupling).
+//!
+//! One step `n → n+1` of size `Δt`:
+//! 1. Predictor, Crank–Nicolson viscosity, explicit advection `A`:
+//!    `(I − Δtν/2 L) u# = uⁿ + Δt [−A + ν/2 L uⁿ − G pⁿ + g + λ]`, `u# = u_Γ` on walls.
+//!    `A = Nⁿ` (the paper: explicit at level n, first order in time) or
+//!    `A = 3/2 Nⁿ − 1/2 Nⁿ⁻¹` (Adams–Bashforth 2; its first step uses `Nⁿ`).
+//!    Each component is one Helmholtz solve; the wall values enter as the lift
+//!    `(Δtν/2)(8/3) U_w / h²` at the cells next to the wall (see [`crate::ops::axis`]).
+//! 2. Pressure increment: `L φ = D u# / Δt` at cell centres, homogeneous Neumann at walls
+//!    (the Neumann `L` equals `D G` exactly, so step 3 leaves `D u* = 0` to round-off).
+//! 3. Correction: `u* = u# − Δt G φ` and `pⁿ⁺¹ = pⁿ + φ` (standard) or
+//!    `pⁿ⁺¹ = pⁿ + φ − (ν/2) D u#` (rotational, Brown, Cortez & Minion, JCP 168, 2001;
+//!    `(ν/2) D u# = (Δtν/2) L φ`. SPEC §1 writes `Δt/(2Re) ∇·u#` for φ scaled without the
+//!    `1/Δt`; with φ as defined here the factor is `ν/2`).
+//!
+//! Locations: `u` on faces, `p`, `φ`, `D u` at centres, `λ` and `g` on faces. Units:
+//! dimensionless (the I/O layer converts from physical units with `L_c`, `U_c`).
+//! The returned [`StepStats`] carries `max |D u*|`, the kinetic energy and solver counts.
+
+use crate::error::{BuildError, SolveError};
+use crate::field::{Field, MacVector};
+use crate::fluid::bc::{fill_component, fill_ghosts_center, fill_ghosts_velocity, FluidBoundaries};
+use crate::grid::{Axis, Center, Grid, Location, Side, Topology};
+use crate::ops::axis::{OperatorSpec, DIRICHLET_CELL_WALL_WEIGHT};
+use crate::ops::stencil::{add_gradient, advection, axpy_laplacian, divergence, par_rows};
+use crate::poisson::direct::DirectSolver;
+use crate::poisson::EllipticSolver;
+use crate::real::{Real, Vec3};
+
+/// Treatment of the advection term.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
+pub enum AdvectionScheme {
+    /// Explicit at level n (forward Euler), as in the paper; first order in time.
+    Euler,
+    /// Adams–Bashforth 2 (`3/2 Nⁿ − 1/2 Nⁿ⁻¹`); second order in time.
+    #[default]
+    AdamsBashforth2,
+    /// No advection (Stokes flow).
+    Stokes,
+}
+
+/// Pressure update after the projection.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
+pub enum PressureUpdate {
+    /// `pⁿ⁺¹ = pⁿ + φ`.
+    #[default]
+    Standard,
+    /// `pⁿ⁺¹ = pⁿ + φ − (ν/2) D u#`.
+    Rotational,
+}
+
+/// Which elliptic solver back-end to use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
+pub enum SolverKind {
+    /// FFT / DCT / DST with a tridiagonal line solve ([`DirectSolver`]).
+    #[default]
+    Direct,
+    /// Geometric multigrid ([`Multigrid`]).
+    Multigrid,
+}
+
+/// Dimensionless parameters of the fluid step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FluidParams {
+    /// Reynolds number `Re = ρ U_c L_c / μ` (`ν = 1/Re`).
+    pub reynolds: Real,
+    /// Advection scheme.
+    pub advection: AdvectionScheme,
+    /// Pressure update.
+    pub pressure: PressureUpdate,
+    /// Uniform body force `g` (dimensionless), e.g. a mean pressure gradient.
+    pub body_force: Vec3,
+    /// Elliptic solver back-end.
+    pub solver: SolverKind,
+}
+
+impl Default for FluidParams {
+    fn default() -> Self {
+        FluidParams {
+            reynolds: 1.0,
+            advection: AdvectionScheme::default(),
+            pressure: PressureUpdate::default(),
+            body_force: Vec3::ZERO,
+            solver: SolverKind::default(),
+        }
+    }
+}
+
+/// The fluid state: velocity, pressure, time, and the history the step needs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FluidState {
+    /// Velocity on the faces (ghosts filled after every step).
+    pub u: MacVector,
+    /// Pressure at cell centres.
+    pub p: Field<Center>,
+    /// Dimensionless time.
+    pub time: Real,
+    /// Steps taken.
+    pub step: u64,
+    /// Advection term of the previous step (Adams–Bashforth 2).
+    pub advection_prev: MacVector,
+    /// Whether `advection_prev` holds a value.
+    pub has_prev: bool,
+}
+
+impl FluidState {
+    /// Fluid at rest at `t = 0`.
+    pub fn at_rest(grid: &Grid) -> Self {
+        FluidState {
+            u: MacVector::zeros(grid),
+            p: Field::zeros(grid),
+            time: 0.0,
+            step: 0,
+            advection_prev: MacVector::zeros(grid),
+            has_prev: false,
+        }
+    }
+}
+
+/// What one step did.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StepStats {
+    /// Time step used.
+    pub dt: Real,
+    /// `max |D u|` after the projection.
+    pub max_divergence: Real,
+    /// `max |u|` over all faces.
+    pub max_velocity: Real,
+    /// Kinetic energy `½ Σ |u|² h³` (per unit density).
+    pub kinetic_energy: Real,
+    /// Iterations of the three Helmholtz solves (summed).
+    pub helmholtz_iterations: usize,
+    /// Iterations of the Poisson solve.
+    pub poisson_iterations: usize,
+}
+
+/// The projection-method fluid integrator (owns solvers and scratch; no allocation per step).
+pub struct FluidSolver {
+    grid: Grid,
+    bc: FluidBoundaries,
+    params: FluidParams,
+    specs: [OperatorSpec; 3],
+    pspec: OperatorSpec,
+    helmholtz: [Box<dyn EllipticSolver>; 3],
+    poisson: Box<dyn EllipticSolver>,
+    rhs: MacVector,
+    nonlin: MacVector,
+    phi: Field<Center>,
+    div: Field<Center>,
+    buf_r: Vec<Real>,
+    buf_x: Vec<Real>,
+}
+
+impl std::fmt::Debug for FluidSolver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("FluidSolver").field("grid", &self.grid).field("params", &self.params).finish()
+    }
+}
+
+fn make_solver(spec: OperatorSpec, kind: SolverKind) -> Result<Box<dyn EllipticSolver>, BuildError> {
+    Ok(match kind {
+        SolverKind::Direct => Box::new(DirectSolver::new(spec)?),
+        SolverKind::Multigrid => {
+            return Err(BuildError::invalid("solver", "multigrid back-end not built yet"));
+        }
+    })
+}
+
+impl FluidSolver {
+    /// Builds the integrator: plans the three Helmholtz and the Poisson solvers.
+    ///
+    /// Errors: a non-positive or non-finite Reynolds number or body force, boundaries built
+    /// for another grid.
+    pub fn new(grid: Grid, bc: FluidBoundaries, params: FluidParams) -> Result<FluidSolver, BuildError> {
+        if !(params.reynolds.is_finite() && params.reynolds > 0.0) {
+            return Err(BuildError::invalid("reynolds", format!("must be positive and finite, got {}", params.reynolds)));
+        }
+        if !params.body_force.is_finite() {
+            return Err(BuildError::invalid("body_force", "must be finite"));
+        }
+        if bc != FluidBoundaries::no_slip(&grid) {
+            // Same topology check: a wall velocity on an axis the grid does not bound.
+            for a in Axis::ALL {
+                if grid.topology()[a.index()] != Topology::Bounded
+                    && (bc.wall_velocity(a, Side::Low) != Vec3::ZERO || bc.wall_velocity(a, Side::High) != Vec3::ZERO)
+                {
+                    return Err(BuildError::invalid("boundaries", format!("axis {} is not bounded", a.name())));
+                }
+            }
+        }
+        let specs = [
+            OperatorSpec::for_location::<crate::grid::FaceX>(&grid),
+            OperatorSpec::for_location::<crate::grid::FaceY>(&grid),
+            OperatorSpec::for_location::<crate::grid::FaceZ>(&grid),
+        ];
+        let pspec = OperatorSpec::for_location::<Center>(&grid);
+        let helmholtz = [
+            make_solver(specs[0], params.solver)?,
+            make_solver(specs[1], params.solver)?,
+            make_solver(specs[2], params.solver)?,
+        ];
+        let poisson = make_solver(pspec, params.solver)?;
+        let maxlen = specs.iter().map(|s| s.len()).max().unwrap_or(0).max(pspec.len());
+        Ok(FluidSolver {
+            rhs: MacVector::zeros(&grid),
+            nonlin: MacVector::zeros(&grid),
+            phi: Field::zeros(&grid),
+            div: Field::zeros(&grid),
+            buf_r: vec![0.0; maxlen],
+            buf_x: vec![0.0; maxlen],
+            grid,
+            bc,
+            params,
+            specs,
+            pspec,
+            helmholtz,
+            poisson,
+        })
+    }
+
+    /// The grid.
+    pub fn grid(&self) -> &Grid {
+        &self.grid
+    }
+    /// The boundary conditions.
+    pub fn boundaries(&self) -> &FluidBoundaries {
+        &self.bc
+    }
+    /// The parameters.
+    pub fn params(&self) -> &FluidParams {
+        &self.params
+    }
+
+    /// Fills the ghosts of `state.u` and `state.p` (call after setting an initial condition).
+    pub fn prepare(&self, state: &mut FluidState) {
+        fill_ghosts_velocity(&self.grid, &self.bc, &mut state.u);
+        fill_ghosts_center(&self.grid, &mut state.p);
+    }
+
+    /// Advances `state` by `dt` with the face force `forcing` (`λ`, dimensionless force per
+    /// unit volume on the faces; `None` = 0). See the module docs for the scheme.
+    ///
+    /// Errors: a solver failure, or a non-finite velocity after the step (the error names
+    /// the component, face index and position). On error `state` holds the partial step and
+    /// should be discarded.
+    pub fn step(&mut self, state: &mut FluidState, forcing: Option<&MacVector>, dt: Real) -> Result<StepStats, SolveError> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(SolveError::NonFinite { quantity: "time step".into(), location: "step".into(), value: dt });
+        }
+        let grid = &self.grid;
+        let nu = 1.0 / self.params.reynolds;
+        let alpha = 0.5 * dt * nu;
+        self.prepare(state);
+
+        // Advection term A into `rhs` scratch? Keep Nⁿ in `nonlin`.
+        let adv = self.params.advection;
+        if adv != AdvectionScheme::Stokes {
+            advection(grid, &state.u, &mut self.nonlin);
+        }
+        let (wn, wp) = match (adv, state.has_prev) {
+            (AdvectionScheme::Stokes, _) => (0.0, 0.0),
+            (AdvectionScheme::Euler, _) | (AdvectionScheme::AdamsBashforth2, false) => (1.0, 0.0),
+            (AdvectionScheme::AdamsBashforth2, true) => (1.5, -0.5),
+        };
+
+        // Predictor right-hand side: u + αLu − Δt A − Δt G p + Δt (g + λ).
+        axpy_laplacian(grid, 1.0, alpha, &state.u.x, &mut self.rhs.x);
+        axpy_laplacian(grid, 1.0, alpha, &state.u.y, &mut self.rhs.y);
+        axpy_laplacian(grid, 1.0, alpha, &state.u.z, &mut self.rhs.z);
+        add_gradient(grid, &state.p, -dt, &mut self.rhs);
+        let g = self.params.body_force;
+        add_terms(grid, &mut self.rhs.x, &self.nonlin.x, &state.advection_prev.x, forcing.map(|f| &f.x), dt, wn, wp, g.x);
+        add_terms(grid, &mut self.rhs.y, &self.nonlin.y, &state.advection_prev.y, forcing.map(|f| &f.y), dt, wn, wp, g.y);
+        add_terms(grid, &mut self.rhs.z, &self.nonlin.z, &state.advection_prev.z, forcing.map(|f| &f.z), dt, wn, wp, g.z);
+        add_wall_lift(grid, &self.bc, 0, alpha, &mut self.rhs.x);
+        add_wall_lift(grid, &self.bc, 1, alpha, &mut self.rhs.y);
+        add_wall_lift(grid, &self.bc, 2, alpha, &mut self.rhs.z);
+
+        // Helmholtz solves: (I − αL) u# = rhs.
+        let mut hit = 0;
+        hit += solve_into(&mut *self.helmholtz[0], &self.specs[0], 1.0, -alpha, &self.rhs.x, &mut state.u.x, &mut self.buf_r, &mut self.buf_x)?;
+        hit += solve_into(&mut *self.helmholtz[1], &self.specs[1], 1.0, -alpha, &self.rhs.y, &mut state.u.y, &mut self.buf_r, &mut self.buf_x)?;
+        hit += solve_into(&mut *self.helmholtz[2], &self.specs[2], 1.0, -alpha, &self.rhs.z, &mut state.u.z, &mut self.buf_r, &mut self.buf_x)?;
+        fill_ghosts_velocity(grid, &self.bc, &mut state.u);
+
+        // Pressure increment: L φ = D u# / Δt.
+        divergence(grid, &state.u, &mut self.div);
+        let inv_dt = 1.0 / dt;
+        par_rows(grid, &mut self.phi, |_, _, _, row| row.iter_mut().for_each(|v| *v = 0.0));
+        let n = self.pspec.len();
+        self.div.gather_box([0; 3], self.pspec.dims(), &mut self.buf_r[..n]);
+        self.buf_r[..n].iter_mut().for_each(|v| *v *= inv_dt);
+        self.buf_x[..n].iter_mut().for_each(|v| *v = 0.0);
+        let pstats = self.poisson.solve(0.0, 1.0, &self.buf_r[..n], &mut self.buf_x[..n])?;
+        self.phi.scatter_box([0; 3], self.pspec.dims(), &self.buf_x[..n]);
+        fill_ghosts_center(grid, &mut self.phi);
+
+        // Correction and pressure update.
+        add_gradient(grid, &self.phi, -dt, &mut state.u);
+        let rot = if self.params.pressure == PressureUpdate::Rotational { -0.5 * nu } else { 0.0 };
+        {
+            let phi = &self.phi;
+            let div = &self.div;
+            par_rows(grid, &mut state.p, |j, k, i0, row| {
+                let b = phi.idx(i0, j, k);
+                for (q, v) in row.iter_mut().enumerate() {
+                    *v += phi.data()[b + q] + rot * div.data()[b + q];
+                }
+            });
+        }
+        fill_ghosts_velocity(grid, &self.bc, &mut state.u);
+        fill_ghosts_center(grid, &mut state.p);
+        if adv != AdvectionScheme::Stokes {
+            std::mem::swap(&mut state.advection_prev, &mut self.nonlin);
+            state.has_prev = true;
+        }
+        state.time += dt;
+        state.step += 1;
+
+        if !(state.u.x.all_finite() && state.u.y.all_finite() && state.u.z.all_finite()) {
+            check_finite(grid, &state.u)?;
+        }
+        divergence(grid, &state.u, &mut self.div);
+        let max_velocity = state.u.max_abs();
+        Ok(StepStats {
+            dt,
+            max_divergence: self.div.max_abs(),
+            max_velocity,
+            kinetic_energy: kinetic_energy(grid, &state.u),
+            helmholtz_iterations: hit,
+            poisson_iterations: pstats.iterations,
+        })
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn add_terms<L: Location>(
+    grid: &Grid,
+    rhs: &mut Field<L>,
+    n_now: &Field<L>,
+    n_prev: &Field<L>,
+    forcing: Option<&Field<L>>,
+    dt: Real,
+    wn: Real,
+    wp: Real,
+    g: Real,
+) {
+    par_rows(grid, rhs, |j, k, i0, row| {
+        let b = n_now.idx(i0, j, k);
+        let (nn, np) = (n_now.data(), n_prev.data());
+        for (q, v) in row.iter_mut().enumerate() {
+            let mut t = g;
+            if wn != 0.0 {
+                t -= wn * nn[b + q];
+            }
+            if wp != 0.0 {
+                t -= wp * np[b + q];
+            }
+            if let Some(f) = forcing {
+                t += f.data()[b + q];
+            }
+            *v += dt * t;
+        }
+    });
+}
+
+/// Adds the implicit half of the wall-value lift, `α (8/3) U_w / h_a²`, at the cells next
+/// to each moving wall for the tangential component `c`.
+fn add_wall_lift<L: Location>(grid: &Grid, bc: &FluidBoundaries, c: usize, alpha: Real, rhs: &mut Field<L>) {
+    let h = grid.h();
+    for a in 0..3 {
+        if a == c || grid.topology()[a] != Topology::Bounded {
+            continue;
+        }
+        let ax = Axis::from_index(a);
+        for side in [Side::Low, Side::High] {
+            let uw = bc.wall_velocity(ax, side)[c];
+            if uw == 0.0 {
+                continue;
+            }
+            let lift = alpha * DIRICHLET_CELL_WALL_WEIGHT * uw / (h[a] * h[a]);
+            let n = rhs.shape();
+            let layer = if side == Side::Low { 0 } else { n[a] - 1 };
+            let (start, count) = crate::ops::stencil::unknown_box::<L>(grid);
+            for k in start[2]..start[2] + count[2] {
+                for j in start[1]..start[1] + count[1] {
+                    for i in start[0]..start[0] + count[0] {
+                        let p = [i, j, k];
+                        if p[a] == layer {
+                            let idx = rhs.idx(i, j, k);
+                            rhs.data_mut()[idx] += lift;
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn solve_into<L: Location>(
+    solver: &mut dyn EllipticSolver,
+    spec: &OperatorSpec,
+    a: Real,
+    b: Real,
+    rhs: &Field<L>,
+    out: &mut Field<L>,
+    buf_r: &mut [Real],
+    buf_x: &mut [Real],
+) -> Result<usize, SolveError> {
+    let n = spec.len();
+    let (r, x) = (&mut buf_r[..n], &mut buf_x[..n]);
+    rhs.gather_box(spec.start(), spec.dims(), r);
+    out.gather_box(spec.start(), spec.dims(), x); // initial guess uⁿ for iterative solvers
+    let stats = solver.solve(a, b, r, x)?;
+    out.scatter_box(spec.start(), spec.dims(), x);
+    Ok(stats.iterations)
+}
+
+/// Kinetic energy `½ Σ_faces u_c² h³` (per unit density; wall faces carry 0).
+pub fn kinetic_energy(grid: &Grid, u: &MacVector) -> Real {
+    0.5 * (u.x.interior_sum_sq() + u.y.interior_sum_sq() + u.z.interior_sum_sq()) * grid.cell_volume()
+}
+
+/// Finds the first non-finite velocity value and reports it.
+pub fn check_finite(grid: &Grid, u: &MacVector) -> Result<(), SolveError> {
+    fn scan<L: Location>(grid: &Grid, name: &str, f: &Field<L>) -> Result<(), SolveError> {
+        let mut bad = None;
+        f.for_each_interior(|i, j, k, v| {
+            if bad.is_none() && !v.is_finite() {
+                bad = Some((i, j, k, v));
+            }
+        });
+        if let Some((i, j, k, v)) = bad {
+            let p = grid.position::<L>(i, j, k);
+            return Err(SolveError::NonFinite {
+                quantity: format!("velocity {name}"),
+                location: format!("face ({i}, {j}, {k}) at ({:.4}, {:.4}, {:.4})", p.x, p.y, p.z),
+                value: v,
+            });
+        }
+        Ok(())
+    }
+    scan(grid, "x", &u.x)?;
+    scan(grid, "y", &u.y)?;
+    scan(grid, "z", &u.z)
+}
+
+/// Fills the ghosts of one velocity component (re-exported for initial conditions).
+pub fn fill_velocity_component<L: Location>(grid: &Grid, bc: &FluidBoundaries, c: usize, f: &mut Field<L>) {
+    fill_component(grid, bc, c, f);
+}

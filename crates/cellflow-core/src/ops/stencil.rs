@@ -1,0 +1,198 @@
+//! Second-order MAC stencils: divergence, gradient, Laplacian, advection.
+//!
+//! With `u_a` on the faces normal to axis `a` and scalars at cell centres (see
+//! [`crate::grid`]):
+//!
+//! * divergence at centre `(i,j,k)`: `D u = Σ_a (u_a[p + e_a] − u_a[p]) / h_a`;
+//! * gradient at face `p` of axis `a`: `(G φ)_a = (φ[p] − φ[p − e_a]) / h_a`, on the faces
+//!   that are unknowns (wall faces are never touched, so `D G` is exactly the Neumann
+//!   Laplacian of the pressure Poisson problem);
+//! * Laplacian: `Σ_a (f[p + e_a] − 2 f[p] + f[p − e_a]) / h_a²` using the ghosts, which
+//!   equals the [`crate::ops::axis`] operator plus the wall-value lift;
+//! * advection in divergence (flux) form, Harlow & Welch (1965) / Morinishi et al. (1998):
+//!   for component `c` at face `p`,
+//!   `N_c = Σ_a [F_{ca}(p + e_a) − F_{ca}(p)] / h_a` with, for `a = c`, the centre flux
+//!   `F_cc(p + e_c) = ((u_c[p] + u_c[p + e_c]) / 2)²`, and for `a ≠ c` the edge flux
+//!   `F_ca(p) = ((u_c[p − e_a] + u_c[p]) / 2) · ((u_a[p − e_c] + u_a[p]) / 2)`.
+//!   At a wall the normal velocity is 0, so the wall flux vanishes and `N` conserves
+//!   momentum exactly; for a divergence-free `u` on a periodic box it also conserves
+//!   kinetic energy up to O(h²).
+//!
+//! Every function writes only the *unknown* points of its output (for a face component
+//! normal to a bounded axis, faces `1..n−1`; see [`OperatorSpec::start`]) and requires the
+//! ghosts of its inputs to be filled ([`crate::fluid::bc`]). Parallel over grid rows.
+
+use rayon::prelude::*;
+
+use crate::field::{Field, MacVector};
+use crate::grid::{Center, Grid, Location};
+use crate::ops::axis::OperatorSpec;
+use crate::real::Real;
+
+/// Start and count of the unknown points of location `L` on `grid`.
+pub fn unknown_box<L: Location>(grid: &Grid) -> ([usize; 3], [usize; 3]) {
+    let spec = OperatorSpec::for_location::<L>(grid);
+    (spec.start(), spec.dims())
+}
+
+/// Runs `f(j, k, i0, row)` for every row of unknowns of `out`, in parallel; `row[q]` is the
+/// point `(i0 + q, j, k)`.
+pub fn par_rows<L: Location>(
+    grid: &Grid,
+    out: &mut Field<L>,
+    f: impl Fn(usize, usize, usize, &mut [Real]) + Sync + Send,
+) {
+    let (start, count) = unknown_box::<L>(grid);
+    let shape = out.shape();
+    let sx = out.stride()[1];
+    let rows_per_plane = shape[1] + 2;
+    out.data_mut().par_chunks_mut(sx).enumerate().for_each(|(r, row)| {
+        let jj = r % rows_per_plane;
+        let kk = r / rows_per_plane;
+        if jj < 1 + start[1] || jj >= 1 + start[1] + count[1] || kk < 1 + start[2] || kk >= 1 + start[2] + count[2] {
+            return;
+        }
+        f(jj - 1, kk - 1, start[0], &mut row[1 + start[0]..1 + start[0] + count[0]]);
+    });
+}
+
+/// `out = D u` at every cell centre (overwrites). Needs the ghosts of `u`.
+pub fn divergence(grid: &Grid, u: &MacVector, out: &mut Field<Center>) {
+    let h = grid.h();
+    let (ix, iy, iz) = (1.0 / h[0], 1.0 / h[1], 1.0 / h[2]);
+    par_rows(grid, out, |j, k, i0, row| {
+        let bx = u.x.idx(i0, j, k);
+        let by = u.y.idx(i0, j, k);
+        let bz = u.z.idx(i0, j, k);
+        let (sy, sz) = (u.y.stride()[1], u.z.stride()[2]);
+        let (ux, uy, uz) = (u.x.data(), u.y.data(), u.z.data());
+        for (q, v) in row.iter_mut().enumerate() {
+            *v = (ux[bx + q + 1] - ux[bx + q]) * ix + (uy[by + q + sy] - uy[by + q]) * iy + (uz[bz + q + sz] - uz[bz + q]) * iz;
+        }
+    });
+}
+
+/// `out += scale · G φ` on the unknown faces of each component. Needs the ghosts of `φ`.
+pub fn add_gradient(grid: &Grid, phi: &Field<Center>, scale: Real, out: &mut MacVector) {
+    let h = grid.h();
+    let st = phi.stride();
+    let p = phi.data();
+    for a in 0..3 {
+        let c = scale / h[a];
+        let off = st[a];
+        let kernel = |j: usize, k: usize, i0: usize, row: &mut [Real]| {
+            let b = phi.idx(i0, j, k);
+            for (q, v) in row.iter_mut().enumerate() {
+                *v += c * (p[b + q] - p[b + q - off]);
+            }
+        };
+        match a {
+            0 => par_rows(grid, &mut out.x, kernel),
+            1 => par_rows(grid, &mut out.y, kernel),
+            _ => par_rows(grid, &mut out.z, kernel),
+        }
+    }
+}
+
+/// `out = a·f + b·L f` on the unknown points of `f`'s location (overwrites). Needs the
+/// ghosts of `f`.
+pub fn axpy_laplacian<L: Location>(grid: &Grid, a: Real, b: Real, f: &Field<L>, out: &mut Field<L>) {
+    let h = grid.h();
+    let w = [b / (h[0] * h[0]), b / (h[1] * h[1]), b / (h[2] * h[2])];
+    let st = f.stride();
+    let d = f.data();
+    let diag = a - 2.0 * (w[0] + w[1] + w[2]);
+    par_rows(grid, out, |j, k, i0, row| {
+        let base = f.idx(i0, j, k);
+        for (q, v) in row.iter_mut().enumerate() {
+            let n = base + q;
+            *v = diag * d[n]
+                + w[0] * (d[n - 1] + d[n + 1])
+                + w[1] * (d[n - st[1]] + d[n + st[1]])
+                + w[2] * (d[n - st[2]] + d[n + st[2]]);
+        }
+    });
+}
+
+/// `out = N(u)`, the advection term `∇·(u u)` in flux form (overwrites). Needs the ghosts
+/// of `u`.
+pub fn advection(grid: &Grid, u: &MacVector, out: &mut MacVector) {
+    advect_component(grid, u, 0, &mut out.x);
+    advect_component(grid, u, 1, &mut out.y);
+    advect_component(grid, u, 2, &mut out.z);
+}
+
+fn comp(u: &MacVector, c: usize) -> (&[Real], [usize; 3], [usize; 3]) {
+    match c {
+        0 => (u.x.data(), u.x.stride(), [1 + u.x.stride()[1] + u.x.stride()[2], 0, 0]),
+        1 => (u.y.data(), u.y.stride(), [1 + u.y.stride()[1] + u.y.stride()[2], 0, 0]),
+        _ => (u.z.data(), u.z.stride(), [1 + u.z.stride()[1] + u.z.stride()[2], 0, 0]),
+    }
+}
+
+fn advect_component<L: Location>(grid: &Grid, u: &MacVector, c: usize, out: &mut Field<L>) {
+    let h = grid.h();
+    let inv = [1.0 / h[0], 1.0 / h[1], 1.0 / h[2]];
+    let (uc, sc, oc) = comp(u, c);
+    let [a1, a2] = match c {
+        0 => [1, 2],
+        1 => [0, 2],
+        _ => [0, 1],
+    };
+    let (ua1, s1, o1) = comp(u, a1);
+    let (ua2, s2, o2) = comp(u, a2);
+    par_rows(grid, out, move |j, k, i0, row| {
+        for (q, v) in row.iter_mut().enumerate() {
+            let i = i0 + q;
+            let lin = |s: [usize; 3], o: [usize; 3]| o[0] + i * s[0] + j * s[1] + k * s[2];
+            let pc = lin(sc, oc);
+            // Centre flux along c.
+            let ec = sc[c];
+            let fp = 0.5 * (uc[pc] + uc[pc + ec]);
+            let fm = 0.5 * (uc[pc - ec] + uc[pc]);
+            let mut acc = (fp * fp - fm * fm) * inv[c];
+            // Edge fluxes along the two other axes.
+            for (ua, sa, oa, a) in [(ua1, s1, o1, a1), (ua2, s2, o2, a2)] {
+                let pa = lin(sa, oa);
+                let ea_c = sc[a]; // step along a in the u_c field
+                let ea_a = sa[a]; // step along a in the u_a field
+                let ec_a = sa[c]; // step along c in the u_a field
+                let lower = 0.5 * (uc[pc - ea_c] + uc[pc]) * 0.5 * (ua[pa - ec_a] + ua[pa]);
+                let upper = 0.5 * (uc[pc] + uc[pc + ea_c]) * 0.5 * (ua[pa + ea_a - ec_a] + ua[pa + ea_a]);
+                acc += (upper - lower) * inv[a];
+            }
+            *v = acc;
+        }
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fluid::bc::{fill_ghosts_center, fill_ghosts_velocity, FluidBoundaries};
+    use crate::grid::Topology;
+
+    #[test]
+    fn divergence_of_gradient_is_the_neumann_laplacian() {
+        use Topology::*;
+        let g = Grid::new([6, 5, 4], [1.0, 1.2, 0.9], [0.0; 3], [Periodic, Bounded, Bounded]).unwrap();
+        let mut phi = Field::<Center>::zeros(&g);
+        phi.fill_with(&g, |p| (3.0 * p.x).sin() + p.y * p.y * p.z + (p.z * 2.0).cos());
+        fill_ghosts_center(&g, &mut phi);
+        let mut gphi = MacVector::zeros(&g);
+        add_gradient(&g, &phi, 1.0, &mut gphi);
+        let bc = FluidBoundaries::no_slip(&g);
+        fill_ghosts_velocity(&g, &bc, &mut gphi);
+        let mut dg = Field::<Center>::zeros(&g);
+        divergence(&g, &gphi, &mut dg);
+        let spec = OperatorSpec::for_location::<Center>(&g);
+        let mut x = vec![0.0; spec.len()];
+        phi.gather_box([0; 3], spec.dims(), &mut x);
+        let mut lx = vec![0.0; spec.len()];
+        spec.apply(0.0, 1.0, &x, &mut lx);
+        let mut y = vec![0.0; spec.len()];
+        dg.gather_box([0; 3], spec.dims(), &mut y);
+        let err = lx.iter().zip(&y).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(err < 1e-11, "D G != L_neumann: {err:e}");
+    }
+}
