@@ -6,6 +6,7 @@
 //! pass/fail verdict per criterion, plus the series to plot.
 
 pub mod report;
+pub mod bench_fluid;
 pub mod bench_membrane;
 pub mod stretching;
 pub mod taylor_green;

@@ -393,15 +393,14 @@ fn add_wall_lift<L: Location>(grid: &Grid, bc: &FluidBoundaries, c: usize, alpha
             let lift = alpha * DIRICHLET_CELL_WALL_WEIGHT * uw / (h[a] * h[a]);
             let n = rhs.shape();
             let layer = if side == Side::Low { 0 } else { n[a] - 1 };
-            let (start, count) = crate::ops::stencil::unknown_box::<L>(grid);
+            let (mut start, mut count) = crate::ops::stencil::unknown_box::<L>(grid);
+            start[a] = layer;
+            count[a] = 1;
             for k in start[2]..start[2] + count[2] {
                 for j in start[1]..start[1] + count[1] {
                     for i in start[0]..start[0] + count[0] {
-                        let p = [i, j, k];
-                        if p[a] == layer {
-                            let idx = rhs.idx(i, j, k);
-                            rhs.data_mut()[idx] += lift;
-                        }
+                        let idx = rhs.idx(i, j, k);
+                        rhs.data_mut()[idx] += lift;
                     }
                 }
             }
@@ -461,4 +460,33 @@ pub fn check_finite(grid: &Grid, u: &MacVector) -> Result<(), SolveError> {
 /// Fills the ghosts of one velocity component (re-exported for initial conditions).
 pub fn fill_velocity_component<L: Location>(grid: &Grid, bc: &FluidBoundaries, c: usize, f: &mut Field<L>) {
     fill_component(grid, bc, c, f);
+}
+
+/// Where `|u|` is largest: `(component name, face index, position, value)`.
+pub fn locate_max_velocity(grid: &Grid, u: &MacVector) -> (&'static str, [usize; 3], Vec3, Real) {
+    fn scan<L: Location>(f: &Field<L>, best: &mut ([usize; 3], Real, bool)) {
+        f.for_each_interior(|i, j, k, v| {
+            let a = if v.is_finite() { v.abs() } else { Real::INFINITY };
+            if a > best.1 || !best.2 {
+                *best = ([i, j, k], a, true);
+            }
+        });
+    }
+    let mut bx = ([0; 3], -1.0, false);
+    let mut by = ([0; 3], -1.0, false);
+    let mut bz = ([0; 3], -1.0, false);
+    scan(&u.x, &mut bx);
+    scan(&u.y, &mut by);
+    scan(&u.z, &mut bz);
+    let [i, j, k] = bx.0;
+    let mut out = ("x", bx.0, grid.position::<crate::grid::FaceX>(i, j, k), bx.1);
+    if by.1 > out.3 {
+        let [i, j, k] = by.0;
+        out = ("y", by.0, grid.position::<crate::grid::FaceY>(i, j, k), by.1);
+    }
+    if bz.1 > out.3 {
+        let [i, j, k] = bz.0;
+        out = ("z", bz.0, grid.position::<crate::grid::FaceZ>(i, j, k), bz.1);
+    }
+    out
 }

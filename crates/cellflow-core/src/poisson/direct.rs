@@ -64,8 +64,12 @@ struct AxisPlan {
     scale: Real,
 }
 
+/// Lines gathered together along y and z (8 doubles = one 64-byte cache line).
+const BLOCK: usize = 8;
+
 struct Worker {
     line: Vec<Real>,
+    block: Vec<Real>,
     tmp: Vec<Real>,
     cplx: Vec<Complex<Real>>,
     cscratch: Vec<Complex<Real>>,
@@ -76,6 +80,7 @@ impl Worker {
     fn new(m: usize, clen: usize, cs: usize, rs: usize) -> Self {
         Worker {
             line: vec![0.0; m],
+            block: vec![0.0; m * BLOCK],
             tmp: vec![0.0; m],
             cplx: vec![Complex::new(0.0, 0.0); clen],
             cscratch: vec![Complex::new(0.0, 0.0); cs],
@@ -111,9 +116,7 @@ struct SyncPtr(*mut Real);
 unsafe impl Send for SyncPtr {}
 unsafe impl Sync for SyncPtr {}
 
-/// Start offset and stride of line `l` along `axis`, and the indices of the line in the
-/// two other axes (`(i, j, k)` with the line axis entry 0).
-#[inline]
+#[allow(dead_code)]
 fn line_geometry(dims: [usize; 3], axis: usize, l: usize) -> (usize, usize, [usize; 3]) {
     let [mx, my, _] = dims;
     match axis {
@@ -203,8 +206,10 @@ impl DirectSolver {
         num / den
     }
 
-    /// Applies `f(line_values, indices_of_line, worker)` to every line along `axis`, in
-    /// parallel, gathering and scattering the strided line.
+    /// Applies `f(worker, indices_of_line)` to every line along `axis` (the line's values in
+    /// `worker.line`), in parallel. Lines along y and z are strided; they are gathered in
+    /// blocks of [`BLOCK`] neighbouring x-indices so that each memory access brings a full
+    /// cache line (a power-of-two stride would otherwise thrash the cache).
     fn for_each_line(
         work: &mut [Real],
         dims: [usize; 3],
@@ -212,27 +217,75 @@ impl DirectSolver {
         workers: &[Mutex<Worker>],
         f: &(dyn Fn(&mut Worker, [usize; 3]) + Sync),
     ) {
+        let [mx, my, mz] = dims;
         let m = dims[axis];
-        let nlines = work.len() / m;
-        let ptr = SyncPtr(work.as_mut_ptr());
         let len = work.len();
-        (0..nlines).into_par_iter().with_min_len(8).for_each(move |l| {
+        if axis == 0 {
+            work.par_chunks_mut(mx).enumerate().with_min_len(8).for_each(|(l, row)| {
+                let t = rayon::current_thread_index().unwrap_or(0) % workers.len();
+                let mut w = workers[t].lock().unwrap_or_else(|e| e.into_inner());
+                w.line[..mx].copy_from_slice(row);
+                f(&mut w, [0, l % my, l / my]);
+                row.copy_from_slice(&w.line[..mx]);
+            });
+            return;
+        }
+        let (stride, outer) = if axis == 1 { (mx, mz) } else { (mx * my, my) };
+        let nblocks = mx.div_ceil(BLOCK);
+        let ptr = SyncPtr(work.as_mut_ptr());
+        (0..nblocks * outer).into_par_iter().for_each(move |task| {
             let p = ptr;
-            let (base, stride, idx) = line_geometry(dims, axis, l);
+            let (ib, o) = (task % nblocks, task / nblocks);
+            let i0 = ib * BLOCK;
+            let nb = BLOCK.min(mx - i0);
+            let base = i0 + if axis == 1 { mx * my * o } else { mx * o };
+            debug_assert!(base + stride * (m - 1) + nb <= len);
             let t = rayon::current_thread_index().unwrap_or(0) % workers.len();
-            let mut w = workers[t].lock().unwrap_or_else(|e| e.into_inner());
-            debug_assert!(base + stride * (m - 1) < len);
+            let mut guard = workers[t].lock().unwrap_or_else(|e| e.into_inner());
+            let w = &mut *guard;
             for r in 0..m {
-                // SAFETY: lines are disjoint: each (base, stride) pair addresses the
-                // unknowns of exactly one line, all inside `work` (checked above).
-                w.line[r] = unsafe { *p.0.add(base + stride * r) };
+                for b in 0..nb {
+                    // SAFETY: tasks address disjoint sets of lines (distinct (block, outer)
+                    // pairs), all inside `work` (checked above); no other access is live.
+                    w.block[b * m + r] = unsafe { *p.0.add(base + stride * r + b) };
+                }
             }
-            f(&mut w, idx);
+            for b in 0..nb {
+                let (line, block) = (&mut w.line, &w.block);
+                line[..m].copy_from_slice(&block[b * m..(b + 1) * m]);
+                let idx = if axis == 1 { [i0 + b, 0, o] } else { [i0 + b, o, 0] };
+                f(w, idx);
+                let (line, block) = (&w.line, &mut w.block);
+                block[b * m..(b + 1) * m].copy_from_slice(&line[..m]);
+            }
             for r in 0..m {
-                // SAFETY: as above.
-                unsafe { *p.0.add(base + stride * r) = w.line[r] };
+                for b in 0..nb {
+                    // SAFETY: as above.
+                    unsafe { *p.0.add(base + stride * r + b) = w.block[b * m + r] };
+                }
             }
         });
+    }
+
+    /// Forward and inverse transforms along every transformed axis of `data` (length
+    /// `spec().len()`), without the solve: the raw transform cost, for benchmarks. `data` is
+    /// returned scaled by the transform normalisation.
+    pub fn transform_round_trip(&mut self, data: &mut [Real]) {
+        self.ensure_workers();
+        let dims = self.spec.dims();
+        let plans = &self.plans;
+        for ax in 0..3 {
+            if !matches!(plans[ax].transform, Transform::Identity) {
+                let m = dims[ax];
+                Self::for_each_line(data, dims, ax, &self.workers, &|w, _| forward(&plans[ax], m, w));
+            }
+        }
+        for ax in 0..3 {
+            if !matches!(plans[ax].transform, Transform::Identity) {
+                let m = dims[ax];
+                Self::for_each_line(data, dims, ax, &self.workers, &|w, _| inverse(&plans[ax], m, w));
+            }
+        }
     }
 
     fn ensure_workers(&mut self) {
@@ -307,7 +360,7 @@ fn plan_axis(
 }
 
 fn forward(plan: &AxisPlan, m: usize, w: &mut Worker) {
-    let Worker { line, tmp, cplx, cscratch, rscratch } = w;
+    let Worker { line, tmp, cplx, cscratch, rscratch, .. } = w;
     let line = &mut line[..m];
     match &plan.transform {
         Transform::Identity => {}
@@ -331,7 +384,7 @@ fn forward(plan: &AxisPlan, m: usize, w: &mut Worker) {
 }
 
 fn inverse(plan: &AxisPlan, m: usize, w: &mut Worker) {
-    let Worker { line, tmp, cplx, cscratch, rscratch } = w;
+    let Worker { line, tmp, cplx, cscratch, rscratch, .. } = w;
     let line = &mut line[..m];
     match &plan.transform {
         Transform::Identity => {}

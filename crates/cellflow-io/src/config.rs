@@ -1,0 +1,734 @@
+//! Case files: TOML in physical (or explicitly dimensionless) units → a validated,
+//! dimensionless fluid set-up.
+//!
+//! Every table rejects unknown keys; every value is checked, and errors name the dotted key
+//! (`fluid.viscosity: must be positive, got -1e-3 Pa*s`). `--set key=value` overrides are
+//! applied to the TOML tree before it is read, so they obey the same rules.
+//!
+//! Non-dimensionalisation (SPEC, top): with length scale `L_c`, velocity scale `U_c` and the
+//! fluid density `ρ`, time is `L_c/U_c`, pressure `ρ U_c²`, body force `ρ U_c²/L_c`, and
+//! `Re = ρ U_c L_c / μ`. Defaults: `L_c` = the smallest bounded box length (else the smallest
+//! length); `U_c` = the largest wall speed, else the Poiseuille centre-line speed of the
+//! body force `|G| L_c²/(8μ)`; a case with neither must give `scales.velocity`.
+//! In `units = "dimensionless"` cases, numbers are used as they are and `fluid.reynolds`
+//! is given directly.
+//!
+//! The reference of every key, with units and defaults, is [`reference`]; `docs/guide.md`
+//! prints it.
+
+use std::path::Path;
+
+use cellflow_core::fluid::{AdvectionScheme, FluidBoundaries, FluidParams, PressureUpdate, SolverKind};
+use cellflow_core::grid::{Axis, Grid, Side, Topology};
+use cellflow_core::{Real, Vec3};
+use serde::{Deserialize, Serialize};
+
+use crate::units::{parse_quantity, Dim};
+
+/// An error in a case file: the file, the dotted key (if known) and what is wrong.
+#[derive(Debug, thiserror::Error)]
+#[error("{file}: {key}{msg}")]
+pub struct ConfigError {
+    /// File name (or `<overrides>`).
+    pub file: String,
+    /// The dotted key, with a `: ` suffix, or empty.
+    pub key: String,
+    /// The message.
+    pub msg: String,
+}
+
+fn cerr(file: &str, key: &str, msg: impl Into<String>) -> ConfigError {
+    ConfigError { file: file.into(), key: if key.is_empty() { String::new() } else { format!("{key}: ") }, msg: msg.into() }
+}
+
+/// A number, or a string with a unit (`"20 um"`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Quantity {
+    /// A bare number (dimensionless cases, or pure numbers).
+    Number(f64),
+    /// `"<number> <unit>"`.
+    Text(String),
+}
+
+impl Quantity {
+    fn si(&self, file: &str, key: &str, dim: Dim, dimensionless: bool) -> Result<f64, ConfigError> {
+        match self {
+            Quantity::Number(v) => {
+                if !v.is_finite() {
+                    return Err(cerr(file, key, "must be finite"));
+                }
+                if dimensionless || dim == Dim::NONE {
+                    Ok(*v)
+                } else {
+                    Err(cerr(file, key, format!("needs a unit in a physical case, e.g. \"{v} {}\"", dim.example())))
+                }
+            }
+            Quantity::Text(t) => {
+                if dimensionless && dim != Dim::NONE {
+                    return Err(cerr(file, key, format!("'{t}': this case is dimensionless (case.units), give a plain number")));
+                }
+                parse_quantity(t, dim).map_err(|e| cerr(file, key, e))
+            }
+        }
+    }
+}
+
+/// `[case]`: identification and the unit system.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CaseSection {
+    /// Short name (default run directory `runs/<name>`).
+    pub name: String,
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// `"physical"` (values carry units) or `"dimensionless"`.
+    #[serde(default)]
+    pub units: UnitSystem,
+}
+
+/// Unit system of a case file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum UnitSystem {
+    /// Values carry units (`"20 um"`).
+    #[default]
+    Physical,
+    /// Plain numbers in the solver's own units.
+    Dimensionless,
+}
+
+/// Axis topology in a case file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TopologyName {
+    /// Periodic.
+    Periodic,
+    /// Walls at both ends.
+    Bounded,
+    /// One cell, no variation (2D).
+    Flat,
+}
+
+/// `[domain]`: the box and its grid.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DomainSection {
+    /// Cells per axis.
+    pub cells: [usize; 3],
+    /// Box side lengths.
+    pub length: [Quantity; 3],
+    /// Box origin (default 0).
+    #[serde(default)]
+    pub origin: Option<[Quantity; 3]>,
+    /// Topology per axis.
+    pub topology: [TopologyName; 3],
+}
+
+/// `[fluid]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FluidSection {
+    /// Density (physical cases; default 1000 kg/m^3... must be given for physical cases).
+    #[serde(default)]
+    pub density: Option<Quantity>,
+    /// Dynamic viscosity (physical cases).
+    #[serde(default)]
+    pub viscosity: Option<Quantity>,
+    /// Reynolds number (dimensionless cases only).
+    #[serde(default)]
+    pub reynolds: Option<f64>,
+    /// Uniform body force per volume, e.g. a mean pressure gradient −∇p (physical: Pa/m).
+    #[serde(default)]
+    pub body_force: Option<[Quantity; 3]>,
+    /// Advection scheme: `adams-bashforth2` (default), `euler` (the paper), `stokes`.
+    #[serde(default)]
+    pub advection: AdvectionScheme,
+    /// Pressure update: `standard` (default) or `rotational`.
+    #[serde(default)]
+    pub pressure_update: PressureUpdate,
+    /// Elliptic solver: `direct` (default) or `multigrid`.
+    #[serde(default)]
+    pub solver: SolverKind,
+}
+
+/// `[walls]`: velocity of each wall of a bounded axis, e.g. `y_low = ["-1 mm/s", "0 mm/s", "0 mm/s"]`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WallsSection {
+    /// Wall at x = origin.
+    pub x_low: Option<[Quantity; 3]>,
+    /// Wall at the far x end.
+    pub x_high: Option<[Quantity; 3]>,
+    /// Wall at y = origin.
+    pub y_low: Option<[Quantity; 3]>,
+    /// Wall at the far y end.
+    pub y_high: Option<[Quantity; 3]>,
+    /// Wall at z = origin.
+    pub z_low: Option<[Quantity; 3]>,
+    /// Wall at the far z end.
+    pub z_high: Option<[Quantity; 3]>,
+}
+
+/// Initial velocity field.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum InitialKind {
+    /// Fluid at rest.
+    #[default]
+    Rest,
+    /// The steady profile between the walls (linear for moving walls, plus the
+    /// parabola of the body force).
+    Steady,
+    /// 2D Taylor–Green vortex `(−cos x sin y, sin x cos y)·U` on the box scaled to `[0, 2π]²`.
+    TaylorGreen,
+    /// Arnold–Beltrami–Childress flow `(sin z + cos y, sin x + cos z, sin y + cos x)·U` on the box scaled to `[0, 2π]³`.
+    Abc,
+}
+
+/// `[initial]`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialSection {
+    /// The field.
+    #[serde(default)]
+    pub velocity: InitialKind,
+    /// Amplitude `U` for `taylor-green` and `abc` (default: the velocity scale).
+    #[serde(default)]
+    pub amplitude: Option<Quantity>,
+}
+
+/// `[time]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimeSection {
+    /// Time step (or give `cfl`).
+    #[serde(default)]
+    pub dt: Option<Quantity>,
+    /// Target advective CFL number `U_c Δt / h_min` used to choose Δt when `dt` is not given.
+    #[serde(default)]
+    pub cfl: Option<f64>,
+    /// End time.
+    #[serde(default)]
+    pub end: Option<Quantity>,
+    /// Number of steps (instead of `end`).
+    #[serde(default)]
+    pub steps: Option<u64>,
+    /// Largest admissible CFL number (default 1.0); the run stops if exceeded by 2×.
+    #[serde(default = "default_max_cfl")]
+    pub max_cfl: f64,
+}
+
+fn default_max_cfl() -> f64 {
+    1.0
+}
+
+/// `[scales]`: non-dimensionalisation (physical cases).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScalesSection {
+    /// Length scale `L_c`.
+    pub length: Option<Quantity>,
+    /// Velocity scale `U_c`.
+    pub velocity: Option<Quantity>,
+}
+
+/// `[output]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSection {
+    /// Write the fields every this many steps (0 = only the first and last).
+    #[serde(default = "default_every")]
+    pub fields_every: u64,
+    /// Write a diagnostics row every this many steps.
+    #[serde(default = "default_diag")]
+    pub diagnostics_every: u64,
+}
+
+fn default_every() -> u64 {
+    100
+}
+fn default_diag() -> u64 {
+    1
+}
+
+impl Default for OutputSection {
+    fn default() -> Self {
+        OutputSection { fields_every: default_every(), diagnostics_every: default_diag() }
+    }
+}
+
+/// A whole case file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CaseFile {
+    /// `[case]`.
+    pub case: CaseSection,
+    /// `[domain]`.
+    pub domain: DomainSection,
+    /// `[fluid]`.
+    pub fluid: FluidSection,
+    /// `[walls]`.
+    #[serde(default)]
+    pub walls: WallsSection,
+    /// `[initial]`.
+    #[serde(default)]
+    pub initial: InitialSection,
+    /// `[time]`.
+    pub time: TimeSection,
+    /// `[scales]`.
+    #[serde(default)]
+    pub scales: ScalesSection,
+    /// `[output]`.
+    #[serde(default)]
+    pub output: OutputSection,
+}
+
+/// The resolved, dimensionless set-up of a case, ready to build a solver.
+#[derive(Debug, Clone)]
+pub struct ResolvedCase {
+    /// The parsed file (with overrides applied).
+    pub file: CaseFile,
+    /// The dimensionless grid.
+    pub grid: Grid,
+    /// Dimensionless wall velocities.
+    pub boundaries: FluidBoundaries,
+    /// Dimensionless fluid parameters.
+    pub params: FluidParams,
+    /// Dimensionless time step.
+    pub dt: Real,
+    /// Number of steps.
+    pub steps: u64,
+    /// Initial field and its dimensionless amplitude.
+    pub initial: (InitialKind, Real),
+    /// Length scale in m (1 for dimensionless cases).
+    pub length_scale: Real,
+    /// Velocity scale in m/s (1 for dimensionless cases).
+    pub velocity_scale: Real,
+    /// Density in kg/m³ (1 for dimensionless cases).
+    pub density: Real,
+    /// Derived numbers.
+    pub derived: Derived,
+    /// Warnings for the user.
+    pub warnings: Vec<String>,
+}
+
+/// Dimensionless numbers of a case.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Derived {
+    /// Reynolds number.
+    pub reynolds: Real,
+    /// Advective CFL `U_ref Δt / h_min` with `U_ref` the larger of 1 (the velocity scale) and the initial amplitude.
+    pub cfl: Real,
+    /// Viscous number `ν Δt / h_min²` (CN is unconditionally stable; large values damp high modes slowly).
+    pub viscous_number: Real,
+    /// Dimensionless end time.
+    pub end_time: Real,
+    /// Time scale `L_c/U_c` in s.
+    pub time_scale: Real,
+}
+
+/// Reads a case file, applies `key=value` overrides, and resolves it.
+pub fn load_case(path: &Path, overrides: &[String]) -> Result<ResolvedCase, ConfigError> {
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| cerr(&name, "", format!("cannot read: {e}")))?;
+    parse_case(&text, &name, overrides)
+}
+
+/// Parses case-file text (`file` names it in errors), applies overrides, resolves.
+pub fn parse_case(text: &str, file: &str, overrides: &[String]) -> Result<ResolvedCase, ConfigError> {
+    let mut value: toml::Table = text.parse().map_err(|e: toml::de::Error| cerr(file, "", e.to_string()))?;
+    for o in overrides {
+        apply_override(&mut value, o).map_err(|e| cerr(file, "--set", e))?;
+    }
+    let case: CaseFile =
+        CaseFile::deserialize(toml::Value::Table(value)).map_err(|e: toml::de::Error| cerr(file, "", e.to_string()))?;
+    resolve(case, file)
+}
+
+/// Applies one `dotted.key=value` override to a TOML tree. The value is read as TOML
+/// (`3`, `"20 um"`, `[1, 2, 3]`); if it does not parse, it is taken as a string.
+pub fn apply_override(root: &mut toml::Table, spec: &str) -> Result<(), String> {
+    let (key, raw) = spec.split_once('=').ok_or_else(|| format!("'{spec}' is not key=value"))?;
+    let key = key.trim();
+    let parsed: toml::Value = match format!("v = {}", raw.trim()).parse::<toml::Table>() {
+        Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(raw.trim().into())),
+        Err(_) => toml::Value::String(raw.trim().into()),
+    };
+    let parts: Vec<&str> = key.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(format!("'{key}' is not a dotted key"));
+    }
+    let mut table = root;
+    for p in &parts[..parts.len() - 1] {
+        let entry = table.entry(p.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        table = entry.as_table_mut().ok_or_else(|| format!("'{p}' in '{key}' is not a table"))?;
+    }
+    let last = parts[parts.len() - 1];
+    // Array element: key like `cells.1` is not supported; replace whole arrays.
+    table.insert(last.to_string(), parsed);
+    Ok(())
+}
+
+fn vec3(
+    q: &Option<[Quantity; 3]>,
+    file: &str,
+    key: &str,
+    dim: Dim,
+    dimensionless: bool,
+) -> Result<Option<[f64; 3]>, ConfigError> {
+    match q {
+        None => Ok(None),
+        Some(v) => {
+            let mut out = [0.0; 3];
+            for a in 0..3 {
+                out[a] = v[a].si(file, &format!("{key}[{a}]"), dim, dimensionless)?;
+            }
+            Ok(Some(out))
+        }
+    }
+}
+
+fn resolve(case: CaseFile, file: &str) -> Result<ResolvedCase, ConfigError> {
+    let dimless = case.case.units == UnitSystem::Dimensionless;
+    let mut warnings = vec![];
+    if case.case.name.trim().is_empty() || case.case.name.contains(['/', '\\']) {
+        return Err(cerr(file, "case.name", "must be a non-empty name without path separators"));
+    }
+    // Domain.
+    let d = &case.domain;
+    let mut len = [0.0; 3];
+    for a in 0..3 {
+        len[a] = d.length[a].si(file, &format!("domain.length[{a}]"), Dim::LENGTH, dimless)?;
+        if len[a] <= 0.0 {
+            return Err(cerr(file, &format!("domain.length[{a}]"), "must be positive"));
+        }
+    }
+    let origin = vec3(&d.origin, file, "domain.origin", Dim::LENGTH, dimless)?.unwrap_or([0.0; 3]);
+    let topo: [Topology; 3] = d.topology.map(|t| match t {
+        TopologyName::Periodic => Topology::Periodic,
+        TopologyName::Bounded => Topology::Bounded,
+        TopologyName::Flat => Topology::Flat,
+    });
+    for a in 0..3 {
+        if d.cells[a] == 0 || d.cells[a] > 4096 {
+            return Err(cerr(file, &format!("domain.cells[{a}]"), format!("must be in 1..=4096, got {}", d.cells[a])));
+        }
+        if topo[a] == Topology::Flat && d.cells[a] != 1 {
+            return Err(cerr(file, &format!("domain.cells[{a}]"), "a flat axis has exactly 1 cell"));
+        }
+    }
+    let total: u128 = d.cells.iter().map(|&c| c as u128).product();
+    if total > 1u128 << 30 {
+        return Err(cerr(file, "domain.cells", format!("{total} cells is more than this build handles (2^30)")));
+    }
+    let h: Vec<f64> = (0..3).map(|a| len[a] / d.cells[a] as f64).collect();
+    let active: Vec<usize> = (0..3).filter(|&a| topo[a] != Topology::Flat).collect();
+    let hmin_phys = active.iter().map(|&a| h[a]).fold(f64::INFINITY, f64::min);
+    if active.len() >= 2 {
+        let hmax = active.iter().map(|&a| h[a]).fold(0.0, f64::max);
+        if hmax > 4.0 * hmin_phys {
+            warnings.push(format!("grid spacing differs by {:.1}× between axes (cells do not fit the box evenly)", hmax / hmin_phys));
+        }
+    }
+
+    // Fluid and scales.
+    let f = &case.fluid;
+    let (density, viscosity) = if dimless {
+        if f.density.is_some() || f.viscosity.is_some() {
+            return Err(cerr(file, "fluid", "dimensionless cases give fluid.reynolds, not density/viscosity"));
+        }
+        let re = f.reynolds.ok_or_else(|| cerr(file, "fluid.reynolds", "required in a dimensionless case"))?;
+        if !(re.is_finite() && re > 0.0) {
+            return Err(cerr(file, "fluid.reynolds", format!("must be positive, got {re}")));
+        }
+        (1.0, 1.0 / re)
+    } else {
+        if f.reynolds.is_some() {
+            return Err(cerr(file, "fluid.reynolds", "physical cases give density and viscosity; Re is derived"));
+        }
+        let rho = f
+            .density
+            .as_ref()
+            .ok_or_else(|| cerr(file, "fluid.density", "required (e.g. \"1000 kg/m^3\")"))?
+            .si(file, "fluid.density", Dim::DENSITY, false)?;
+        let mu = f
+            .viscosity
+            .as_ref()
+            .ok_or_else(|| cerr(file, "fluid.viscosity", "required (e.g. \"1.2e-3 Pa*s\")"))?
+            .si(file, "fluid.viscosity", Dim::VISCOSITY, false)?;
+        if rho <= 0.0 {
+            return Err(cerr(file, "fluid.density", format!("must be positive, got {rho} kg/m^3")));
+        }
+        if mu <= 0.0 {
+            return Err(cerr(file, "fluid.viscosity", format!("must be positive, got {mu} Pa*s")));
+        }
+        (rho, mu)
+    };
+    let body = vec3(&f.body_force, file, "fluid.body_force", Dim::PRESSURE_GRADIENT, dimless)?.unwrap_or([0.0; 3]);
+    let walls = [
+        (Axis::X, Side::Low, "walls.x_low", &case.walls.x_low),
+        (Axis::X, Side::High, "walls.x_high", &case.walls.x_high),
+        (Axis::Y, Side::Low, "walls.y_low", &case.walls.y_low),
+        (Axis::Y, Side::High, "walls.y_high", &case.walls.y_high),
+        (Axis::Z, Side::Low, "walls.z_low", &case.walls.z_low),
+        (Axis::Z, Side::High, "walls.z_high", &case.walls.z_high),
+    ];
+    let mut wall_si = vec![];
+    for (axis, side, key, q) in walls {
+        if let Some(v) = vec3(q, file, key, Dim::VELOCITY, dimless)? {
+            if topo[axis.index()] != Topology::Bounded {
+                return Err(cerr(file, key, format!("axis {} is not bounded, so it has no walls", axis.name())));
+            }
+            wall_si.push((axis, side, key, v));
+        }
+    }
+    let lc = if dimless {
+        1.0
+    } else if let Some(q) = &case.scales.length {
+        let v = q.si(file, "scales.length", Dim::LENGTH, false)?;
+        if v <= 0.0 {
+            return Err(cerr(file, "scales.length", "must be positive"));
+        }
+        v
+    } else {
+        let bounded: Vec<f64> = (0..3).filter(|&a| topo[a] == Topology::Bounded).map(|a| len[a]).collect();
+        if bounded.is_empty() {
+            active.iter().map(|&a| len[a]).fold(f64::INFINITY, f64::min)
+        } else {
+            bounded.into_iter().fold(f64::INFINITY, f64::min)
+        }
+    };
+    let uc = if dimless {
+        1.0
+    } else if let Some(q) = &case.scales.velocity {
+        let v = q.si(file, "scales.velocity", Dim::VELOCITY, false)?;
+        if v <= 0.0 {
+            return Err(cerr(file, "scales.velocity", "must be positive"));
+        }
+        v
+    } else {
+        let wall_speed = wall_si.iter().map(|w| Vec3::from(w.3).length()).fold(0.0, f64::max);
+        let g = Vec3::from(body).length();
+        if wall_speed > 0.0 {
+            wall_speed
+        } else if g > 0.0 {
+            g * lc * lc / (8.0 * viscosity)
+        } else {
+            return Err(cerr(file, "scales.velocity", "required: the case has neither moving walls nor a body force"));
+        }
+    };
+    let reynolds = density * uc * lc / viscosity;
+    let ts = lc / uc;
+
+    // Grid (dimensionless).
+    let grid = Grid::new(d.cells, len.map(|l| l / lc), origin.map(|o| o / lc), topo).map_err(|e| cerr(file, "domain", e.to_string()))?;
+    let mut bc = FluidBoundaries::no_slip(&grid);
+    for (axis, side, key, v) in &wall_si {
+        bc.set_wall_velocity(*axis, *side, Vec3::from(*v) / uc).map_err(|e| cerr(file, key, e.to_string()))?;
+    }
+    let force_scale = density * uc * uc / lc;
+    let params = FluidParams {
+        reynolds,
+        advection: f.advection,
+        pressure: f.pressure_update,
+        body_force: Vec3::from(body) / force_scale,
+        solver: f.solver,
+    };
+
+    // Initial field.
+    let amp = match &case.initial.amplitude {
+        Some(q) => q.si(file, "initial.amplitude", Dim::VELOCITY, dimless)? / uc,
+        None => 1.0,
+    };
+
+    // Time.
+    let t = &case.time;
+    let hmin = hmin_phys / lc;
+    if !(t.max_cfl.is_finite() && t.max_cfl > 0.0) {
+        return Err(cerr(file, "time.max_cfl", "must be positive"));
+    }
+    let uref = 1.0_f64.max(amp.abs()).max(bc.max_wall_speed());
+    let dt = match (&t.dt, t.cfl) {
+        (Some(_), Some(_)) => return Err(cerr(file, "time", "give either time.dt or time.cfl, not both")),
+        (Some(q), None) => {
+            let v = q.si(file, "time.dt", Dim::TIME, dimless)? / ts;
+            if v <= 0.0 {
+                return Err(cerr(file, "time.dt", "must be positive"));
+            }
+            v
+        }
+        (None, Some(c)) => {
+            if !(c.is_finite() && c > 0.0) {
+                return Err(cerr(file, "time.cfl", "must be positive"));
+            }
+            c * hmin / uref
+        }
+        (None, None) => return Err(cerr(file, "time", "give time.dt or time.cfl")),
+    };
+    let (steps, end_time) = match (&t.end, t.steps) {
+        (Some(_), Some(_)) => return Err(cerr(file, "time", "give either time.end or time.steps, not both")),
+        (Some(q), None) => {
+            let e = q.si(file, "time.end", Dim::TIME, dimless)? / ts;
+            if e <= 0.0 {
+                return Err(cerr(file, "time.end", "must be positive"));
+            }
+            let n = (e / dt - 1e-9).ceil().max(1.0) as u64;
+            (n, e)
+        }
+        (None, Some(n)) => {
+            if n == 0 {
+                return Err(cerr(file, "time.steps", "must be at least 1"));
+            }
+            (n, n as f64 * dt)
+        }
+        (None, None) => return Err(cerr(file, "time", "give time.end or time.steps")),
+    };
+    // Land exactly on the end time.
+    let dt = end_time / steps as f64;
+    let cfl = uref * dt / hmin;
+    if cfl > t.max_cfl {
+        return Err(cerr(
+            file,
+            if t.dt.is_some() { "time.dt" } else { "time.cfl" },
+            format!("CFL number {cfl:.3} exceeds the limit time.max_cfl = {} (reduce the time step)", t.max_cfl),
+        ));
+    }
+    if f.advection == AdvectionScheme::AdamsBashforth2 && cfl > 0.5 {
+        warnings.push(format!("CFL {cfl:.2} > 0.5: Adams–Bashforth 2 advection may be weakly unstable without viscous damping"));
+    }
+    if steps > 50_000_000 {
+        return Err(cerr(file, "time", format!("{steps} steps is more than a run should take; check time.end and time.dt")));
+    }
+    let viscous_number = dt / reynolds / (hmin * hmin);
+    if !dimless && reynolds > 1e4 {
+        warnings.push(format!("Re = {reynolds:.3e}: the grid likely under-resolves this flow"));
+    }
+    let derived = Derived { reynolds, cfl, viscous_number, end_time, time_scale: ts };
+    Ok(ResolvedCase {
+        grid,
+        boundaries: bc,
+        params,
+        dt,
+        steps,
+        initial: (case.initial.velocity, amp),
+        length_scale: lc,
+        velocity_scale: uc,
+        density,
+        derived,
+        warnings,
+        file: case,
+    })
+}
+
+/// The case file with every default filled in, as TOML text.
+pub fn resolved_toml(case: &ResolvedCase) -> String {
+    toml::to_string_pretty(&case.file).unwrap_or_else(|e| format!("# could not serialise: {e}\n"))
+}
+
+/// The case-file reference: `(key, unit or type, default, meaning)` for every key.
+pub fn reference() -> Vec<(&'static str, &'static str, &'static str, &'static str)> {
+    vec![
+        ("case.name", "string", "required", "run name; default output directory runs/<name>"),
+        ("case.description", "string", "\"\"", "free text"),
+        ("case.units", "physical | dimensionless", "physical", "whether values carry units"),
+        ("domain.cells", "[int; 3]", "required", "cells per axis (1 for a flat axis)"),
+        ("domain.length", "[length; 3]", "required", "box side lengths"),
+        ("domain.origin", "[length; 3]", "[0, 0, 0]", "box origin"),
+        ("domain.topology", "[periodic | bounded | flat; 3]", "required", "per-axis topology; bounded = walls at both ends"),
+        ("fluid.density", "density", "required (physical)", "fluid density ρ"),
+        ("fluid.viscosity", "dynamic viscosity", "required (physical)", "fluid viscosity μ (cells share it: viscosity ratio 1)"),
+        ("fluid.reynolds", "number", "required (dimensionless)", "Re = ρ U_c L_c / μ"),
+        ("fluid.body_force", "[pressure gradient; 3]", "[0, 0, 0]", "uniform force per volume, e.g. −dp/dx for Poiseuille flow"),
+        ("fluid.advection", "adams-bashforth2 | euler | stokes", "adams-bashforth2", "explicit advection; euler is the paper's first-order choice"),
+        ("fluid.pressure_update", "standard | rotational", "standard", "incremental pressure-correction variant"),
+        ("fluid.solver", "direct | multigrid", "direct", "elliptic solver back-end"),
+        ("walls.{x,y,z}_{low,high}", "[velocity; 3]", "[0, 0, 0]", "tangential velocity of a wall of a bounded axis (normal component must be 0)"),
+        ("initial.velocity", "rest | steady | taylor-green | abc", "rest", "initial velocity field"),
+        ("initial.amplitude", "velocity", "U_c", "amplitude of taylor-green / abc"),
+        ("time.dt", "time", "—", "time step (or time.cfl)"),
+        ("time.cfl", "number", "—", "choose Δt = cfl · h_min / U_ref"),
+        ("time.end", "time", "—", "end time (or time.steps)"),
+        ("time.steps", "int", "—", "number of steps"),
+        ("time.max_cfl", "number", "1.0", "largest admissible CFL; the case is refused above it, a run stops above 2×"),
+        ("scales.length", "length", "smallest bounded length", "L_c"),
+        ("scales.velocity", "velocity", "largest wall speed, else Poiseuille speed", "U_c"),
+        ("output.fields_every", "int", "100", "steps between VTK field files (0: first and last only)"),
+        ("output.diagnostics_every", "int", "1", "steps between diagnostics.csv rows"),
+    ]
+}
+
+impl ResolvedCase {
+    /// The initial fluid state of the case (ghosts not yet filled; call
+    /// [`cellflow_core::fluid::FluidSolver::prepare`]).
+    pub fn initial_state(&self) -> Result<cellflow_core::fluid::FluidState, ConfigError> {
+        use cellflow_core::fluid::FluidState;
+        use std::f64::consts::PI;
+        let g = &self.grid;
+        let mut s = FluidState::at_rest(g);
+        let (kind, amp) = self.initial;
+        let l = g.lengths();
+        let o = g.origin();
+        // Scaled coordinates on [0, 2π] per axis.
+        let sc = move |p: Vec3| Vec3::new(2.0 * PI * (p.x - o[0]) / l[0], 2.0 * PI * (p.y - o[1]) / l[1], 2.0 * PI * (p.z - o[2]) / l[2]);
+        match kind {
+            InitialKind::Rest => {}
+            InitialKind::TaylorGreen => {
+                s.u.x.fill_with(g, |p| {
+                    let q = sc(p);
+                    -amp * q.x.cos() * q.y.sin()
+                });
+                s.u.y.fill_with(g, |p| {
+                    let q = sc(p);
+                    amp * q.x.sin() * q.y.cos()
+                });
+            }
+            InitialKind::Abc => {
+                s.u.x.fill_with(g, |p| {
+                    let q = sc(p);
+                    amp * (q.z.sin() + q.y.cos())
+                });
+                s.u.y.fill_with(g, |p| {
+                    let q = sc(p);
+                    amp * (q.x.sin() + q.z.cos())
+                });
+                s.u.z.fill_with(g, |p| {
+                    let q = sc(p);
+                    amp * (q.y.sin() + q.x.cos())
+                });
+            }
+            InitialKind::Steady => {
+                let bounded: Vec<usize> = (0..3).filter(|&a| !g.is_open(a)).collect();
+                if bounded.len() != 1 {
+                    return Err(cerr(
+                        "case",
+                        "initial.velocity",
+                        "'steady' needs exactly one bounded axis (a channel between two walls)",
+                    ));
+                }
+                let a = bounded[0];
+                let ax = Axis::from_index(a);
+                let lo = self.boundaries.wall_velocity(ax, Side::Low);
+                let hi = self.boundaries.wall_velocity(ax, Side::High);
+                let gforce = self.params.body_force;
+                let re = self.params.reynolds;
+                let la = l[a];
+                let prof = move |c: usize, p: Vec3| {
+                    let y = p[a] - o[a];
+                    lo[c] + (hi[c] - lo[c]) * y / la + 0.5 * re * gforce[c] * y * (la - y)
+                };
+                if a != 0 {
+                    s.u.x.fill_with(g, |p| prof(0, p));
+                }
+                if a != 1 {
+                    s.u.y.fill_with(g, |p| prof(1, p));
+                }
+                if a != 2 {
+                    s.u.z.fill_with(g, |p| prof(2, p));
+                }
+            }
+        }
+        Ok(s)
+    }
+}

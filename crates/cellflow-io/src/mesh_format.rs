@@ -1,1 +1,0 @@
-//! Mesh file formats (to be written).

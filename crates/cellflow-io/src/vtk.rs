@@ -1,1 +1,0 @@
-//! VTK XML writers (to be written).
