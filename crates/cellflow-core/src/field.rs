@@ -132,13 +132,50 @@ impl<L: Location> Field<L> {
     /// Largest absolute interior value (NaN if any interior value is NaN).
     pub fn max_abs(&self) -> Real {
         self.interior_rows()
-            .map(|row| row.iter().fold(0.0, |m: Real, v| if v.is_nan() || m.is_nan() { Real::NAN } else { m.max(v.abs()) }))
-            .reduce(|| 0.0, |a, b| if a.is_nan() || b.is_nan() { Real::NAN } else { a.max(b) })
+            .map(|row| {
+                row.iter().fold(0.0, |m: Real, v| {
+                    if v.is_nan() || m.is_nan() {
+                        Real::NAN
+                    } else {
+                        m.max(v.abs())
+                    }
+                })
+            })
+            .reduce(
+                || 0.0,
+                |a, b| {
+                    if a.is_nan() || b.is_nan() {
+                        Real::NAN
+                    } else {
+                        a.max(b)
+                    }
+                },
+            )
     }
 
     /// Sum of squares of the interior values.
     pub fn interior_sum_sq(&self) -> Real {
-        self.interior_rows().map(|row| row.iter().map(|v| v * v).sum::<Real>()).sum()
+        self.interior_rows()
+            .map(|row| row.iter().map(|v| v * v).sum::<Real>())
+            .sum()
+    }
+
+    /// `(Σ v², max |v|, all finite)` over the interior, in one parallel pass.
+    pub fn interior_stats(&self) -> (Real, Real, bool) {
+        self.interior_rows()
+            .map(|row| {
+                let mut acc = (0.0, 0.0 as Real, true);
+                for v in row {
+                    acc.0 += v * v;
+                    acc.1 = acc.1.max(v.abs());
+                    acc.2 &= v.is_finite();
+                }
+                acc
+            })
+            .reduce(
+                || (0.0, 0.0, true),
+                |a, b| (a.0 + b.0, a.1.max(b.1), a.2 && b.2),
+            )
     }
 
     /// Whether every stored value (ghosts included) is finite.
@@ -150,10 +187,14 @@ impl<L: Location> Field<L> {
     pub fn interior_rows(&self) -> impl ParallelIterator<Item = &[Real]> + '_ {
         let s = self.shape;
         let rows_per_plane = s[1] + 2 * GHOST;
-        self.data.par_chunks(self.stride[1]).enumerate().filter_map(move |(r, row)| {
-            let (jj, kk) = (r % rows_per_plane, r / rows_per_plane);
-            (jj >= GHOST && jj < s[1] + GHOST && kk >= GHOST && kk < s[2] + GHOST).then(|| &row[GHOST..GHOST + s[0]])
-        })
+        self.data
+            .par_chunks(self.stride[1])
+            .enumerate()
+            .filter_map(move |(r, row)| {
+                let (jj, kk) = (r % rows_per_plane, r / rows_per_plane);
+                (jj >= GHOST && jj < s[1] + GHOST && kk >= GHOST && kk < s[2] + GHOST)
+                    .then(|| &row[GHOST..GHOST + s[0]])
+            })
     }
 
     /// Copies the interior values in the box `start .. start + count` (per axis) into `out`

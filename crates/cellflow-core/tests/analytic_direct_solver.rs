@@ -28,10 +28,14 @@ fn grid(t: [Topology; 3]) -> Grid {
 }
 
 fn pseudo_random(n: usize, seed: u64) -> Vec<f64> {
-    let mut s = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+    let mut s = seed
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
     (0..n)
         .map(|_| {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
         })
         .collect()
@@ -55,7 +59,11 @@ fn check_inverse<L: Location>(t: [Topology; 3]) {
         spec.apply(a, b, &x, &mut r);
         let mut y = vec![0.0; x.len()];
         solver.solve(a, b, &r, &mut y).unwrap();
-        let err: f64 = x.iter().zip(&y).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
+        let err: f64 = x
+            .iter()
+            .zip(&y)
+            .map(|(p, q)| (p - q).abs())
+            .fold(0.0, f64::max);
         assert!(
             err <= 1e-11 * max_abs(&x),
             "{} {:?} a={a} b={b}: max error {err:.3e} (line axis {:?})",
@@ -113,23 +121,38 @@ fn direct_solver_recovers_discrete_eigenfunctions_all_topologies() {
                 for z in 0..dims[2] {
                     for y in 0..dims[1] {
                         for x in 0..dims[0] {
-                            f[x + dims[0] * (y + dims[1] * z)] = mode(spec.axes[0].kind, dims[0], k[0], x)
-                                * mode(spec.axes[1].kind, dims[1], k[1], y)
-                                * mode(spec.axes[2].kind, dims[2], k[2], z);
+                            f[x + dims[0] * (y + dims[1] * z)] =
+                                mode(spec.axes[0].kind, dims[0], k[0], x)
+                                    * mode(spec.axes[1].kind, dims[1], k[1], y)
+                                    * mode(spec.axes[2].kind, dims[2], k[2], z);
                         }
                     }
                 }
                 // L f = λ f, checked by the reference operator …
                 let mut lf = vec![0.0; f.len()];
                 spec.apply(0.0, 1.0, &f, &mut lf);
-                let e1 = f.iter().zip(&lf).map(|(a, b)| (lam * a - b).abs()).fold(0.0, f64::max);
-                assert!(e1 < 1e-10 * lam.abs().max(1.0), "{t:?} k={k:?}: not an eigenfunction ({e1:.2e})");
+                let e1 = f
+                    .iter()
+                    .zip(&lf)
+                    .map(|(a, b)| (lam * a - b).abs())
+                    .fold(0.0, f64::max);
+                assert!(
+                    e1 < 1e-10 * lam.abs().max(1.0),
+                    "{t:?} k={k:?}: not an eigenfunction ({e1:.2e})"
+                );
                 // … and the solver returns f from λ f.
                 let rhs: Vec<f64> = f.iter().map(|v| lam * v).collect();
                 let mut y = vec![0.0; f.len()];
                 solver.solve(0.0, 1.0, &rhs, &mut y).unwrap();
-                let e2 = f.iter().zip(&y).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-                assert!(e2 < 1e-12 * max_abs(&f) * 10.0, "{t:?} k={k:?}: eigenfunction error {e2:.2e}");
+                let e2 = f
+                    .iter()
+                    .zip(&y)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                assert!(
+                    e2 < 1e-12 * max_abs(&f) * 10.0,
+                    "{t:?} k={k:?}: eigenfunction error {e2:.2e}"
+                );
             }
         }
     }

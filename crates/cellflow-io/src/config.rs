@@ -18,7 +18,9 @@
 
 use std::path::Path;
 
-use cellflow_core::fluid::{AdvectionScheme, FluidBoundaries, FluidParams, PressureUpdate, SolverKind};
+use cellflow_core::fluid::{
+    AdvectionScheme, FluidBoundaries, FluidParams, PressureUpdate, SolverKind,
+};
 use cellflow_core::grid::{Axis, Grid, Side, Topology};
 use cellflow_core::{Real, Vec3};
 use serde::{Deserialize, Serialize};
@@ -38,7 +40,15 @@ pub struct ConfigError {
 }
 
 fn cerr(file: &str, key: &str, msg: impl Into<String>) -> ConfigError {
-    ConfigError { file: file.into(), key: if key.is_empty() { String::new() } else { format!("{key}: ") }, msg: msg.into() }
+    ConfigError {
+        file: file.into(),
+        key: if key.is_empty() {
+            String::new()
+        } else {
+            format!("{key}: ")
+        },
+        msg: msg.into(),
+    }
 }
 
 /// A number, or a string with a unit (`"20 um"`).
@@ -61,12 +71,25 @@ impl Quantity {
                 if dimensionless || dim == Dim::NONE {
                     Ok(*v)
                 } else {
-                    Err(cerr(file, key, format!("needs a unit in a physical case, e.g. \"{v} {}\"", dim.example())))
+                    Err(cerr(
+                        file,
+                        key,
+                        format!(
+                            "needs a unit in a physical case, e.g. \"{v} {}\"",
+                            dim.example()
+                        ),
+                    ))
                 }
             }
             Quantity::Text(t) => {
                 if dimensionless && dim != Dim::NONE {
-                    return Err(cerr(file, key, format!("'{t}': this case is dimensionless (case.units), give a plain number")));
+                    return Err(cerr(
+                        file,
+                        key,
+                        format!(
+                            "'{t}': this case is dimensionless (case.units), give a plain number"
+                        ),
+                    ));
                 }
                 parse_quantity(t, dim).map_err(|e| cerr(file, key, e))
             }
@@ -255,7 +278,10 @@ fn default_diag() -> u64 {
 
 impl Default for OutputSection {
     fn default() -> Self {
-        OutputSection { fields_every: default_every(), diagnostics_every: default_diag() }
+        OutputSection {
+            fields_every: default_every(),
+            diagnostics_every: default_diag(),
+        }
     }
 }
 
@@ -332,28 +358,39 @@ pub struct Derived {
 /// Reads a case file, applies `key=value` overrides, and resolves it.
 pub fn load_case(path: &Path, overrides: &[String]) -> Result<ResolvedCase, ConfigError> {
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| cerr(&name, "", format!("cannot read: {e}")))?;
+    let text =
+        std::fs::read_to_string(path).map_err(|e| cerr(&name, "", format!("cannot read: {e}")))?;
     parse_case(&text, &name, overrides)
 }
 
 /// Parses case-file text (`file` names it in errors), applies overrides, resolves.
-pub fn parse_case(text: &str, file: &str, overrides: &[String]) -> Result<ResolvedCase, ConfigError> {
-    let mut value: toml::Table = text.parse().map_err(|e: toml::de::Error| cerr(file, "", e.to_string()))?;
+pub fn parse_case(
+    text: &str,
+    file: &str,
+    overrides: &[String],
+) -> Result<ResolvedCase, ConfigError> {
+    let mut value: toml::Table = text
+        .parse()
+        .map_err(|e: toml::de::Error| cerr(file, "", e.to_string()))?;
     for o in overrides {
         apply_override(&mut value, o).map_err(|e| cerr(file, "--set", e))?;
     }
-    let case: CaseFile =
-        CaseFile::deserialize(toml::Value::Table(value)).map_err(|e: toml::de::Error| cerr(file, "", e.to_string()))?;
+    let case: CaseFile = CaseFile::deserialize(toml::Value::Table(value))
+        .map_err(|e: toml::de::Error| cerr(file, "", e.to_string()))?;
     resolve(case, file)
 }
 
 /// Applies one `dotted.key=value` override to a TOML tree. The value is read as TOML
 /// (`3`, `"20 um"`, `[1, 2, 3]`); if it does not parse, it is taken as a string.
 pub fn apply_override(root: &mut toml::Table, spec: &str) -> Result<(), String> {
-    let (key, raw) = spec.split_once('=').ok_or_else(|| format!("'{spec}' is not key=value"))?;
+    let (key, raw) = spec
+        .split_once('=')
+        .ok_or_else(|| format!("'{spec}' is not key=value"))?;
     let key = key.trim();
     let parsed: toml::Value = match format!("v = {}", raw.trim()).parse::<toml::Table>() {
-        Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(raw.trim().into())),
+        Ok(mut t) => t
+            .remove("v")
+            .unwrap_or(toml::Value::String(raw.trim().into())),
         Err(_) => toml::Value::String(raw.trim().into()),
     };
     let parts: Vec<&str> = key.split('.').collect();
@@ -362,8 +399,12 @@ pub fn apply_override(root: &mut toml::Table, spec: &str) -> Result<(), String> 
     }
     let mut table = root;
     for p in &parts[..parts.len() - 1] {
-        let entry = table.entry(p.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        table = entry.as_table_mut().ok_or_else(|| format!("'{p}' in '{key}' is not a table"))?;
+        let entry = table
+            .entry(p.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        table = entry
+            .as_table_mut()
+            .ok_or_else(|| format!("'{p}' in '{key}' is not a table"))?;
     }
     let last = parts[parts.len() - 1];
     // Array element: key like `cells.1` is not supported; replace whole arrays.
@@ -394,7 +435,11 @@ fn resolve(case: CaseFile, file: &str) -> Result<ResolvedCase, ConfigError> {
     let dimless = case.case.units == UnitSystem::Dimensionless;
     let mut warnings = vec![];
     if case.case.name.trim().is_empty() || case.case.name.contains(['/', '\\']) {
-        return Err(cerr(file, "case.name", "must be a non-empty name without path separators"));
+        return Err(cerr(
+            file,
+            "case.name",
+            "must be a non-empty name without path separators",
+        ));
     }
     // Domain.
     let d = &case.domain;
@@ -402,7 +447,11 @@ fn resolve(case: CaseFile, file: &str) -> Result<ResolvedCase, ConfigError> {
     for a in 0..3 {
         len[a] = d.length[a].si(file, &format!("domain.length[{a}]"), Dim::LENGTH, dimless)?;
         if len[a] <= 0.0 {
-            return Err(cerr(file, &format!("domain.length[{a}]"), "must be positive"));
+            return Err(cerr(
+                file,
+                &format!("domain.length[{a}]"),
+                "must be positive",
+            ));
         }
     }
     let origin = vec3(&d.origin, file, "domain.origin", Dim::LENGTH, dimless)?.unwrap_or([0.0; 3]);
@@ -413,15 +462,27 @@ fn resolve(case: CaseFile, file: &str) -> Result<ResolvedCase, ConfigError> {
     });
     for a in 0..3 {
         if d.cells[a] == 0 || d.cells[a] > 4096 {
-            return Err(cerr(file, &format!("domain.cells[{a}]"), format!("must be in 1..=4096, got {}", d.cells[a])));
+            return Err(cerr(
+                file,
+                &format!("domain.cells[{a}]"),
+                format!("must be in 1..=4096, got {}", d.cells[a]),
+            ));
         }
         if topo[a] == Topology::Flat && d.cells[a] != 1 {
-            return Err(cerr(file, &format!("domain.cells[{a}]"), "a flat axis has exactly 1 cell"));
+            return Err(cerr(
+                file,
+                &format!("domain.cells[{a}]"),
+                "a flat axis has exactly 1 cell",
+            ));
         }
     }
     let total: u128 = d.cells.iter().map(|&c| c as u128).product();
     if total > 1u128 << 30 {
-        return Err(cerr(file, "domain.cells", format!("{total} cells is more than this build handles (2^30)")));
+        return Err(cerr(
+            file,
+            "domain.cells",
+            format!("{total} cells is more than this build handles (2^30)"),
+        ));
     }
     let h: Vec<f64> = (0..3).map(|a| len[a] / d.cells[a] as f64).collect();
     let active: Vec<usize> = (0..3).filter(|&a| topo[a] != Topology::Flat).collect();
@@ -429,7 +490,10 @@ fn resolve(case: CaseFile, file: &str) -> Result<ResolvedCase, ConfigError> {
     if active.len() >= 2 {
         let hmax = active.iter().map(|&a| h[a]).fold(0.0, f64::max);
         if hmax > 4.0 * hmin_phys {
-            warnings.push(format!("grid spacing differs by {:.1}× between axes (cells do not fit the box evenly)", hmax / hmin_phys));
+            warnings.push(format!(
+                "grid spacing differs by {:.1}× between axes (cells do not fit the box evenly)",
+                hmax / hmin_phys
+            ));
         }
     }
 
@@ -437,16 +501,30 @@ fn resolve(case: CaseFile, file: &str) -> Result<ResolvedCase, ConfigError> {
     let f = &case.fluid;
     let (density, viscosity) = if dimless {
         if f.density.is_some() || f.viscosity.is_some() {
-            return Err(cerr(file, "fluid", "dimensionless cases give fluid.reynolds, not density/viscosity"));
+            return Err(cerr(
+                file,
+                "fluid",
+                "dimensionless cases give fluid.reynolds, not density/viscosity",
+            ));
         }
-        let re = f.reynolds.ok_or_else(|| cerr(file, "fluid.reynolds", "required in a dimensionless case"))?;
+        let re = f
+            .reynolds
+            .ok_or_else(|| cerr(file, "fluid.reynolds", "required in a dimensionless case"))?;
         if !(re.is_finite() && re > 0.0) {
-            return Err(cerr(file, "fluid.reynolds", format!("must be positive, got {re}")));
+            return Err(cerr(
+                file,
+                "fluid.reynolds",
+                format!("must be positive, got {re}"),
+            ));
         }
         (1.0, 1.0 / re)
     } else {
         if f.reynolds.is_some() {
-            return Err(cerr(file, "fluid.reynolds", "physical cases give density and viscosity; Re is derived"));
+            return Err(cerr(
+                file,
+                "fluid.reynolds",
+                "physical cases give density and viscosity; Re is derived",
+            ));
         }
         let rho = f
             .density
@@ -459,14 +537,29 @@ fn resolve(case: CaseFile, file: &str) -> Result<ResolvedCase, ConfigError> {
             .ok_or_else(|| cerr(file, "fluid.viscosity", "required (e.g. \"1.2e-3 Pa*s\")"))?
             .si(file, "fluid.viscosity", Dim::VISCOSITY, false)?;
         if rho <= 0.0 {
-            return Err(cerr(file, "fluid.density", format!("must be positive, got {rho} kg/m^3")));
+            return Err(cerr(
+                file,
+                "fluid.density",
+                format!("must be positive, got {rho} kg/m^3"),
+            ));
         }
         if mu <= 0.0 {
-            return Err(cerr(file, "fluid.viscosity", format!("must be positive, got {mu} Pa*s")));
+            return Err(cerr(
+                file,
+                "fluid.viscosity",
+                format!("must be positive, got {mu} Pa*s"),
+            ));
         }
         (rho, mu)
     };
-    let body = vec3(&f.body_force, file, "fluid.body_force", Dim::PRESSURE_GRADIENT, dimless)?.unwrap_or([0.0; 3]);
+    let body = vec3(
+        &f.body_force,
+        file,
+        "fluid.body_force",
+        Dim::PRESSURE_GRADIENT,
+        dimless,
+    )?
+    .unwrap_or([0.0; 3]);
     let walls = [
         (Axis::X, Side::Low, "walls.x_low", &case.walls.x_low),
         (Axis::X, Side::High, "walls.x_high", &case.walls.x_high),
@@ -479,7 +572,11 @@ fn resolve(case: CaseFile, file: &str) -> Result<ResolvedCase, ConfigError> {
     for (axis, side, key, q) in walls {
         if let Some(v) = vec3(q, file, key, Dim::VELOCITY, dimless)? {
             if topo[axis.index()] != Topology::Bounded {
-                return Err(cerr(file, key, format!("axis {} is not bounded, so it has no walls", axis.name())));
+                return Err(cerr(
+                    file,
+                    key,
+                    format!("axis {} is not bounded, so it has no walls", axis.name()),
+                ));
             }
             wall_si.push((axis, side, key, v));
         }
@@ -493,7 +590,10 @@ fn resolve(case: CaseFile, file: &str) -> Result<ResolvedCase, ConfigError> {
         }
         v
     } else {
-        let bounded: Vec<f64> = (0..3).filter(|&a| topo[a] == Topology::Bounded).map(|a| len[a]).collect();
+        let bounded: Vec<f64> = (0..3)
+            .filter(|&a| topo[a] == Topology::Bounded)
+            .map(|a| len[a])
+            .collect();
         if bounded.is_empty() {
             active.iter().map(|&a| len[a]).fold(f64::INFINITY, f64::min)
         } else {
@@ -509,24 +609,33 @@ fn resolve(case: CaseFile, file: &str) -> Result<ResolvedCase, ConfigError> {
         }
         v
     } else {
-        let wall_speed = wall_si.iter().map(|w| Vec3::from(w.3).length()).fold(0.0, f64::max);
+        let wall_speed = wall_si
+            .iter()
+            .map(|w| Vec3::from(w.3).length())
+            .fold(0.0, f64::max);
         let g = Vec3::from(body).length();
         if wall_speed > 0.0 {
             wall_speed
         } else if g > 0.0 {
             g * lc * lc / (8.0 * viscosity)
         } else {
-            return Err(cerr(file, "scales.velocity", "required: the case has neither moving walls nor a body force"));
+            return Err(cerr(
+                file,
+                "scales.velocity",
+                "required: the case has neither moving walls nor a body force",
+            ));
         }
     };
     let reynolds = density * uc * lc / viscosity;
     let ts = lc / uc;
 
     // Grid (dimensionless).
-    let grid = Grid::new(d.cells, len.map(|l| l / lc), origin.map(|o| o / lc), topo).map_err(|e| cerr(file, "domain", e.to_string()))?;
+    let grid = Grid::new(d.cells, len.map(|l| l / lc), origin.map(|o| o / lc), topo)
+        .map_err(|e| cerr(file, "domain", e.to_string()))?;
     let mut bc = FluidBoundaries::no_slip(&grid);
     for (axis, side, key, v) in &wall_si {
-        bc.set_wall_velocity(*axis, *side, Vec3::from(*v) / uc).map_err(|e| cerr(file, key, e.to_string()))?;
+        bc.set_wall_velocity(*axis, *side, Vec3::from(*v) / uc)
+            .map_err(|e| cerr(file, key, e.to_string()))?;
     }
     let force_scale = density * uc * uc / lc;
     let params = FluidParams {
@@ -551,7 +660,13 @@ fn resolve(case: CaseFile, file: &str) -> Result<ResolvedCase, ConfigError> {
     }
     let uref = 1.0_f64.max(amp.abs()).max(bc.max_wall_speed());
     let dt = match (&t.dt, t.cfl) {
-        (Some(_), Some(_)) => return Err(cerr(file, "time", "give either time.dt or time.cfl, not both")),
+        (Some(_), Some(_)) => {
+            return Err(cerr(
+                file,
+                "time",
+                "give either time.dt or time.cfl, not both",
+            ))
+        }
         (Some(q), None) => {
             let v = q.si(file, "time.dt", Dim::TIME, dimless)? / ts;
             if v <= 0.0 {
@@ -568,7 +683,13 @@ fn resolve(case: CaseFile, file: &str) -> Result<ResolvedCase, ConfigError> {
         (None, None) => return Err(cerr(file, "time", "give time.dt or time.cfl")),
     };
     let (steps, end_time) = match (&t.end, t.steps) {
-        (Some(_), Some(_)) => return Err(cerr(file, "time", "give either time.end or time.steps, not both")),
+        (Some(_), Some(_)) => {
+            return Err(cerr(
+                file,
+                "time",
+                "give either time.end or time.steps, not both",
+            ))
+        }
         (Some(q), None) => {
             let e = q.si(file, "time.end", Dim::TIME, dimless)? / ts;
             if e <= 0.0 {
@@ -591,21 +712,40 @@ fn resolve(case: CaseFile, file: &str) -> Result<ResolvedCase, ConfigError> {
     if cfl > t.max_cfl {
         return Err(cerr(
             file,
-            if t.dt.is_some() { "time.dt" } else { "time.cfl" },
-            format!("CFL number {cfl:.3} exceeds the limit time.max_cfl = {} (reduce the time step)", t.max_cfl),
+            if t.dt.is_some() {
+                "time.dt"
+            } else {
+                "time.cfl"
+            },
+            format!(
+                "CFL number {cfl:.3} exceeds the limit time.max_cfl = {} (reduce the time step)",
+                t.max_cfl
+            ),
         ));
     }
     if f.advection == AdvectionScheme::AdamsBashforth2 && cfl > 0.5 {
         warnings.push(format!("CFL {cfl:.2} > 0.5: Adams–Bashforth 2 advection may be weakly unstable without viscous damping"));
     }
     if steps > 50_000_000 {
-        return Err(cerr(file, "time", format!("{steps} steps is more than a run should take; check time.end and time.dt")));
+        return Err(cerr(
+            file,
+            "time",
+            format!("{steps} steps is more than a run should take; check time.end and time.dt"),
+        ));
     }
     let viscous_number = dt / reynolds / (hmin * hmin);
     if !dimless && reynolds > 1e4 {
-        warnings.push(format!("Re = {reynolds:.3e}: the grid likely under-resolves this flow"));
+        warnings.push(format!(
+            "Re = {reynolds:.3e}: the grid likely under-resolves this flow"
+        ));
     }
-    let derived = Derived { reynolds, cfl, viscous_number, end_time, time_scale: ts };
+    let derived = Derived {
+        reynolds,
+        cfl,
+        viscous_number,
+        end_time,
+        time_scale: ts,
+    };
     Ok(ResolvedCase {
         grid,
         boundaries: bc,
@@ -630,32 +770,127 @@ pub fn resolved_toml(case: &ResolvedCase) -> String {
 /// The case-file reference: `(key, unit or type, default, meaning)` for every key.
 pub fn reference() -> Vec<(&'static str, &'static str, &'static str, &'static str)> {
     vec![
-        ("case.name", "string", "required", "run name; default output directory runs/<name>"),
+        (
+            "case.name",
+            "string",
+            "required",
+            "run name; default output directory runs/<name>",
+        ),
         ("case.description", "string", "\"\"", "free text"),
-        ("case.units", "physical | dimensionless", "physical", "whether values carry units"),
-        ("domain.cells", "[int; 3]", "required", "cells per axis (1 for a flat axis)"),
-        ("domain.length", "[length; 3]", "required", "box side lengths"),
+        (
+            "case.units",
+            "physical | dimensionless",
+            "physical",
+            "whether values carry units",
+        ),
+        (
+            "domain.cells",
+            "[int; 3]",
+            "required",
+            "cells per axis (1 for a flat axis)",
+        ),
+        (
+            "domain.length",
+            "[length; 3]",
+            "required",
+            "box side lengths",
+        ),
         ("domain.origin", "[length; 3]", "[0, 0, 0]", "box origin"),
-        ("domain.topology", "[periodic | bounded | flat; 3]", "required", "per-axis topology; bounded = walls at both ends"),
-        ("fluid.density", "density", "required (physical)", "fluid density ρ"),
-        ("fluid.viscosity", "dynamic viscosity", "required (physical)", "fluid viscosity μ (cells share it: viscosity ratio 1)"),
-        ("fluid.reynolds", "number", "required (dimensionless)", "Re = ρ U_c L_c / μ"),
-        ("fluid.body_force", "[pressure gradient; 3]", "[0, 0, 0]", "uniform force per volume, e.g. −dp/dx for Poiseuille flow"),
-        ("fluid.advection", "adams-bashforth2 | euler | stokes", "adams-bashforth2", "explicit advection; euler is the paper's first-order choice"),
-        ("fluid.pressure_update", "standard | rotational", "standard", "incremental pressure-correction variant"),
-        ("fluid.solver", "direct | multigrid", "direct", "elliptic solver back-end"),
-        ("walls.{x,y,z}_{low,high}", "[velocity; 3]", "[0, 0, 0]", "tangential velocity of a wall of a bounded axis (normal component must be 0)"),
-        ("initial.velocity", "rest | steady | taylor-green | abc", "rest", "initial velocity field"),
-        ("initial.amplitude", "velocity", "U_c", "amplitude of taylor-green / abc"),
+        (
+            "domain.topology",
+            "[periodic | bounded | flat; 3]",
+            "required",
+            "per-axis topology; bounded = walls at both ends",
+        ),
+        (
+            "fluid.density",
+            "density",
+            "required (physical)",
+            "fluid density ρ",
+        ),
+        (
+            "fluid.viscosity",
+            "dynamic viscosity",
+            "required (physical)",
+            "fluid viscosity μ (cells share it: viscosity ratio 1)",
+        ),
+        (
+            "fluid.reynolds",
+            "number",
+            "required (dimensionless)",
+            "Re = ρ U_c L_c / μ",
+        ),
+        (
+            "fluid.body_force",
+            "[pressure gradient; 3]",
+            "[0, 0, 0]",
+            "uniform force per volume, e.g. −dp/dx for Poiseuille flow",
+        ),
+        (
+            "fluid.advection",
+            "adams-bashforth2 | euler | stokes",
+            "adams-bashforth2",
+            "explicit advection; euler is the paper's first-order choice",
+        ),
+        (
+            "fluid.pressure_update",
+            "standard | rotational",
+            "standard",
+            "incremental pressure-correction variant",
+        ),
+        (
+            "fluid.solver",
+            "direct | multigrid",
+            "direct",
+            "elliptic solver back-end",
+        ),
+        (
+            "walls.{x,y,z}_{low,high}",
+            "[velocity; 3]",
+            "[0, 0, 0]",
+            "tangential velocity of a wall of a bounded axis (normal component must be 0)",
+        ),
+        (
+            "initial.velocity",
+            "rest | steady | taylor-green | abc",
+            "rest",
+            "initial velocity field",
+        ),
+        (
+            "initial.amplitude",
+            "velocity",
+            "U_c",
+            "amplitude of taylor-green / abc",
+        ),
         ("time.dt", "time", "—", "time step (or time.cfl)"),
         ("time.cfl", "number", "—", "choose Δt = cfl · h_min / U_ref"),
         ("time.end", "time", "—", "end time (or time.steps)"),
         ("time.steps", "int", "—", "number of steps"),
-        ("time.max_cfl", "number", "1.0", "largest admissible CFL; the case is refused above it, a run stops above 2×"),
+        (
+            "time.max_cfl",
+            "number",
+            "1.0",
+            "largest admissible CFL; the case is refused above it, a run stops above 2×",
+        ),
         ("scales.length", "length", "smallest bounded length", "L_c"),
-        ("scales.velocity", "velocity", "largest wall speed, else Poiseuille speed", "U_c"),
-        ("output.fields_every", "int", "100", "steps between VTK field files (0: first and last only)"),
-        ("output.diagnostics_every", "int", "1", "steps between diagnostics.csv rows"),
+        (
+            "scales.velocity",
+            "velocity",
+            "largest wall speed, else Poiseuille speed",
+            "U_c",
+        ),
+        (
+            "output.fields_every",
+            "int",
+            "100",
+            "steps between VTK field files (0: first and last only)",
+        ),
+        (
+            "output.diagnostics_every",
+            "int",
+            "1",
+            "steps between diagnostics.csv rows",
+        ),
     ]
 }
 
@@ -671,7 +906,13 @@ impl ResolvedCase {
         let l = g.lengths();
         let o = g.origin();
         // Scaled coordinates on [0, 2π] per axis.
-        let sc = move |p: Vec3| Vec3::new(2.0 * PI * (p.x - o[0]) / l[0], 2.0 * PI * (p.y - o[1]) / l[1], 2.0 * PI * (p.z - o[2]) / l[2]);
+        let sc = move |p: Vec3| {
+            Vec3::new(
+                2.0 * PI * (p.x - o[0]) / l[0],
+                2.0 * PI * (p.y - o[1]) / l[1],
+                2.0 * PI * (p.z - o[2]) / l[2],
+            )
+        };
         match kind {
             InitialKind::Rest => {}
             InitialKind::TaylorGreen => {

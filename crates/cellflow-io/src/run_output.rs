@@ -43,7 +43,12 @@ pub struct OutputScales {
 impl OutputScales {
     /// Identity scales (dimensionless cases).
     pub fn identity() -> Self {
-        OutputScales { length: 1.0, velocity: 1.0, pressure: 1.0, time: 1.0 }
+        OutputScales {
+            length: 1.0,
+            velocity: 1.0,
+            pressure: 1.0,
+            time: 1.0,
+        }
     }
 }
 
@@ -72,10 +77,18 @@ fn io(path: &Path, e: std::io::Error) -> String {
 impl RunDir {
     /// Creates `path` and writes the resolved case. Refuses an existing directory unless
     /// `force`, and with `force` replaces only a previous run directory.
-    pub fn create(path: &Path, force: bool, resolved_case: &str, scales: OutputScales) -> Result<RunDir, String> {
+    pub fn create(
+        path: &Path,
+        force: bool,
+        resolved_case: &str,
+        scales: OutputScales,
+    ) -> Result<RunDir, String> {
         if path.exists() {
             let is_run = path.join("case.resolved.toml").is_file();
-            let empty = path.read_dir().map(|mut d| d.next().is_none()).unwrap_or(false);
+            let empty = path
+                .read_dir()
+                .map(|mut d| d.next().is_none())
+                .unwrap_or(false);
             if !empty {
                 if !force {
                     return Err(format!("{} exists; use --force to replace it, or --out to choose another directory", path.display()));
@@ -97,7 +110,16 @@ impl RunDir {
         writeln!(csv, "step,time,time_s,dt,kinetic_energy,max_div,max_velocity,helmholtz_iterations,poisson_iterations,wall_s")
             .map_err(|e| io(&csv_path, e))?;
         let pvd = PvdWriter::create(path.join("fluid.pvd")).map_err(|e| e.to_string())?;
-        Ok(RunDir { path: path.to_path_buf(), pvd, csv, scales, buf_u: vec![], buf_p: vec![], buf_d: vec![], div: None })
+        Ok(RunDir {
+            path: path.to_path_buf(),
+            pvd,
+            csv,
+            scales,
+            buf_u: vec![],
+            buf_p: vec![],
+            buf_d: vec![],
+            div: None,
+        })
     }
 
     /// The directory.
@@ -106,7 +128,12 @@ impl RunDir {
     }
 
     /// Appends one diagnostics row and flushes it.
-    pub fn diagnostics(&mut self, state: &FluidState, stats: &StepStats, wall_s: f64) -> Result<(), String> {
+    pub fn diagnostics(
+        &mut self,
+        state: &FluidState,
+        stats: &StepStats,
+        wall_s: f64,
+    ) -> Result<(), String> {
         let p = self.path.join("diagnostics.csv");
         writeln!(
             self.csv,
@@ -148,13 +175,21 @@ impl RunDir {
             }
         }
         let coords: Vec<Vec<Real>> = (0..3)
-            .map(|a| (0..=n[a]).map(|i| (grid.origin()[a] + i as Real * grid.h()[a]) * self.scales.length).collect())
+            .map(|a| {
+                (0..=n[a])
+                    .map(|i| (grid.origin()[a] + i as Real * grid.h()[a]) * self.scales.length)
+                    .collect()
+            })
             .collect();
         let name = format!("fluid_{:08}.vtr", state.step);
         let file = self.path.join("fields").join(&name);
         write_vtr(
             &file,
-            &RectilinearGrid { x: &coords[0], y: &coords[1], z: &coords[2] },
+            &RectilinearGrid {
+                x: &coords[0],
+                y: &coords[1],
+                z: &coords[2],
+            },
             &[
                 DataArray::vectors("velocity", &self.buf_u),
                 DataArray::scalars("pressure", &self.buf_p),
@@ -162,7 +197,9 @@ impl RunDir {
             ],
         )
         .map_err(|e| e.to_string())?;
-        self.pvd.add(state.time * self.scales.time, &format!("fields/{name}")).map_err(|e| e.to_string())
+        self.pvd
+            .add(state.time * self.scales.time, &format!("fields/{name}"))
+            .map_err(|e| e.to_string())
     }
 }
 
@@ -175,9 +212,12 @@ pub fn cell_centred_velocity(grid: &Grid, u: &MacVector, scale: Real, out: &mut 
         for j in 0..n[1] {
             for i in 0..n[0] {
                 let (ii, jj, kk) = (i as isize, j as isize, k as isize);
-                let ux = 0.5 * (u.x.data()[u.x.index(ii, jj, kk)] + u.x.data()[u.x.index(ii + 1, jj, kk)]);
-                let uy = 0.5 * (u.y.data()[u.y.index(ii, jj, kk)] + u.y.data()[u.y.index(ii, jj + 1, kk)]);
-                let uz = 0.5 * (u.z.data()[u.z.index(ii, jj, kk)] + u.z.data()[u.z.index(ii, jj, kk + 1)]);
+                let ux = 0.5
+                    * (u.x.data()[u.x.index(ii, jj, kk)] + u.x.data()[u.x.index(ii + 1, jj, kk)]);
+                let uy = 0.5
+                    * (u.y.data()[u.y.index(ii, jj, kk)] + u.y.data()[u.y.index(ii, jj + 1, kk)]);
+                let uz = 0.5
+                    * (u.z.data()[u.z.index(ii, jj, kk)] + u.z.data()[u.z.index(ii, jj, kk + 1)]);
                 out[3 * c] = ux * scale;
                 out[3 * c + 1] = uy * scale;
                 out[3 * c + 2] = uz * scale;

@@ -41,7 +41,12 @@ impl Dim {
     pub const TENSION: Dim = Dim(0, -2, 1, 0);
 
     fn add(self, o: Dim, sign: i8) -> Dim {
-        Dim(self.0 + sign * o.0, self.1 + sign * o.1, self.2 + sign * o.2, self.3 + sign * o.3)
+        Dim(
+            self.0 + sign * o.0,
+            self.1 + sign * o.1,
+            self.2 + sign * o.2,
+            self.3 + sign * o.3,
+        )
     }
     fn scale(self, k: i8) -> Dim {
         Dim(self.0 * k, self.1 * k, self.2 * k, self.3 * k)
@@ -85,7 +90,11 @@ fn base(sym: &str) -> Option<(f64, Dim)> {
 
 fn atom(a: &str) -> Result<(f64, Dim), String> {
     let (name, exp) = match a.split_once('^') {
-        Some((n, e)) => (n, e.parse::<i8>().map_err(|_| format!("bad exponent in '{a}'"))?),
+        Some((n, e)) => (
+            n,
+            e.parse::<i8>()
+                .map_err(|_| format!("bad exponent in '{a}'"))?,
+        ),
         None => (a, 1),
     };
     if let Some(b) = base(name) {
@@ -113,16 +122,17 @@ pub fn parse_unit(u: &str) -> Result<(f64, Dim), String> {
     let mut dim = Dim::NONE;
     let mut sign = 1i8;
     let mut token = String::new();
-    let flush = |tok: &mut String, factor: &mut f64, dim: &mut Dim, sign: i8| -> Result<(), String> {
-        if tok.is_empty() {
-            return Ok(());
-        }
-        let (f, d) = atom(tok)?;
-        *factor *= if sign > 0 { f } else { 1.0 / f };
-        *dim = dim.add(d, sign);
-        tok.clear();
-        Ok(())
-    };
+    let flush =
+        |tok: &mut String, factor: &mut f64, dim: &mut Dim, sign: i8| -> Result<(), String> {
+            if tok.is_empty() {
+                return Ok(());
+            }
+            let (f, d) = atom(tok)?;
+            *factor *= if sign > 0 { f } else { 1.0 / f };
+            *dim = dim.add(d, sign);
+            tok.clear();
+            Ok(())
+        };
     for ch in u.trim().chars() {
         match ch {
             '*' | '·' | ' ' | '.' => flush(&mut token, &mut factor, &mut dim, sign)?,
@@ -143,12 +153,22 @@ pub fn parse_quantity(text: &str, expected: Dim) -> Result<f64, String> {
     let split = t
         .char_indices()
         .find(|&(i, c)| {
-            !(c.is_ascii_digit() || c == '.' || c == '-' || c == '+' || ((c == 'e' || c == 'E') && i > 0 && t[i + 1..].starts_with(|d: char| d.is_ascii_digit() || d == '-' || d == '+')))
+            !(c.is_ascii_digit()
+                || c == '.'
+                || c == '-'
+                || c == '+'
+                || ((c == 'e' || c == 'E')
+                    && i > 0
+                    && t[i + 1..]
+                        .starts_with(|d: char| d.is_ascii_digit() || d == '-' || d == '+')))
         })
         .map(|(i, _)| i)
         .unwrap_or(t.len());
     let (num, unit) = t.split_at(split);
-    let value: f64 = num.trim().parse().map_err(|_| format!("'{text}' does not start with a number"))?;
+    let value: f64 = num
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{text}' does not start with a number"))?;
     if !value.is_finite() {
         return Err(format!("'{text}' is not finite"));
     }
@@ -157,11 +177,20 @@ pub fn parse_quantity(text: &str, expected: Dim) -> Result<f64, String> {
         if expected == Dim::NONE {
             return Ok(value);
         }
-        return Err(format!("'{text}' has no unit; expected a {}, e.g. '{} {}'", dim_name(expected), num.trim(), expected.example()));
+        return Err(format!(
+            "'{text}' has no unit; expected a {}, e.g. '{} {}'",
+            dim_name(expected),
+            num.trim(),
+            expected.example()
+        ));
     }
     let (f, d) = parse_unit(unit).map_err(|e| format!("'{text}': {e}"))?;
     if d != expected {
-        return Err(format!("'{text}' is not a {} (expected a unit like {})", dim_name(expected), expected.example()));
+        return Err(format!(
+            "'{text}' is not a {} (expected a unit like {})",
+            dim_name(expected),
+            expected.example()
+        ));
     }
     Ok(value * f)
 }
@@ -194,22 +223,47 @@ mod tests {
         let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs();
         assert!(close(parse_quantity("20 um", Dim::LENGTH).unwrap(), 20e-6));
         assert!(close(parse_quantity("20 µm", Dim::LENGTH).unwrap(), 20e-6));
-        assert!(close(parse_quantity("1.2e-3 Pa*s", Dim::VISCOSITY).unwrap(), 1.2e-3));
-        assert!(close(parse_quantity("1.2 mPa·s", Dim::VISCOSITY).unwrap(), 1.2e-3));
-        assert!(close(parse_quantity("35 cP", Dim::VISCOSITY).unwrap(), 0.035));
-        assert!(close(parse_quantity("1000 kg/m^3", Dim::DENSITY).unwrap(), 1000.0));
-        assert!(close(parse_quantity("1 g/cm^3", Dim::DENSITY).unwrap(), 1000.0));
-        assert!(close(parse_quantity("0.5 mm/s", Dim::VELOCITY).unwrap(), 5e-4));
+        assert!(close(
+            parse_quantity("1.2e-3 Pa*s", Dim::VISCOSITY).unwrap(),
+            1.2e-3
+        ));
+        assert!(close(
+            parse_quantity("1.2 mPa·s", Dim::VISCOSITY).unwrap(),
+            1.2e-3
+        ));
+        assert!(close(
+            parse_quantity("35 cP", Dim::VISCOSITY).unwrap(),
+            0.035
+        ));
+        assert!(close(
+            parse_quantity("1000 kg/m^3", Dim::DENSITY).unwrap(),
+            1000.0
+        ));
+        assert!(close(
+            parse_quantity("1 g/cm^3", Dim::DENSITY).unwrap(),
+            1000.0
+        ));
+        assert!(close(
+            parse_quantity("0.5 mm/s", Dim::VELOCITY).unwrap(),
+            5e-4
+        ));
         assert!(close(parse_quantity("25 1/s", Dim::RATE).unwrap(), 25.0));
         assert!(close(parse_quantity("25 s^-1", Dim::RATE).unwrap(), 25.0));
-        assert!(close(parse_quantity("-3e4 Pa/m", Dim::PRESSURE_GRADIENT).unwrap(), -3e4));
+        assert!(close(
+            parse_quantity("-3e4 Pa/m", Dim::PRESSURE_GRADIENT).unwrap(),
+            -3e4
+        ));
         assert!(close(parse_quantity("3", Dim::NONE).unwrap(), 3.0));
     }
 
     #[test]
     fn rejects_wrong_dimension_and_garbage() {
-        assert!(parse_quantity("20 um", Dim::VISCOSITY).unwrap_err().contains("dynamic viscosity"));
-        assert!(parse_quantity("20", Dim::LENGTH).unwrap_err().contains("no unit"));
+        assert!(parse_quantity("20 um", Dim::VISCOSITY)
+            .unwrap_err()
+            .contains("dynamic viscosity"));
+        assert!(parse_quantity("20", Dim::LENGTH)
+            .unwrap_err()
+            .contains("no unit"));
         assert!(parse_quantity("abc um", Dim::LENGTH).is_err());
         assert!(parse_quantity("1 furlong", Dim::LENGTH).is_err());
         assert!(parse_quantity("1 m^x", Dim::LENGTH).is_err());

@@ -60,23 +60,38 @@ pub struct FluidBenchRow {
 /// Runs the benchmark for the given sizes; `steps` timed steps per size.
 pub fn bench_fluid(sizes: &[usize], steps: usize) -> Result<(Table, Vec<FluidBenchRow>), String> {
     let mut rows = vec![];
-    let max_threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).min(2);
+    let max_threads = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+        .min(2);
     let mut thread_counts = vec![1];
     if max_threads > 1 {
         thread_counts.push(max_threads);
     }
     for &n in sizes {
         for &threads in &thread_counts {
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| e.to_string())?;
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .map_err(|e| e.to_string())?;
             let row = pool.install(|| bench_one(n, steps, threads))?;
             rows.push(row);
         }
     }
     let table = Table {
         title: "Fluid step cost (periodic × walls × periodic, direct solver)".into(),
-        header: ["n³", "threads", "step ms", "Poisson ms", "Helmholtz ms", "FFT pair ms", "step / FFT pair", "Mcell-updates/s"]
-            .map(String::from)
-            .to_vec(),
+        header: [
+            "n³",
+            "threads",
+            "step ms",
+            "Poisson ms",
+            "Helmholtz ms",
+            "FFT pair ms",
+            "step / FFT pair",
+            "Mcell-updates/s",
+        ]
+        .map(String::from)
+        .to_vec(),
         rows: rows
             .iter()
             .map(|r: &FluidBenchRow| {
@@ -98,13 +113,22 @@ pub fn bench_fluid(sizes: &[usize], steps: usize) -> Result<(Table, Vec<FluidBen
 
 fn bench_one(n: usize, steps: usize, threads: usize) -> Result<FluidBenchRow, String> {
     let e = |e: cellflow_core::BuildError| e.to_string();
-    let grid = Grid::new([n, n, n], [1.0; 3], [0.0; 3], [Topology::Periodic, Topology::Bounded, Topology::Periodic]).map_err(e)?;
+    let grid = Grid::new(
+        [n, n, n],
+        [1.0; 3],
+        [0.0; 3],
+        [Topology::Periodic, Topology::Bounded, Topology::Periodic],
+    )
+    .map_err(e)?;
     let mut bc = FluidBoundaries::no_slip(&grid);
-    bc.set_wall_velocity(Axis::Y, Side::Low, Vec3::new(-1.0, 0.0, 0.0)).map_err(e)?;
-    bc.set_wall_velocity(Axis::Y, Side::High, Vec3::new(1.0, 0.0, 0.0)).map_err(e)?;
+    bc.set_wall_velocity(Axis::Y, Side::Low, Vec3::new(-1.0, 0.0, 0.0))
+        .map_err(e)?;
+    bc.set_wall_velocity(Axis::Y, Side::High, Vec3::new(1.0, 0.0, 0.0))
+        .map_err(e)?;
     let mut solver = FluidSolver::new(grid.clone(), bc, FluidParams::default()).map_err(e)?;
     let mut s = FluidState::at_rest(&grid);
-    s.u.x.fill_with(&grid, |p| 2.0 * p.y - 1.0 + 0.1 * (6.28 * p.z).sin());
+    s.u.x
+        .fill_with(&grid, |p| 2.0 * p.y - 1.0 + 0.1 * (6.28 * p.z).sin());
     s.u.z.fill_with(&grid, |p| 0.1 * (6.28 * p.x).sin());
     solver.prepare(&mut s);
     let dt = 0.2 / n as Real;
@@ -120,14 +144,18 @@ fn bench_one(n: usize, steps: usize, threads: usize) -> Result<FluidBenchRow, St
     // Elliptic solves alone.
     let pspec = OperatorSpec::for_location::<Center>(&grid);
     let mut ps = DirectSolver::new(pspec).map_err(e)?;
-    let rhs: Vec<Real> = (0..pspec.len()).map(|i| ((i * 7) % 11) as Real - 5.0).collect();
+    let rhs: Vec<Real> = (0..pspec.len())
+        .map(|i| ((i * 7) % 11) as Real - 5.0)
+        .collect();
     let mut x = vec![0.0; pspec.len()];
     let poisson = time_it(steps, || {
         let _ = ps.solve(0.0, 1.0, &rhs, &mut x);
     });
     let uspec = OperatorSpec::for_location::<FaceX>(&grid);
     let mut hs = DirectSolver::new(uspec).map_err(e)?;
-    let rhs_u: Vec<Real> = (0..uspec.len()).map(|i| ((i * 7) % 11) as Real - 5.0).collect();
+    let rhs_u: Vec<Real> = (0..uspec.len())
+        .map(|i| ((i * 7) % 11) as Real - 5.0)
+        .collect();
     let mut xu = vec![0.0; uspec.len()];
     let helm = time_it(steps, || {
         let _ = hs.solve(1.0, -1e-3, &rhs_u, &mut xu);

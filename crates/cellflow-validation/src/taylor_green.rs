@@ -14,7 +14,9 @@
 use std::f64::consts::PI;
 use std::time::Instant;
 
-use cellflow_core::fluid::{AdvectionScheme, FluidBoundaries, FluidParams, FluidSolver, FluidState};
+use cellflow_core::fluid::{
+    AdvectionScheme, FluidBoundaries, FluidParams, FluidSolver, FluidState,
+};
 use cellflow_core::grid::{Center, FaceX, FaceY, Grid, Topology};
 use cellflow_core::{Real, SolveError};
 use serde::Serialize;
@@ -43,10 +45,24 @@ pub struct TgCase {
 
 impl TgCase {
     /// The case with `Δt = C h / |u|_max` (`C = cfl`), rounded to land on `t_end`.
-    pub fn with_cfl(m: usize, reynolds: Real, t_end: Real, cfl: Real, advection: AdvectionScheme) -> Self {
+    pub fn with_cfl(
+        m: usize,
+        reynolds: Real,
+        t_end: Real,
+        cfl: Real,
+        advection: AdvectionScheme,
+    ) -> Self {
         let h = 2.0 * PI / m as Real;
         let steps = (t_end / (cfl * h)).ceil() as usize;
-        TgCase { m, reynolds, t_end, steps, advection, nz: 1, background: [0.0; 2] }
+        TgCase {
+            m,
+            reynolds,
+            t_end,
+            steps,
+            advection,
+            nz: 1,
+            background: [0.0; 2],
+        }
     }
 }
 
@@ -85,18 +101,37 @@ pub fn exact_translated(x: Real, y: Real, t: Real, re: Real, b: [Real; 2]) -> (R
 pub fn run(case: TgCase) -> Result<TgResult, SolveError> {
     let m = case.m;
     let l = 2.0 * PI;
-    let tz = if case.nz == 1 { Topology::Flat } else { Topology::Periodic };
-    let lz = if case.nz == 1 { 1.0 } else { l * case.nz as Real / m as Real };
-    let grid = Grid::new([m, m, case.nz], [l, l, lz], [0.0; 3], [Topology::Periodic, Topology::Periodic, tz])
+    let tz = if case.nz == 1 {
+        Topology::Flat
+    } else {
+        Topology::Periodic
+    };
+    let lz = if case.nz == 1 {
+        1.0
+    } else {
+        l * case.nz as Real / m as Real
+    };
+    let grid = Grid::new(
+        [m, m, case.nz],
+        [l, l, lz],
+        [0.0; 3],
+        [Topology::Periodic, Topology::Periodic, tz],
+    )
+    .map_err(|e| SolveError::Size(e.to_string()))?;
+    let params = FluidParams {
+        reynolds: case.reynolds,
+        advection: case.advection,
+        ..Default::default()
+    };
+    let mut solver = FluidSolver::new(grid.clone(), FluidBoundaries::no_slip(&grid), params)
         .map_err(|e| SolveError::Size(e.to_string()))?;
-    let params = FluidParams { reynolds: case.reynolds, advection: case.advection, ..Default::default() };
-    let mut solver =
-        FluidSolver::new(grid.clone(), FluidBoundaries::no_slip(&grid), params).map_err(|e| SolveError::Size(e.to_string()))?;
     let re = case.reynolds;
     let b = case.background;
     let mut s = FluidState::at_rest(&grid);
-    s.u.x.fill_with(&grid, |p| exact_translated(p.x, p.y, 0.0, re, b).0);
-    s.u.y.fill_with(&grid, |p| exact_translated(p.x, p.y, 0.0, re, b).1);
+    s.u.x
+        .fill_with(&grid, |p| exact_translated(p.x, p.y, 0.0, re, b).0);
+    s.u.y
+        .fill_with(&grid, |p| exact_translated(p.x, p.y, 0.0, re, b).1);
     s.p.fill_with(&grid, |p| -0.25 * ((2.0 * p.x).cos() + (2.0 * p.y).cos()));
     solver.prepare(&mut s);
     let dt = case.t_end / case.steps as Real;
@@ -135,8 +170,13 @@ pub fn run(case: TgCase) -> Result<TgResult, SolveError> {
 }
 
 /// Paper Table 1 (`validation/data/hao2014_table1_fluid_solver_accuracy.csv`): `(M, Re=10, Re=20)`.
-pub const PAPER_TABLE1: [(usize, Real, Real); 5] =
-    [(20, 1.09e-1, 1.21e-1), (40, 3.39e-2, 3.70e-2), (80, 1.01e-2, 1.05e-2), (160, 2.75e-3, 2.83e-3), (320, 7.11e-4, 7.26e-4)];
+pub const PAPER_TABLE1: [(usize, Real, Real); 5] = [
+    (20, 1.09e-1, 1.21e-1),
+    (40, 3.39e-2, 3.70e-2),
+    (80, 1.01e-2, 1.05e-2),
+    (160, 2.75e-3, 2.83e-3),
+    (320, 7.11e-4, 7.26e-4),
+];
 
 fn err(e: SolveError) -> String {
     format!("Taylor–Green run failed: {e}")
@@ -145,8 +185,16 @@ fn err(e: SolveError) -> String {
 /// `cellflow validate taylor-green`.
 pub fn taylor_green(quick: bool) -> Result<Report, String> {
     let t0 = Instant::now();
-    let mut rep = Report::new("taylor-green", "2D Taylor–Green vortex: fluid solver accuracy (paper §4.1, Table 1)", quick);
-    let ms: Vec<usize> = if quick { vec![16, 32, 64] } else { PAPER_TABLE1.iter().map(|r| r.0).collect() };
+    let mut rep = Report::new(
+        "taylor-green",
+        "2D Taylor–Green vortex: fluid solver accuracy (paper §4.1, Table 1)",
+        quick,
+    );
+    let ms: Vec<usize> = if quick {
+        vec![16, 32, 64]
+    } else {
+        PAPER_TABLE1.iter().map(|r| r.0).collect()
+    };
     let cfl = 0.5;
     let t_end = 2.0;
     rep.notes.push(
@@ -158,25 +206,41 @@ pub fn taylor_green(quick: bool) -> Result<Report, String> {
         "Time step Δt = {cfl} h/|u|_max(0), shortened to land on t = 2; Crank–Nicolson viscosity; initial pressure exact."
     ));
     let mut plots_series = vec![];
-    let mut case_json = serde_json::json!({"domain": "[0,2π]² periodic", "t_end": t_end, "cfl": cfl, "runs": []});
+    let mut case_json =
+        serde_json::json!({"domain": "[0,2π]² periodic", "t_end": t_end, "cfl": cfl, "runs": []});
     for (ri, re) in [10.0, 20.0].into_iter().enumerate() {
         for scheme in [AdvectionScheme::AdamsBashforth2, AdvectionScheme::Euler] {
-            let results: Vec<TgResult> =
-                ms.iter().map(|&m| run(TgCase::with_cfl(m, re, t_end, cfl, scheme))).collect::<Result<_, _>>().map_err(err)?;
+            let results: Vec<TgResult> = ms
+                .iter()
+                .map(|&m| run(TgCase::with_cfl(m, re, t_end, cfl, scheme)))
+                .collect::<Result<_, _>>()
+                .map_err(err)?;
             let h: Vec<Real> = results.iter().map(|r| r.h).collect();
             let e: Vec<Real> = results.iter().map(|r| r.l2_error).collect();
             let orders = pairwise_orders(&h, &e);
             let sname = scheme_name(scheme);
             let mut rows = vec![];
             for (i, r) in results.iter().enumerate() {
-                let paper = PAPER_TABLE1.iter().find(|p| p.0 == r.case.m).map(|p| if ri == 0 { p.1 } else { p.2 });
+                let paper = PAPER_TABLE1.iter().find(|p| p.0 == r.case.m).map(|p| {
+                    if ri == 0 {
+                        p.1
+                    } else {
+                        p.2
+                    }
+                });
                 rows.push(vec![
                     r.case.m.to_string(),
                     format!("{:.4e}", r.h),
                     format!("{:.4e}", r.dt),
                     format!("{:.3e}", r.l2_error),
-                    if i == 0 { "–".into() } else { format!("{:.3}", orders[i - 1]) },
-                    paper.map(|p| format!("{p:.2e}")).unwrap_or_else(|| "–".into()),
+                    if i == 0 {
+                        "–".into()
+                    } else {
+                        format!("{:.3}", orders[i - 1])
+                    },
+                    paper
+                        .map(|p| format!("{p:.2e}"))
+                        .unwrap_or_else(|| "–".into()),
                     format!("{:.1e}", r.max_divergence),
                     format!("{:.2}", r.wall_seconds),
                 ]);
@@ -186,28 +250,67 @@ pub fn taylor_green(quick: bool) -> Result<Report, String> {
                         rep.check_le(format!("E ≤ paper, Re={re}, M={}", r.case.m), r.l2_error, p);
                     }
                 }
-                rep.check_le(format!("max|div u| Re={re} {sname} M={}", r.case.m), r.max_divergence, 1e-10);
-                case_json["runs"].as_array_mut().map(|a| a.push(serde_json::to_value(r).unwrap_or_default()));
+                rep.check_le(
+                    format!("max|div u| Re={re} {sname} M={}", r.case.m),
+                    r.max_divergence,
+                    1e-10,
+                );
+                case_json["runs"]
+                    .as_array_mut()
+                    .map(|a| a.push(serde_json::to_value(r).unwrap_or_default()));
             }
             let last = *orders.last().unwrap_or(&0.0);
-            rep.check_ge(format!("order at finest pair, Re={re}, {sname}"), last, 1.95);
-            rep.metric(format!("fitted order Re={re} {sname}"), fitted_order(&h, &e), "-");
+            rep.check_ge(
+                format!("order at finest pair, Re={re}, {sname}"),
+                last,
+                1.95,
+            );
+            rep.metric(
+                format!("fitted order Re={re} {sname}"),
+                fitted_order(&h, &e),
+                "-",
+            );
             rep.tables.push(Table {
                 title: format!("Spatial convergence, Re = {re}, advection {sname}"),
-                header: ["M", "h", "Δt", "E", "order", "paper E", "max|div u|", "wall s"].map(String::from).to_vec(),
+                header: [
+                    "M",
+                    "h",
+                    "Δt",
+                    "E",
+                    "order",
+                    "paper E",
+                    "max|div u|",
+                    "wall s",
+                ]
+                .map(String::from)
+                .to_vec(),
                 rows,
             });
             if scheme == AdvectionScheme::AdamsBashforth2 {
-                plots_series.push(Series::points(format!("cellflow Re={re}"), h.clone(), e.clone()));
-                let ph: Vec<Real> = PAPER_TABLE1.iter().map(|p| 2.0 * PI / p.0 as Real).collect();
-                let pe: Vec<Real> = PAPER_TABLE1.iter().map(|p| if ri == 0 { p.1 } else { p.2 }).collect();
+                plots_series.push(Series::points(
+                    format!("cellflow Re={re}"),
+                    h.clone(),
+                    e.clone(),
+                ));
+                let ph: Vec<Real> = PAPER_TABLE1
+                    .iter()
+                    .map(|p| 2.0 * PI / p.0 as Real)
+                    .collect();
+                let pe: Vec<Real> = PAPER_TABLE1
+                    .iter()
+                    .map(|p| if ri == 0 { p.1 } else { p.2 })
+                    .collect();
                 plots_series.push(Series::line(format!("paper Re={re}"), ph, pe));
             }
         }
     }
     let hh: Vec<Real> = ms.iter().map(|&m| 2.0 * PI / m as Real).collect();
     let c = plots_series[0].y[0] / hh[0].powi(2);
-    plots_series.push(Series::line("slope 2", hh.clone(), hh.iter().map(|h| c * h * h).collect()));
+    plots_series.push(Series::line(
+        "slope 2",
+        hh.clone(),
+        hh.iter().map(|h| c * h * h).collect(),
+    ));
     rep.plots.push(Plot {
         title: "Spatial convergence (t = 2)".into(),
         x_label: "h".into(),
@@ -221,12 +324,24 @@ pub fn taylor_green(quick: bool) -> Result<Report, String> {
     // gradient: fixed grid, Δt halved, error against a run with Δt/16 on the same grid, so that
     // the spatial error cancels.
     let mt = if quick { 32 } else { 128 };
-    let nsteps: Vec<usize> = if quick { vec![40, 80, 160, 320] } else { vec![80, 160, 320, 640] };
+    let nsteps: Vec<usize> = if quick {
+        vec![40, 80, 160, 320]
+    } else {
+        vec![80, 160, 320, 640]
+    };
     let bg = [1.0, 0.5];
     let mut tseries = vec![];
     let mut trows = vec![];
     for scheme in [AdvectionScheme::AdamsBashforth2, AdvectionScheme::Euler] {
-        let reference = run_steps(mt, 10.0, t_end, nsteps.last().copied().unwrap_or(80) * 16, scheme, bg).map_err(err)?;
+        let reference = run_steps(
+            mt,
+            10.0,
+            t_end,
+            nsteps.last().copied().unwrap_or(80) * 16,
+            scheme,
+            bg,
+        )
+        .map_err(err)?;
         let mut dts = vec![];
         let mut es = vec![];
         for &n in &nsteps {
@@ -241,14 +356,29 @@ pub fn taylor_green(quick: bool) -> Result<Report, String> {
                 sname.to_string(),
                 format!("{dt:.4e}"),
                 format!("{e:.3e}"),
-                if i == 0 { "–".into() } else { format!("{:.3}", orders[i - 1]) },
+                if i == 0 {
+                    "–".into()
+                } else {
+                    format!("{:.3}", orders[i - 1])
+                },
             ]);
         }
         let last = *orders.last().unwrap_or(&0.0);
-        rep.metric(format!("time order {sname} (translated vortex, M={mt}, Re=10)"), last, "-");
+        rep.metric(
+            format!("time order {sname} (translated vortex, M={mt}, Re=10)"),
+            last,
+            "-",
+        );
         match scheme {
-            AdvectionScheme::AdamsBashforth2 => rep.check_ge(format!("time order at finest pair, {sname}"), last, 1.8),
-            _ => rep.check_abs(format!("time order at finest pair, {sname}"), last, 1.0, 0.15),
+            AdvectionScheme::AdamsBashforth2 => {
+                rep.check_ge(format!("time order at finest pair, {sname}"), last, 1.8)
+            }
+            _ => rep.check_abs(
+                format!("time order at finest pair, {sname}"),
+                last,
+                1.0,
+                0.15,
+            ),
         };
         tseries.push(Series::points(sname.to_string(), dts.clone(), es.clone()));
     }
@@ -268,11 +398,18 @@ pub fn taylor_green(quick: bool) -> Result<Report, String> {
     let mut arows = vec![];
     let (mut ah, mut ae) = (vec![], vec![]);
     for &m in &ms {
-        let r = run(TgCase { background: bg, ..TgCase::with_cfl(m, 10.0, t_end, cfl / 1.5, AdvectionScheme::AdamsBashforth2) })
-            .map_err(err)?;
+        let r = run(TgCase {
+            background: bg,
+            ..TgCase::with_cfl(m, 10.0, t_end, cfl / 1.5, AdvectionScheme::AdamsBashforth2)
+        })
+        .map_err(err)?;
         ah.push(r.h);
         ae.push(r.l2_error);
-        arows.push(vec![m.to_string(), format!("{:.4e}", r.dt), format!("{:.3e}", r.l2_error)]);
+        arows.push(vec![
+            m.to_string(),
+            format!("{:.4e}", r.dt),
+            format!("{:.3e}", r.l2_error),
+        ]);
     }
     let ao = *pairwise_orders(&ah, &ae).last().unwrap_or(&0.0);
     rep.check_ge("order at finest pair, translated vortex, AB2", ao, 1.9);
@@ -298,8 +435,13 @@ pub fn taylor_green(quick: bool) -> Result<Report, String> {
     let rel = (r3.l2_error - r2.l2_error).abs() / r2.l2_error;
     rep.metric(format!("E 2D (flat z), M={m3}"), r2.l2_error, "-");
     rep.metric(format!("E 3D (periodic z, nz=4), M={m3}"), r3.l2_error, "-");
-    rep.check_le("3D run equals 2D run (relative difference of E)", rel, 1e-10);
-    case_json["three_d_check"] = serde_json::json!({"m": m3, "nz": 4, "e2d": r2.l2_error, "e3d": r3.l2_error});
+    rep.check_le(
+        "3D run equals 2D run (relative difference of E)",
+        rel,
+        1e-10,
+    );
+    case_json["three_d_check"] =
+        serde_json::json!({"m": m3, "nz": 4, "e2d": r2.l2_error, "e3d": r3.l2_error});
     rep.case = case_json;
     rep.wall_seconds = t0.elapsed().as_secs_f64();
     Ok(rep)
@@ -314,16 +456,34 @@ fn scheme_name(s: AdvectionScheme) -> &'static str {
 }
 
 /// Final velocity of a run with a given number of steps (for the time-order study).
-fn run_steps(m: usize, re: Real, t_end: Real, steps: usize, scheme: AdvectionScheme, b: [Real; 2]) -> Result<Vec<Real>, SolveError> {
+fn run_steps(
+    m: usize,
+    re: Real,
+    t_end: Real,
+    steps: usize,
+    scheme: AdvectionScheme,
+    b: [Real; 2],
+) -> Result<Vec<Real>, SolveError> {
     let l = 2.0 * PI;
-    let grid = Grid::new([m, m, 1], [l, l, 1.0], [0.0; 3], [Topology::Periodic, Topology::Periodic, Topology::Flat])
+    let grid = Grid::new(
+        [m, m, 1],
+        [l, l, 1.0],
+        [0.0; 3],
+        [Topology::Periodic, Topology::Periodic, Topology::Flat],
+    )
+    .map_err(|e| SolveError::Size(e.to_string()))?;
+    let params = FluidParams {
+        reynolds: re,
+        advection: scheme,
+        ..Default::default()
+    };
+    let mut solver = FluidSolver::new(grid.clone(), FluidBoundaries::no_slip(&grid), params)
         .map_err(|e| SolveError::Size(e.to_string()))?;
-    let params = FluidParams { reynolds: re, advection: scheme, ..Default::default() };
-    let mut solver =
-        FluidSolver::new(grid.clone(), FluidBoundaries::no_slip(&grid), params).map_err(|e| SolveError::Size(e.to_string()))?;
     let mut s = FluidState::at_rest(&grid);
-    s.u.x.fill_with(&grid, |p| exact_translated(p.x, p.y, 0.0, re, b).0);
-    s.u.y.fill_with(&grid, |p| exact_translated(p.x, p.y, 0.0, re, b).1);
+    s.u.x
+        .fill_with(&grid, |p| exact_translated(p.x, p.y, 0.0, re, b).0);
+    s.u.y
+        .fill_with(&grid, |p| exact_translated(p.x, p.y, 0.0, re, b).1);
     s.p.fill_with(&grid, |p| -0.25 * ((2.0 * p.x).cos() + (2.0 * p.y).cos()));
     solver.prepare(&mut s);
     let dt = t_end / steps as Real;
@@ -348,7 +508,15 @@ mod tests {
     #[test]
     fn taylor_green_quick_passes_every_criterion() {
         let rep = taylor_green(true).unwrap();
-        let fails: Vec<String> = rep.failures().iter().map(|c| format!("{}: {} vs {}", c.name, c.measured, c.reference)).collect();
-        assert!(rep.passed(), "failed criteria: {fails:#?}\n{}", rep.markdown());
+        let fails: Vec<String> = rep
+            .failures()
+            .iter()
+            .map(|c| format!("{}: {} vs {}", c.name, c.measured, c.reference))
+            .collect();
+        assert!(
+            rep.passed(),
+            "failed criteria: {fails:#?}\n{}",
+            rep.markdown()
+        );
     }
 }

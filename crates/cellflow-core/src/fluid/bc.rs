@@ -35,18 +35,33 @@ pub struct FluidBoundaries {
 impl FluidBoundaries {
     /// Fixed no-slip walls on every bounded axis of `grid`.
     pub fn no_slip(grid: &Grid) -> Self {
-        FluidBoundaries { topology: grid.topology(), wall: [[Vec3::ZERO; 2]; 3] }
+        FluidBoundaries {
+            topology: grid.topology(),
+            wall: [[Vec3::ZERO; 2]; 3],
+        }
     }
 
     /// Sets the velocity of the wall at `side` of `axis`.
     ///
     /// Errors: the axis is not bounded, or the velocity has a normal component (walls are
     /// impermeable) or is not finite.
-    pub fn set_wall_velocity(&mut self, axis: Axis, side: Side, velocity: Vec3) -> Result<(), BuildError> {
+    pub fn set_wall_velocity(
+        &mut self,
+        axis: Axis,
+        side: Side,
+        velocity: Vec3,
+    ) -> Result<(), BuildError> {
         let a = axis.index();
-        let what = format!("wall {}{}", axis.name(), if side == Side::Low { "-low" } else { "-high" });
+        let what = format!(
+            "wall {}{}",
+            axis.name(),
+            if side == Side::Low { "-low" } else { "-high" }
+        );
         if self.topology[a] != Topology::Bounded {
-            return Err(BuildError::invalid(what, "the axis is not bounded, so it has no wall"));
+            return Err(BuildError::invalid(
+                what,
+                "the axis is not bounded, so it has no wall",
+            ));
         }
         if !velocity.is_finite() {
             return Err(BuildError::invalid(what, "velocity must be finite"));
@@ -54,7 +69,10 @@ impl FluidBoundaries {
         if velocity[a] != 0.0 {
             return Err(BuildError::invalid(
                 what,
-                format!("walls are impermeable: the {}-component of the wall velocity must be 0", axis.name()),
+                format!(
+                    "walls are impermeable: the {}-component of the wall velocity must be 0",
+                    axis.name()
+                ),
             ));
         }
         self.wall[a][side as usize] = velocity;
@@ -68,7 +86,11 @@ impl FluidBoundaries {
 
     /// Largest wall speed.
     pub fn max_wall_speed(&self) -> Real {
-        self.wall.iter().flatten().map(|v| v.length()).fold(0.0, Real::max)
+        self.wall
+            .iter()
+            .flatten()
+            .map(|v| v.length())
+            .fold(0.0, Real::max)
     }
 }
 
@@ -76,7 +98,11 @@ impl FluidBoundaries {
 pub fn fill_ghosts_center<L: Location>(grid: &Grid, f: &mut Field<L>) {
     let topo = grid.topology();
     for a in 0..3 {
-        let rule = if topo[a] == Topology::Bounded { GhostRule::Even } else { GhostRule::Periodic };
+        let rule = if topo[a] == Topology::Bounded {
+            GhostRule::Even
+        } else {
+            GhostRule::Periodic
+        };
         fill_axis(f, a, rule, rule);
     }
 }
@@ -132,7 +158,11 @@ fn fill_axis<L: Location>(f: &mut Field<L>, a: usize, low: GhostRule, high: Ghos
         _ => (0, 1),
     };
     let data = f.data_mut();
-    let at = |p: [isize; 3]| ((p[0] + 1) as usize) * st[0] + ((p[1] + 1) as usize) * st[1] + ((p[2] + 1) as usize) * st[2];
+    let at = |p: [isize; 3]| {
+        ((p[0] + 1) as usize) * st[0]
+            + ((p[1] + 1) as usize) * st[1]
+            + ((p[2] + 1) as usize) * st[2]
+    };
     for q in -1..=(s[b2] as isize) {
         for r in -1..=(s[b1] as isize) {
             let mut p = [0isize; 3];
@@ -150,7 +180,9 @@ fn fill_axis<L: Location>(f: &mut Field<L>, a: usize, low: GhostRule, high: Ghos
                     data[idx(0)] = 0.0;
                     data[idx(-1)] = -data[idx(1)];
                 }
-                GhostRule::Quadratic(w) => data[idx(-1)] = (8.0 * w - 6.0 * data[idx(0)] + data[idx(1)]) / 3.0,
+                GhostRule::Quadratic(w) => {
+                    data[idx(-1)] = (8.0 * w - 6.0 * data[idx(0)] + data[idx(1)]) / 3.0
+                }
             }
             match high {
                 GhostRule::Periodic => data[idx(n)] = data[idx(0)],

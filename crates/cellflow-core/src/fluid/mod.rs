@@ -4,4 +4,6 @@ pub mod bc;
 pub mod stepper;
 
 pub use bc::FluidBoundaries;
-pub use stepper::{AdvectionScheme, FluidParams, FluidSolver, FluidState, PressureUpdate, SolverKind, StepStats};
+pub use stepper::{
+    AdvectionScheme, FluidParams, FluidSolver, FluidState, PressureUpdate, SolverKind, StepStats,
+};

@@ -28,10 +28,12 @@ use crate::field::{Field, MacVector};
 use crate::fluid::bc::{fill_component, fill_ghosts_center, fill_ghosts_velocity, FluidBoundaries};
 use crate::grid::{Axis, Center, Grid, Location, Side, Topology};
 use crate::ops::axis::{OperatorSpec, DIRICHLET_CELL_WALL_WEIGHT};
-use crate::ops::stencil::{add_gradient, advection, axpy_laplacian, divergence, par_rows};
+use crate::ops::stencil::{add_gradient, advection, divergence, par_rows};
 use crate::poisson::direct::DirectSolver;
+use crate::poisson::multigrid::{Multigrid, MultigridOptions};
 use crate::poisson::EllipticSolver;
 use crate::real::{Real, Vec3};
+use rayon::prelude::*;
 
 /// Treatment of the advection term.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -165,16 +167,20 @@ pub struct FluidSolver {
 
 impl std::fmt::Debug for FluidSolver {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("FluidSolver").field("grid", &self.grid).field("params", &self.params).finish()
+        f.debug_struct("FluidSolver")
+            .field("grid", &self.grid)
+            .field("params", &self.params)
+            .finish()
     }
 }
 
-fn make_solver(spec: OperatorSpec, kind: SolverKind) -> Result<Box<dyn EllipticSolver>, BuildError> {
+fn make_solver(
+    spec: OperatorSpec,
+    kind: SolverKind,
+) -> Result<Box<dyn EllipticSolver>, BuildError> {
     Ok(match kind {
         SolverKind::Direct => Box::new(DirectSolver::new(spec)?),
-        SolverKind::Multigrid => {
-            return Err(BuildError::invalid("solver", "multigrid back-end not built yet"));
-        }
+        SolverKind::Multigrid => Box::new(Multigrid::new(spec, MultigridOptions::default())?),
     })
 }
 
@@ -183,9 +189,16 @@ impl FluidSolver {
     ///
     /// Errors: a non-positive or non-finite Reynolds number or body force, boundaries built
     /// for another grid.
-    pub fn new(grid: Grid, bc: FluidBoundaries, params: FluidParams) -> Result<FluidSolver, BuildError> {
+    pub fn new(
+        grid: Grid,
+        bc: FluidBoundaries,
+        params: FluidParams,
+    ) -> Result<FluidSolver, BuildError> {
         if !(params.reynolds.is_finite() && params.reynolds > 0.0) {
-            return Err(BuildError::invalid("reynolds", format!("must be positive and finite, got {}", params.reynolds)));
+            return Err(BuildError::invalid(
+                "reynolds",
+                format!("must be positive and finite, got {}", params.reynolds),
+            ));
         }
         if !params.body_force.is_finite() {
             return Err(BuildError::invalid("body_force", "must be finite"));
@@ -194,9 +207,13 @@ impl FluidSolver {
             // Same topology check: a wall velocity on an axis the grid does not bound.
             for a in Axis::ALL {
                 if grid.topology()[a.index()] != Topology::Bounded
-                    && (bc.wall_velocity(a, Side::Low) != Vec3::ZERO || bc.wall_velocity(a, Side::High) != Vec3::ZERO)
+                    && (bc.wall_velocity(a, Side::Low) != Vec3::ZERO
+                        || bc.wall_velocity(a, Side::High) != Vec3::ZERO)
                 {
-                    return Err(BuildError::invalid("boundaries", format!("axis {} is not bounded", a.name())));
+                    return Err(BuildError::invalid(
+                        "boundaries",
+                        format!("axis {} is not bounded", a.name()),
+                    ));
                 }
             }
         }
@@ -212,7 +229,12 @@ impl FluidSolver {
             make_solver(specs[2], params.solver)?,
         ];
         let poisson = make_solver(pspec, params.solver)?;
-        let maxlen = specs.iter().map(|s| s.len()).max().unwrap_or(0).max(pspec.len());
+        let maxlen = specs
+            .iter()
+            .map(|s| s.len())
+            .max()
+            .unwrap_or(0)
+            .max(pspec.len());
         Ok(FluidSolver {
             rhs: MacVector::zeros(&grid),
             nonlin: MacVector::zeros(&grid),
@@ -255,9 +277,18 @@ impl FluidSolver {
     /// Errors: a solver failure, or a non-finite velocity after the step (the error names
     /// the component, face index and position). On error `state` holds the partial step and
     /// should be discarded.
-    pub fn step(&mut self, state: &mut FluidState, forcing: Option<&MacVector>, dt: Real) -> Result<StepStats, SolveError> {
+    pub fn step(
+        &mut self,
+        state: &mut FluidState,
+        forcing: Option<&MacVector>,
+        dt: Real,
+    ) -> Result<StepStats, SolveError> {
         if !(dt.is_finite() && dt > 0.0) {
-            return Err(SolveError::NonFinite { quantity: "time step".into(), location: "step".into(), value: dt });
+            return Err(SolveError::NonFinite {
+                quantity: "time step".into(),
+                location: "step".into(),
+                value: dt,
+            });
         }
         let grid = &self.grid;
         let nu = 1.0 / self.params.reynolds;
@@ -276,40 +307,105 @@ impl FluidSolver {
         };
 
         // Predictor right-hand side: u + αLu − Δt A − Δt G p + Δt (g + λ).
-        axpy_laplacian(grid, 1.0, alpha, &state.u.x, &mut self.rhs.x);
-        axpy_laplacian(grid, 1.0, alpha, &state.u.y, &mut self.rhs.y);
-        axpy_laplacian(grid, 1.0, alpha, &state.u.z, &mut self.rhs.z);
-        add_gradient(grid, &state.p, -dt, &mut self.rhs);
         let g = self.params.body_force;
-        add_terms(grid, &mut self.rhs.x, &self.nonlin.x, &state.advection_prev.x, forcing.map(|f| &f.x), dt, wn, wp, g.x);
-        add_terms(grid, &mut self.rhs.y, &self.nonlin.y, &state.advection_prev.y, forcing.map(|f| &f.y), dt, wn, wp, g.y);
-        add_terms(grid, &mut self.rhs.z, &self.nonlin.z, &state.advection_prev.z, forcing.map(|f| &f.z), dt, wn, wp, g.z);
+        predictor_rhs(
+            grid,
+            &mut self.rhs.x,
+            &state.u.x,
+            &self.nonlin.x,
+            &state.advection_prev.x,
+            forcing.map(|f| &f.x),
+            [alpha, dt, wn, wp, g.x],
+        );
+        predictor_rhs(
+            grid,
+            &mut self.rhs.y,
+            &state.u.y,
+            &self.nonlin.y,
+            &state.advection_prev.y,
+            forcing.map(|f| &f.y),
+            [alpha, dt, wn, wp, g.y],
+        );
+        predictor_rhs(
+            grid,
+            &mut self.rhs.z,
+            &state.u.z,
+            &self.nonlin.z,
+            &state.advection_prev.z,
+            forcing.map(|f| &f.z),
+            [alpha, dt, wn, wp, g.z],
+        );
+        add_gradient(grid, &state.p, -dt, &mut self.rhs);
         add_wall_lift(grid, &self.bc, 0, alpha, &mut self.rhs.x);
         add_wall_lift(grid, &self.bc, 1, alpha, &mut self.rhs.y);
         add_wall_lift(grid, &self.bc, 2, alpha, &mut self.rhs.z);
 
         // Helmholtz solves: (I − αL) u# = rhs.
         let mut hit = 0;
-        hit += solve_into(&mut *self.helmholtz[0], &self.specs[0], 1.0, -alpha, &self.rhs.x, &mut state.u.x, &mut self.buf_r, &mut self.buf_x)?;
-        hit += solve_into(&mut *self.helmholtz[1], &self.specs[1], 1.0, -alpha, &self.rhs.y, &mut state.u.y, &mut self.buf_r, &mut self.buf_x)?;
-        hit += solve_into(&mut *self.helmholtz[2], &self.specs[2], 1.0, -alpha, &self.rhs.z, &mut state.u.z, &mut self.buf_r, &mut self.buf_x)?;
+        hit += solve_into(
+            &mut *self.helmholtz[0],
+            &self.specs[0],
+            1.0,
+            -alpha,
+            &self.rhs.x,
+            &mut state.u.x,
+            &mut self.buf_r,
+            &mut self.buf_x,
+        )?;
+        hit += solve_into(
+            &mut *self.helmholtz[1],
+            &self.specs[1],
+            1.0,
+            -alpha,
+            &self.rhs.y,
+            &mut state.u.y,
+            &mut self.buf_r,
+            &mut self.buf_x,
+        )?;
+        hit += solve_into(
+            &mut *self.helmholtz[2],
+            &self.specs[2],
+            1.0,
+            -alpha,
+            &self.rhs.z,
+            &mut state.u.z,
+            &mut self.buf_r,
+            &mut self.buf_x,
+        )?;
         fill_ghosts_velocity(grid, &self.bc, &mut state.u);
 
         // Pressure increment: L φ = D u# / Δt.
         divergence(grid, &state.u, &mut self.div);
         let inv_dt = 1.0 / dt;
-        par_rows(grid, &mut self.phi, |_, _, _, row| row.iter_mut().for_each(|v| *v = 0.0));
         let n = self.pspec.len();
-        self.div.gather_box([0; 3], self.pspec.dims(), &mut self.buf_r[..n]);
-        self.buf_r[..n].iter_mut().for_each(|v| *v *= inv_dt);
-        self.buf_x[..n].iter_mut().for_each(|v| *v = 0.0);
-        let pstats = self.poisson.solve(0.0, 1.0, &self.buf_r[..n], &mut self.buf_x[..n])?;
-        self.phi.scatter_box([0; 3], self.pspec.dims(), &self.buf_x[..n]);
+        self.div
+            .gather_box([0; 3], self.pspec.dims(), &mut self.buf_r[..n]);
+        self.buf_r[..n].par_iter_mut().for_each(|v| *v *= inv_dt);
+        let pstats = if self.poisson.prefers_in_place() {
+            let st = self
+                .poisson
+                .solve_in_place(0.0, 1.0, &mut self.buf_r[..n])?;
+            self.phi
+                .scatter_box([0; 3], self.pspec.dims(), &self.buf_r[..n]);
+            st
+        } else {
+            self.buf_x[..n].iter_mut().for_each(|v| *v = 0.0);
+            let st = self
+                .poisson
+                .solve(0.0, 1.0, &self.buf_r[..n], &mut self.buf_x[..n])?;
+            self.phi
+                .scatter_box([0; 3], self.pspec.dims(), &self.buf_x[..n]);
+            st
+        };
         fill_ghosts_center(grid, &mut self.phi);
 
         // Correction and pressure update.
         add_gradient(grid, &self.phi, -dt, &mut state.u);
-        let rot = if self.params.pressure == PressureUpdate::Rotational { -0.5 * nu } else { 0.0 };
+        let rot = if self.params.pressure == PressureUpdate::Rotational {
+            -0.5 * nu
+        } else {
+            0.0
+        };
         {
             let phi = &self.phi;
             let div = &self.div;
@@ -329,56 +425,73 @@ impl FluidSolver {
         state.time += dt;
         state.step += 1;
 
-        if !(state.u.x.all_finite() && state.u.y.all_finite() && state.u.z.all_finite()) {
+        let (sx, mx, fx) = state.u.x.interior_stats();
+        let (sy, my, fy) = state.u.y.interior_stats();
+        let (sz, mz, fz) = state.u.z.interior_stats();
+        if !(fx && fy && fz) {
             check_finite(grid, &state.u)?;
         }
         divergence(grid, &state.u, &mut self.div);
-        let max_velocity = state.u.max_abs();
         Ok(StepStats {
             dt,
             max_divergence: self.div.max_abs(),
-            max_velocity,
-            kinetic_energy: kinetic_energy(grid, &state.u),
+            max_velocity: mx.max(my).max(mz),
+            kinetic_energy: 0.5 * (sx + sy + sz) * grid.cell_volume(),
             helmholtz_iterations: hit,
             poisson_iterations: pstats.iterations,
         })
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn add_terms<L: Location>(
+/// `rhs = u + α L u + Δt (g + f − w_n Nⁿ − w_p Nⁿ⁻¹)` on the unknowns of one component
+/// (`c = [α, Δt, w_n, w_p, g]`), fused into one pass. Needs the ghosts of `u`.
+fn predictor_rhs<L: Location>(
     grid: &Grid,
     rhs: &mut Field<L>,
+    u: &Field<L>,
     n_now: &Field<L>,
     n_prev: &Field<L>,
     forcing: Option<&Field<L>>,
-    dt: Real,
-    wn: Real,
-    wp: Real,
-    g: Real,
+    c: [Real; 5],
 ) {
+    let [alpha, dt, wn, wp, g] = c;
+    let h = grid.h();
+    let w = [
+        alpha / (h[0] * h[0]),
+        alpha / (h[1] * h[1]),
+        alpha / (h[2] * h[2]),
+    ];
+    let diag = 1.0 - 2.0 * (w[0] + w[1] + w[2]);
+    let st = u.stride();
+    let (d, nn, np) = (u.data(), n_now.data(), n_prev.data());
     par_rows(grid, rhs, |j, k, i0, row| {
-        let b = n_now.idx(i0, j, k);
-        let (nn, np) = (n_now.data(), n_prev.data());
+        let base = u.idx(i0, j, k);
+        let len = row.len();
+        let ff = forcing.map(|f| &f.data()[base..base + len]);
         for (q, v) in row.iter_mut().enumerate() {
-            let mut t = g;
-            if wn != 0.0 {
-                t -= wn * nn[b + q];
+            let n = base + q;
+            let lap = diag * d[n]
+                + w[0] * (d[n - 1] + d[n + 1])
+                + w[1] * (d[n - st[1]] + d[n + st[1]])
+                + w[2] * (d[n - st[2]] + d[n + st[2]]);
+            let mut t = g - wn * nn[n] - wp * np[n];
+            if let Some(f) = ff {
+                t += f[q];
             }
-            if wp != 0.0 {
-                t -= wp * np[b + q];
-            }
-            if let Some(f) = forcing {
-                t += f.data()[b + q];
-            }
-            *v += dt * t;
+            *v = lap + dt * t;
         }
     });
 }
 
 /// Adds the implicit half of the wall-value lift, `α (8/3) U_w / h_a²`, at the cells next
 /// to each moving wall for the tangential component `c`.
-fn add_wall_lift<L: Location>(grid: &Grid, bc: &FluidBoundaries, c: usize, alpha: Real, rhs: &mut Field<L>) {
+fn add_wall_lift<L: Location>(
+    grid: &Grid,
+    bc: &FluidBoundaries,
+    c: usize,
+    alpha: Real,
+    rhs: &mut Field<L>,
+) {
     let h = grid.h();
     for a in 0..3 {
         if a == c || grid.topology()[a] != Topology::Bounded {
@@ -422,15 +535,23 @@ fn solve_into<L: Location>(
     let n = spec.len();
     let (r, x) = (&mut buf_r[..n], &mut buf_x[..n]);
     rhs.gather_box(spec.start(), spec.dims(), r);
-    out.gather_box(spec.start(), spec.dims(), x); // initial guess uⁿ for iterative solvers
-    let stats = solver.solve(a, b, r, x)?;
-    out.scatter_box(spec.start(), spec.dims(), x);
+    let stats = if solver.prefers_in_place() {
+        let stats = solver.solve_in_place(a, b, r)?;
+        out.scatter_box(spec.start(), spec.dims(), r);
+        stats
+    } else {
+        out.gather_box(spec.start(), spec.dims(), x); // initial guess uⁿ for iterative solvers
+        let stats = solver.solve(a, b, r, x)?;
+        out.scatter_box(spec.start(), spec.dims(), x);
+        stats
+    };
     Ok(stats.iterations)
 }
 
 /// Kinetic energy `½ Σ_faces u_c² h³` (per unit density; wall faces carry 0).
 pub fn kinetic_energy(grid: &Grid, u: &MacVector) -> Real {
-    0.5 * (u.x.interior_sum_sq() + u.y.interior_sum_sq() + u.z.interior_sum_sq()) * grid.cell_volume()
+    0.5 * (u.x.interior_sum_sq() + u.y.interior_sum_sq() + u.z.interior_sum_sq())
+        * grid.cell_volume()
 }
 
 /// Finds the first non-finite velocity value and reports it.
@@ -446,7 +567,10 @@ pub fn check_finite(grid: &Grid, u: &MacVector) -> Result<(), SolveError> {
             let p = grid.position::<L>(i, j, k);
             return Err(SolveError::NonFinite {
                 quantity: format!("velocity {name}"),
-                location: format!("face ({i}, {j}, {k}) at ({:.4}, {:.4}, {:.4})", p.x, p.y, p.z),
+                location: format!(
+                    "face ({i}, {j}, {k}) at ({:.4}, {:.4}, {:.4})",
+                    p.x, p.y, p.z
+                ),
                 value: v,
             });
         }
@@ -458,7 +582,12 @@ pub fn check_finite(grid: &Grid, u: &MacVector) -> Result<(), SolveError> {
 }
 
 /// Fills the ghosts of one velocity component (re-exported for initial conditions).
-pub fn fill_velocity_component<L: Location>(grid: &Grid, bc: &FluidBoundaries, c: usize, f: &mut Field<L>) {
+pub fn fill_velocity_component<L: Location>(
+    grid: &Grid,
+    bc: &FluidBoundaries,
+    c: usize,
+    f: &mut Field<L>,
+) {
     fill_component(grid, bc, c, f);
 }
 
@@ -466,7 +595,11 @@ pub fn fill_velocity_component<L: Location>(grid: &Grid, bc: &FluidBoundaries, c
 pub fn locate_max_velocity(grid: &Grid, u: &MacVector) -> (&'static str, [usize; 3], Vec3, Real) {
     fn scan<L: Location>(f: &Field<L>, best: &mut ([usize; 3], Real, bool)) {
         f.for_each_interior(|i, j, k, v| {
-            let a = if v.is_finite() { v.abs() } else { Real::INFINITY };
+            let a = if v.is_finite() {
+                v.abs()
+            } else {
+                Real::INFINITY
+            };
             if a > best.1 || !best.2 {
                 *best = ([i, j, k], a, true);
             }
@@ -479,14 +612,29 @@ pub fn locate_max_velocity(grid: &Grid, u: &MacVector) -> (&'static str, [usize;
     scan(&u.y, &mut by);
     scan(&u.z, &mut bz);
     let [i, j, k] = bx.0;
-    let mut out = ("x", bx.0, grid.position::<crate::grid::FaceX>(i, j, k), bx.1);
+    let mut out = (
+        "x",
+        bx.0,
+        grid.position::<crate::grid::FaceX>(i, j, k),
+        bx.1,
+    );
     if by.1 > out.3 {
         let [i, j, k] = by.0;
-        out = ("y", by.0, grid.position::<crate::grid::FaceY>(i, j, k), by.1);
+        out = (
+            "y",
+            by.0,
+            grid.position::<crate::grid::FaceY>(i, j, k),
+            by.1,
+        );
     }
     if bz.1 > out.3 {
         let [i, j, k] = bz.0;
-        out = ("z", bz.0, grid.position::<crate::grid::FaceZ>(i, j, k), bz.1);
+        out = (
+            "z",
+            bz.0,
+            grid.position::<crate::grid::FaceZ>(i, j, k),
+            bz.1,
+        );
     }
     out
 }

@@ -46,14 +46,26 @@ pub fn par_rows<L: Location>(
     let shape = out.shape();
     let sx = out.stride()[1];
     let rows_per_plane = shape[1] + 2;
-    out.data_mut().par_chunks_mut(sx).enumerate().for_each(|(r, row)| {
-        let jj = r % rows_per_plane;
-        let kk = r / rows_per_plane;
-        if jj < 1 + start[1] || jj >= 1 + start[1] + count[1] || kk < 1 + start[2] || kk >= 1 + start[2] + count[2] {
-            return;
-        }
-        f(jj - 1, kk - 1, start[0], &mut row[1 + start[0]..1 + start[0] + count[0]]);
-    });
+    out.data_mut()
+        .par_chunks_mut(sx)
+        .enumerate()
+        .for_each(|(r, row)| {
+            let jj = r % rows_per_plane;
+            let kk = r / rows_per_plane;
+            if jj < 1 + start[1]
+                || jj >= 1 + start[1] + count[1]
+                || kk < 1 + start[2]
+                || kk >= 1 + start[2] + count[2]
+            {
+                return;
+            }
+            f(
+                jj - 1,
+                kk - 1,
+                start[0],
+                &mut row[1 + start[0]..1 + start[0] + count[0]],
+            );
+        });
 }
 
 /// `out = D u` at every cell centre (overwrites). Needs the ghosts of `u`.
@@ -67,7 +79,9 @@ pub fn divergence(grid: &Grid, u: &MacVector, out: &mut Field<Center>) {
         let (sy, sz) = (u.y.stride()[1], u.z.stride()[2]);
         let (ux, uy, uz) = (u.x.data(), u.y.data(), u.z.data());
         for (q, v) in row.iter_mut().enumerate() {
-            *v = (ux[bx + q + 1] - ux[bx + q]) * ix + (uy[by + q + sy] - uy[by + q]) * iy + (uz[bz + q + sz] - uz[bz + q]) * iz;
+            *v = (ux[bx + q + 1] - ux[bx + q]) * ix
+                + (uy[by + q + sy] - uy[by + q]) * iy
+                + (uz[bz + q + sz] - uz[bz + q]) * iz;
         }
     });
 }
@@ -96,7 +110,13 @@ pub fn add_gradient(grid: &Grid, phi: &Field<Center>, scale: Real, out: &mut Mac
 
 /// `out = a·f + b·L f` on the unknown points of `f`'s location (overwrites). Needs the
 /// ghosts of `f`.
-pub fn axpy_laplacian<L: Location>(grid: &Grid, a: Real, b: Real, f: &Field<L>, out: &mut Field<L>) {
+pub fn axpy_laplacian<L: Location>(
+    grid: &Grid,
+    a: Real,
+    b: Real,
+    f: &Field<L>,
+    out: &mut Field<L>,
+) {
     let h = grid.h();
     let w = [b / (h[0] * h[0]), b / (h[1] * h[1]), b / (h[2] * h[2])];
     let st = f.stride();
@@ -122,46 +142,57 @@ pub fn advection(grid: &Grid, u: &MacVector, out: &mut MacVector) {
     advect_component(grid, u, 2, &mut out.z);
 }
 
-fn comp(u: &MacVector, c: usize) -> (&[Real], [usize; 3], [usize; 3]) {
+fn comp(u: &MacVector, c: usize) -> (&[Real], [usize; 3]) {
     match c {
-        0 => (u.x.data(), u.x.stride(), [1 + u.x.stride()[1] + u.x.stride()[2], 0, 0]),
-        1 => (u.y.data(), u.y.stride(), [1 + u.y.stride()[1] + u.y.stride()[2], 0, 0]),
-        _ => (u.z.data(), u.z.stride(), [1 + u.z.stride()[1] + u.z.stride()[2], 0, 0]),
+        0 => (u.x.data(), u.x.stride()),
+        1 => (u.y.data(), u.y.stride()),
+        _ => (u.z.data(), u.z.stride()),
     }
 }
 
 fn advect_component<L: Location>(grid: &Grid, u: &MacVector, c: usize, out: &mut Field<L>) {
     let h = grid.h();
     let inv = [1.0 / h[0], 1.0 / h[1], 1.0 / h[2]];
-    let (uc, sc, oc) = comp(u, c);
+    let (uc, sc) = comp(u, c);
     let [a1, a2] = match c {
         0 => [1, 2],
         1 => [0, 2],
         _ => [0, 1],
     };
-    let (ua1, s1, o1) = comp(u, a1);
-    let (ua2, s2, o2) = comp(u, a2);
+    let (ua1, s1) = comp(u, a1);
+    let (ua2, s2) = comp(u, a2);
     par_rows(grid, out, move |j, k, i0, row| {
-        for (q, v) in row.iter_mut().enumerate() {
-            let i = i0 + q;
-            let lin = |s: [usize; 3], o: [usize; 3]| o[0] + i * s[0] + j * s[1] + k * s[2];
-            let pc = lin(sc, oc);
-            // Centre flux along c.
-            let ec = sc[c];
-            let fp = 0.5 * (uc[pc] + uc[pc + ec]);
-            let fm = 0.5 * (uc[pc - ec] + uc[pc]);
-            let mut acc = (fp * fp - fm * fm) * inv[c];
-            // Edge fluxes along the two other axes.
-            for (ua, sa, oa, a) in [(ua1, s1, o1, a1), (ua2, s2, o2, a2)] {
-                let pa = lin(sa, oa);
-                let ea_c = sc[a]; // step along a in the u_c field
-                let ea_a = sa[a]; // step along a in the u_a field
-                let ec_a = sa[c]; // step along c in the u_a field
-                let lower = 0.5 * (uc[pc - ea_c] + uc[pc]) * 0.5 * (ua[pa - ec_a] + ua[pa]);
-                let upper = 0.5 * (uc[pc] + uc[pc + ea_c]) * 0.5 * (ua[pa + ea_a - ec_a] + ua[pa + ea_a]);
-                acc += (upper - lower) * inv[a];
+        let n = row.len();
+        // Linear index of (i0, j, k) in a field of strides `s` (one ghost layer).
+        let lin = |s: [usize; 3]| (i0 + 1) + (j + 1) * s[1] + (k + 1) * s[2];
+        let pc = lin(sc);
+        let ec = sc[c];
+        // Slices of u_c shifted by −e_c, 0, +e_c: the centre flux along c.
+        let uc0 = &uc[pc..pc + n];
+        let ucm = &uc[pc - ec..pc - ec + n];
+        let ucp = &uc[pc + ec..pc + ec + n];
+        for q in 0..n {
+            let fp = 0.5 * (uc0[q] + ucp[q]);
+            let fm = 0.5 * (ucm[q] + uc0[q]);
+            row[q] = (fp * fp - fm * fm) * inv[c];
+        }
+        // Edge fluxes along the two other axes a:
+        // F(p) = ū_c^a(p) ū_a^c(p) at the lower edge, F(p + e_a) at the upper one.
+        for (ua, sa, a) in [(ua1, s1, a1), (ua2, s2, a2)] {
+            let pa = lin(sa);
+            let (eca, eaa, ecc) = (sc[a], sa[a], sa[c]);
+            let uc_m = &uc[pc - eca..pc - eca + n];
+            let uc_p = &uc[pc + eca..pc + eca + n];
+            let ua_lo0 = &ua[pa..pa + n];
+            let ua_lom = &ua[pa - ecc..pa - ecc + n];
+            let ua_hi0 = &ua[pa + eaa..pa + eaa + n];
+            let ua_him = &ua[pa + eaa - ecc..pa + eaa - ecc + n];
+            let w = 0.25 * inv[a];
+            for q in 0..n {
+                let lower = (uc_m[q] + uc0[q]) * (ua_lom[q] + ua_lo0[q]);
+                let upper = (uc0[q] + uc_p[q]) * (ua_him[q] + ua_hi0[q]);
+                row[q] += (upper - lower) * w;
             }
-            *v = acc;
         }
     });
 }
@@ -175,9 +206,17 @@ mod tests {
     #[test]
     fn divergence_of_gradient_is_the_neumann_laplacian() {
         use Topology::*;
-        let g = Grid::new([6, 5, 4], [1.0, 1.2, 0.9], [0.0; 3], [Periodic, Bounded, Bounded]).unwrap();
+        let g = Grid::new(
+            [6, 5, 4],
+            [1.0, 1.2, 0.9],
+            [0.0; 3],
+            [Periodic, Bounded, Bounded],
+        )
+        .unwrap();
         let mut phi = Field::<Center>::zeros(&g);
-        phi.fill_with(&g, |p| (3.0 * p.x).sin() + p.y * p.y * p.z + (p.z * 2.0).cos());
+        phi.fill_with(&g, |p| {
+            (3.0 * p.x).sin() + p.y * p.y * p.z + (p.z * 2.0).cos()
+        });
         fill_ghosts_center(&g, &mut phi);
         let mut gphi = MacVector::zeros(&g);
         add_gradient(&g, &phi, 1.0, &mut gphi);
@@ -192,7 +231,11 @@ mod tests {
         spec.apply(0.0, 1.0, &x, &mut lx);
         let mut y = vec![0.0; spec.len()];
         dg.gather_box([0; 3], spec.dims(), &mut y);
-        let err = lx.iter().zip(&y).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let err = lx
+            .iter()
+            .zip(&y)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
         assert!(err < 1e-11, "D G != L_neumann: {err:e}");
     }
 }

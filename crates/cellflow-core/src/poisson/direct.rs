@@ -68,7 +68,6 @@ struct AxisPlan {
 const BLOCK: usize = 8;
 
 struct Worker {
-    line: Vec<Real>,
     block: Vec<Real>,
     tmp: Vec<Real>,
     cplx: Vec<Complex<Real>>,
@@ -79,9 +78,8 @@ struct Worker {
 impl Worker {
     fn new(m: usize, clen: usize, cs: usize, rs: usize) -> Self {
         Worker {
-            line: vec![0.0; m],
             block: vec![0.0; m * BLOCK],
-            tmp: vec![0.0; m],
+            tmp: vec![0.0; m * BLOCK],
             cplx: vec![Complex::new(0.0, 0.0); clen],
             cscratch: vec![Complex::new(0.0, 0.0); cs],
             rscratch: vec![0.0; rs],
@@ -112,42 +110,30 @@ impl std::fmt::Debug for DirectSolver {
 #[derive(Clone, Copy)]
 struct SyncPtr(*mut Real);
 // SAFETY: the pointer is only used to access disjoint lines of one array from different
-// threads inside `for_each_line`, which guarantees the disjointness.
+// threads inside `for_each_block`, which guarantees the disjointness.
 unsafe impl Send for SyncPtr {}
 unsafe impl Sync for SyncPtr {}
-
-#[allow(dead_code)]
-fn line_geometry(dims: [usize; 3], axis: usize, l: usize) -> (usize, usize, [usize; 3]) {
-    let [mx, my, _] = dims;
-    match axis {
-        0 => {
-            let (j, k) = (l % my, l / my);
-            (mx * (j + my * k), 1, [0, j, k])
-        }
-        1 => {
-            let (i, k) = (l % mx, l / mx);
-            (i + mx * my * k, mx, [i, 0, k])
-        }
-        _ => {
-            let (i, j) = (l % mx, l / mx);
-            (i + mx * j, mx * my, [i, j, 0])
-        }
-    }
-}
 
 impl DirectSolver {
     /// Plans the transforms for `spec`.
     pub fn new(spec: OperatorSpec) -> Result<DirectSolver, BuildError> {
         let dims = spec.dims();
         if dims.contains(&0) {
-            return Err(BuildError::invalid("direct solver", "an axis has no unknowns"));
+            return Err(BuildError::invalid(
+                "direct solver",
+                "an axis has no unknowns",
+            ));
         }
         // Line axis: prefer a DirichletCell axis (it has no fast transform), else any
         // bounded axis, the last one found.
         let line_axis = (0..3)
             .rev()
             .find(|&a| spec.axes[a].kind == AxisKind::DirichletCell)
-            .or_else(|| (0..3).rev().find(|&a| spec.axes[a].kind != AxisKind::Periodic));
+            .or_else(|| {
+                (0..3)
+                    .rev()
+                    .find(|&a| spec.axes[a].kind != AxisKind::Periodic)
+            });
         let mut rplanner = RealFftPlanner::<Real>::new();
         let mut dplanner = rustdct::DctPlanner::<Real>::new();
         let mut plans = Vec::with_capacity(3);
@@ -155,7 +141,11 @@ impl DirectSolver {
         for a in 0..3 {
             let op = spec.axes[a];
             let plan = if Some(a) == line_axis {
-                AxisPlan { transform: Transform::Identity, eig: vec![0.0; op.m], scale: 1.0 }
+                AxisPlan {
+                    transform: Transform::Identity,
+                    eig: vec![0.0; op.m],
+                    scale: 1.0,
+                }
             } else {
                 plan_axis(op, &mut rplanner, &mut dplanner)?
             };
@@ -172,7 +162,9 @@ impl DirectSolver {
         }
         let mmax = dims.iter().copied().max().unwrap_or(1);
         let nthreads = rayon::current_num_threads().max(1);
-        let workers = (0..nthreads).map(|_| Mutex::new(Worker::new(mmax, clen, cs, rs))).collect();
+        let workers = (0..nthreads)
+            .map(|_| Mutex::new(Worker::new(mmax, clen, cs, rs)))
+            .collect();
         let mut solver = DirectSolver {
             spec,
             total_scale: 1.0,
@@ -198,48 +190,49 @@ impl DirectSolver {
         let m = self.spec.axes[a].m;
         let mut w = self.workers[0].lock().unwrap_or_else(|e| e.into_inner());
         let x: Vec<Real> = (0..m).map(|i| 1.0 + ((i * 7919) % 13) as Real).collect();
-        w.line[..m].copy_from_slice(&x);
-        forward(&self.plans[a], m, &mut w);
-        inverse(&self.plans[a], m, &mut w);
-        let num: Real = w.line[..m].iter().zip(&x).map(|(y, x)| y * x).sum();
+        let mut y = x.clone();
+        forward(&self.plans[a], m, &mut y, &mut w);
+        inverse(&self.plans[a], m, &mut y, &mut w);
+        let num: Real = y.iter().zip(&x).map(|(y, x)| y * x).sum();
         let den: Real = x.iter().map(|x| x * x).sum();
         num / den
     }
 
-    /// Applies `f(worker, indices_of_line)` to every line along `axis` (the line's values in
-    /// `worker.line`), in parallel. Lines along y and z are strided; they are gathered in
-    /// blocks of [`BLOCK`] neighbouring x-indices so that each memory access brings a full
-    /// cache line (a power-of-two stride would otherwise thrash the cache).
-    fn for_each_line(
+    /// Applies `f(worker, nb, idx0)` to every block of up to [`BLOCK`] neighbouring lines
+    /// along `axis`, in parallel. The block is gathered into `worker.block` with layout
+    /// `[r * BLOCK + b]` (element `r` of line `b`); line `b` has the indices `idx0` advanced
+    /// by `b` along the block axis (y for lines along x, else x). Gathering neighbouring lines
+    /// together makes every memory access use a full cache line (a power-of-two stride would
+    /// otherwise thrash the cache) and lets the line solve run across lines in SIMD lanes.
+    fn for_each_block(
         work: &mut [Real],
         dims: [usize; 3],
         axis: usize,
         workers: &[Mutex<Worker>],
-        f: &(dyn Fn(&mut Worker, [usize; 3]) + Sync),
+        f: &(dyn Fn(&mut Worker, usize, [usize; 3]) + Sync),
     ) {
         let [mx, my, mz] = dims;
         let m = dims[axis];
         let len = work.len();
-        if axis == 0 {
-            work.par_chunks_mut(mx).enumerate().with_min_len(8).for_each(|(l, row)| {
-                let t = rayon::current_thread_index().unwrap_or(0) % workers.len();
-                let mut w = workers[t].lock().unwrap_or_else(|e| e.into_inner());
-                w.line[..mx].copy_from_slice(row);
-                f(&mut w, [0, l % my, l / my]);
-                row.copy_from_slice(&w.line[..mx]);
-            });
-            return;
-        }
-        let (stride, outer) = if axis == 1 { (mx, mz) } else { (mx * my, my) };
-        let nblocks = mx.div_ceil(BLOCK);
+        // (element stride, line stride, block-axis extent, outer extent)
+        let (stride, bstride, bext, outer) = match axis {
+            0 => (1, mx, my, mz),
+            1 => (mx, 1, mx, mz),
+            _ => (mx * my, 1, mx, my),
+        };
+        let nblocks = bext.div_ceil(BLOCK);
         let ptr = SyncPtr(work.as_mut_ptr());
         (0..nblocks * outer).into_par_iter().for_each(move |task| {
             let p = ptr;
             let (ib, o) = (task % nblocks, task / nblocks);
-            let i0 = ib * BLOCK;
-            let nb = BLOCK.min(mx - i0);
-            let base = i0 + if axis == 1 { mx * my * o } else { mx * o };
-            debug_assert!(base + stride * (m - 1) + nb <= len);
+            let b0 = ib * BLOCK;
+            let nb = BLOCK.min(bext - b0);
+            let (base, idx0) = match axis {
+                0 => (mx * (b0 + my * o), [0, b0, o]),
+                1 => (b0 + mx * my * o, [b0, 0, o]),
+                _ => (b0 + mx * o, [b0, o, 0]),
+            };
+            debug_assert!(base + stride * (m - 1) + bstride * (nb - 1) < len);
             let t = rayon::current_thread_index().unwrap_or(0) % workers.len();
             let mut guard = workers[t].lock().unwrap_or_else(|e| e.into_inner());
             let w = &mut *guard;
@@ -247,23 +240,91 @@ impl DirectSolver {
                 for b in 0..nb {
                     // SAFETY: tasks address disjoint sets of lines (distinct (block, outer)
                     // pairs), all inside `work` (checked above); no other access is live.
-                    w.block[b * m + r] = unsafe { *p.0.add(base + stride * r + b) };
+                    w.block[r * BLOCK + b] = unsafe { *p.0.add(base + stride * r + bstride * b) };
+                }
+                for b in nb..BLOCK {
+                    w.block[r * BLOCK + b] = w.block[r * BLOCK];
                 }
             }
-            for b in 0..nb {
-                let (line, block) = (&mut w.line, &w.block);
-                line[..m].copy_from_slice(&block[b * m..(b + 1) * m]);
-                let idx = if axis == 1 { [i0 + b, 0, o] } else { [i0 + b, o, 0] };
-                f(w, idx);
-                let (line, block) = (&w.line, &mut w.block);
-                block[b * m..(b + 1) * m].copy_from_slice(&line[..m]);
-            }
+            f(w, nb, idx0);
             for r in 0..m {
                 for b in 0..nb {
                     // SAFETY: as above.
-                    unsafe { *p.0.add(base + stride * r + b) = w.block[b * m + r] };
+                    unsafe { *p.0.add(base + stride * r + bstride * b) = w.block[r * BLOCK + b] };
                 }
             }
+        });
+    }
+
+    /// Applies the forward or inverse 1D transform of `plan` to every line along `axis`.
+    /// Lines along x are contiguous and are transformed where they lie; lines along y and z
+    /// are gathered [`BLOCK`] at a time into `worker.block` (line-major), transformed there,
+    /// and scattered back, so every memory access uses a whole cache line.
+    fn transform_axis(
+        work: &mut [Real],
+        dims: [usize; 3],
+        axis: usize,
+        workers: &[Mutex<Worker>],
+        plan: &AxisPlan,
+        fwd: bool,
+    ) {
+        let [mx, my, _] = dims;
+        let m = dims[axis];
+        let apply = |line: &mut [Real], w: &mut Worker| {
+            if fwd {
+                forward(plan, m, line, w);
+            } else {
+                inverse(plan, m, line, w);
+            }
+        };
+        if axis == 0 {
+            work.par_chunks_mut(mx * BLOCK.min(my)).for_each(|rows| {
+                let t = rayon::current_thread_index().unwrap_or(0) % workers.len();
+                let mut guard = workers[t].lock().unwrap_or_else(|e| e.into_inner());
+                for line in rows.chunks_mut(mx) {
+                    apply(line, &mut guard);
+                }
+            });
+            return;
+        }
+        let len = work.len();
+        let (stride, outer) = if axis == 1 {
+            (mx, dims[2])
+        } else {
+            (mx * my, my)
+        };
+        let nblocks = mx.div_ceil(BLOCK);
+        let ptr = SyncPtr(work.as_mut_ptr());
+        (0..nblocks * outer).into_par_iter().for_each(move |task| {
+            let p = ptr;
+            let (ib, o) = (task % nblocks, task / nblocks);
+            let b0 = ib * BLOCK;
+            let nb = BLOCK.min(mx - b0);
+            let base = b0 + if axis == 1 { mx * my * o } else { mx * o };
+            debug_assert!(base + stride * (m - 1) + nb <= len);
+            let t = rayon::current_thread_index().unwrap_or(0) % workers.len();
+            let mut guard = workers[t].lock().unwrap_or_else(|e| e.into_inner());
+            let w = &mut *guard;
+            let mut block = std::mem::take(&mut w.block);
+            for r in 0..m {
+                // SAFETY: tasks address disjoint sets of lines (distinct (block, outer)
+                // pairs), all inside `work` (checked above); no other access is live.
+                let src = unsafe { std::slice::from_raw_parts(p.0.add(base + stride * r), nb) };
+                for (b, v) in src.iter().enumerate() {
+                    block[b * m + r] = *v;
+                }
+            }
+            for line in block[..nb * m].chunks_mut(m) {
+                apply(line, w);
+            }
+            for r in 0..m {
+                // SAFETY: as above.
+                let dst = unsafe { std::slice::from_raw_parts_mut(p.0.add(base + stride * r), nb) };
+                for (b, v) in dst.iter_mut().enumerate() {
+                    *v = block[b * m + r];
+                }
+            }
+            w.block = block;
         });
     }
 
@@ -276,14 +337,12 @@ impl DirectSolver {
         let plans = &self.plans;
         for ax in 0..3 {
             if !matches!(plans[ax].transform, Transform::Identity) {
-                let m = dims[ax];
-                Self::for_each_line(data, dims, ax, &self.workers, &|w, _| forward(&plans[ax], m, w));
+                Self::transform_axis(data, dims, ax, &self.workers, &plans[ax], true);
             }
         }
         for ax in 0..3 {
             if !matches!(plans[ax].transform, Transform::Identity) {
-                let m = dims[ax];
-                Self::for_each_line(data, dims, ax, &self.workers, &|w, _| inverse(&plans[ax], m, w));
+                Self::transform_axis(data, dims, ax, &self.workers, &plans[ax], false);
             }
         }
     }
@@ -307,12 +366,21 @@ fn plan_axis(
     let m = op.m;
     let h2 = op.h * op.h;
     let eig_closed = |perm: &dyn Fn(usize) -> usize| -> Vec<Real> {
-        (0..m).map(|p| op.eigenvalue(perm(p)).unwrap_or(0.0)).collect()
+        (0..m)
+            .map(|p| op.eigenvalue(perm(p)).unwrap_or(0.0))
+            .collect()
     };
     Ok(match op.kind {
-        AxisKind::Periodic if m == 1 => AxisPlan { transform: Transform::Identity, eig: vec![0.0], scale: 1.0 },
+        AxisKind::Periodic if m == 1 => AxisPlan {
+            transform: Transform::Identity,
+            eig: vec![0.0],
+            scale: 1.0,
+        },
         AxisKind::Periodic => AxisPlan {
-            transform: Transform::Fft { fwd: rplanner.plan_fft_forward(m), inv: rplanner.plan_fft_inverse(m) },
+            transform: Transform::Fft {
+                fwd: rplanner.plan_fft_forward(m),
+                inv: rplanner.plan_fft_inverse(m),
+            },
             // Packed layout: p = 0 → k = 0; p = 2k−1, 2k → mode k; p = m−1 (m even) → m/2.
             eig: eig_closed(&|p| p.div_ceil(2)),
             scale: 1.0,
@@ -329,7 +397,13 @@ fn plan_axis(
         },
         AxisKind::DirichletCell => {
             // S = D⁻¹ A D, A = h² L_a, symmetric tridiagonal.
-            let d = |r: usize| if r == 0 || r == m - 1 { 2.0 / 3.0_f64.sqrt() } else { 1.0 };
+            let d = |r: usize| {
+                if r == 0 || r == m - 1 {
+                    2.0 / 3.0_f64.sqrt()
+                } else {
+                    1.0
+                }
+            };
             let mut diag = vec![0.0; m];
             let mut off = vec![0.0; m];
             for r in 0..m {
@@ -359,9 +433,15 @@ fn plan_axis(
     })
 }
 
-fn forward(plan: &AxisPlan, m: usize, w: &mut Worker) {
-    let Worker { line, tmp, cplx, cscratch, rscratch, .. } = w;
-    let line = &mut line[..m];
+/// Forward transform of one contiguous line (`line.len() == m`) in place.
+fn forward(plan: &AxisPlan, m: usize, line: &mut [Real], w: &mut Worker) {
+    let Worker {
+        tmp,
+        cplx,
+        cscratch,
+        rscratch,
+        ..
+    } = w;
     match &plan.transform {
         Transform::Identity => {}
         Transform::Fft { fwd, .. } => {
@@ -377,15 +457,25 @@ fn forward(plan: &AxisPlan, m: usize, w: &mut Worker) {
                 line[m - 1] = out[m / 2].re;
             }
         }
-        Transform::Dct2(t) => t.process_dct2_with_scratch(line, &mut rscratch[..t.get_scratch_len()]),
-        Transform::Dst1(t) => t.process_dst1_with_scratch(line, &mut rscratch[..t.get_scratch_len()]),
+        Transform::Dct2(t) => {
+            t.process_dct2_with_scratch(line, &mut rscratch[..t.get_scratch_len()])
+        }
+        Transform::Dst1(t) => {
+            t.process_dst1_with_scratch(line, &mut rscratch[..t.get_scratch_len()])
+        }
         Transform::Dense { fwd, .. } => dense_apply(fwd, m, line, &mut tmp[..m]),
     }
 }
 
-fn inverse(plan: &AxisPlan, m: usize, w: &mut Worker) {
-    let Worker { line, tmp, cplx, cscratch, rscratch, .. } = w;
-    let line = &mut line[..m];
+/// Inverse transform of one contiguous line in place.
+fn inverse(plan: &AxisPlan, m: usize, line: &mut [Real], w: &mut Worker) {
+    let Worker {
+        tmp,
+        cplx,
+        cscratch,
+        rscratch,
+        ..
+    } = w;
     match &plan.transform {
         Transform::Identity => {}
         Transform::Fft { inv, .. } => {
@@ -399,8 +489,12 @@ fn inverse(plan: &AxisPlan, m: usize, w: &mut Worker) {
             }
             let _ = inv.process_with_scratch(inp, line, &mut cscratch[..inv.get_scratch_len()]);
         }
-        Transform::Dct2(t) => t.process_dct3_with_scratch(line, &mut rscratch[..t.get_scratch_len()]),
-        Transform::Dst1(t) => t.process_dst1_with_scratch(line, &mut rscratch[..t.get_scratch_len()]),
+        Transform::Dct2(t) => {
+            t.process_dct3_with_scratch(line, &mut rscratch[..t.get_scratch_len()])
+        }
+        Transform::Dst1(t) => {
+            t.process_dst1_with_scratch(line, &mut rscratch[..t.get_scratch_len()])
+        }
         Transform::Dense { inv, .. } => dense_apply(inv, m, line, &mut tmp[..m]),
     }
 }
@@ -417,7 +511,10 @@ fn dense_apply(mat: &[Real], m: usize, line: &mut [Real], tmp: &mut [Real]) {
 /// off-diagonal `e` (`e[i]` couples `i` and `i+1`) by the implicit QL algorithm with
 /// Wilkinson shifts (EISPACK `tql2`). Returns eigenvalues and the column-major orthonormal
 /// eigenvector matrix (`q[r + m c]` = component `r` of eigenvector `c`).
-pub fn symmetric_tridiagonal_eigen(d: &[Real], e: &[Real]) -> Result<(Vec<Real>, Vec<Real>), String> {
+pub fn symmetric_tridiagonal_eigen(
+    d: &[Real],
+    e: &[Real],
+) -> Result<(Vec<Real>, Vec<Real>), String> {
     let n = d.len();
     let mut d = d.to_vec();
     let mut e: Vec<Real> = e.iter().copied().chain(std::iter::once(0.0)).collect();
@@ -491,7 +588,13 @@ impl EllipticSolver for DirectSolver {
         &self.spec
     }
 
-    fn solve(&mut self, a: Real, b: Real, rhs: &[Real], x: &mut [Real]) -> Result<SolveStats, SolveError> {
+    fn solve(
+        &mut self,
+        a: Real,
+        b: Real,
+        rhs: &[Real],
+        x: &mut [Real],
+    ) -> Result<SolveStats, SolveError> {
         let n = self.spec.len();
         if rhs.len() != n || x.len() != n {
             return Err(SolveError::Size(format!(
@@ -500,11 +603,38 @@ impl EllipticSolver for DirectSolver {
                 x.len()
             )));
         }
+        let mut work = std::mem::take(&mut self.work);
+        work.par_iter_mut()
+            .zip(rhs.par_iter())
+            .for_each(|(w, r)| *w = *r);
+        let stats = self.solve_in_place(a, b, &mut work);
+        x.par_iter_mut()
+            .zip(work.par_iter())
+            .for_each(|(x, w)| *x = *w);
+        self.work = work;
+        stats
+    }
+
+    fn prefers_in_place(&self) -> bool {
+        true
+    }
+
+    fn solve_in_place(
+        &mut self,
+        a: Real,
+        b: Real,
+        work: &mut [Real],
+    ) -> Result<SolveStats, SolveError> {
+        let n = self.spec.len();
+        if work.len() != n {
+            return Err(SolveError::Size(format!(
+                "direct solver expects {n} unknowns, got {}",
+                work.len()
+            )));
+        }
         self.ensure_workers();
         let singular = a == 0.0 && self.spec.has_constant_nullspace();
         let dims = self.spec.dims();
-        let work = &mut self.work;
-        work.par_iter_mut().zip(rhs.par_iter()).for_each(|(w, r)| *w = *r);
         if singular {
             let mean = work.par_iter().sum::<Real>() / n as Real;
             work.par_iter_mut().for_each(|w| *w -= mean);
@@ -513,8 +643,7 @@ impl EllipticSolver for DirectSolver {
         let workers = &self.workers;
         for ax in 0..3 {
             if Some(ax) != self.line_axis && !matches!(plans[ax].transform, Transform::Identity) {
-                let m = dims[ax];
-                Self::for_each_line(work, dims, ax, workers, &|w, _| forward(&plans[ax], m, w));
+                Self::transform_axis(work, dims, ax, workers, &plans[ax], true);
             }
         }
         let inv_scale = 1.0 / self.total_scale;
@@ -526,59 +655,98 @@ impl EllipticSolver for DirectSolver {
                     let (j, k) = (l % my, l / my);
                     for (i, v) in row.iter_mut().enumerate() {
                         let den = a + b * (ex[i] + ey[j] + ez[k]);
-                        *v = if singular && i == 0 && j == 0 && k == 0 { 0.0 } else { *v * inv_scale / den };
+                        *v = if singular && i == 0 && j == 0 && k == 0 {
+                            0.0
+                        } else {
+                            *v * inv_scale / den
+                        };
                     }
                 });
             }
             Some(t) => {
                 let op = self.spec.axes[t];
-                Self::for_each_line(work, dims, t, workers, &|w, idx| {
-                    let mu: Real = (0..3).filter(|&ax| ax != t).map(|ax| plans[ax].eig[idx[ax]]).sum();
-                    let zero_mode = singular && (0..3).filter(|&ax| ax != t).all(|ax| idx[ax] == 0);
-                    thomas_line(op, a + b * mu, b, inv_scale, zero_mode, w);
+                let bax = if t == 0 { 1 } else { 0 };
+                Self::for_each_block(work, dims, t, workers, &|w, nb, idx0| {
+                    let mut shift = [0.0; BLOCK];
+                    let mut pin = [false; BLOCK];
+                    for l in 0..BLOCK {
+                        let mut idx = idx0;
+                        idx[bax] += l.min(nb - 1);
+                        let mu: Real = (0..3)
+                            .filter(|&ax| ax != t)
+                            .map(|ax| plans[ax].eig[idx[ax]])
+                            .sum();
+                        shift[l] = a + b * mu;
+                        pin[l] = singular && (0..3).filter(|&ax| ax != t).all(|ax| idx[ax] == 0);
+                    }
+                    thomas_block(op, &shift, b, inv_scale, &pin, w);
                 });
             }
         }
         for ax in 0..3 {
             if Some(ax) != self.line_axis && !matches!(plans[ax].transform, Transform::Identity) {
-                let m = dims[ax];
-                Self::for_each_line(work, dims, ax, workers, &|w, _| inverse(&plans[ax], m, w));
+                Self::transform_axis(work, dims, ax, workers, &plans[ax], false);
             }
         }
         if singular {
             let mean = work.par_iter().sum::<Real>() / n as Real;
             work.par_iter_mut().for_each(|w| *w -= mean);
         }
-        x.par_iter_mut().zip(work.par_iter()).for_each(|(x, w)| *x = *w);
-        Ok(SolveStats { iterations: 1, residual: 0.0, convergence_factor: 0.0 })
+        Ok(SolveStats {
+            iterations: 1,
+            residual: 0.0,
+            convergence_factor: 0.0,
+        })
     }
 }
 
-/// Solves `(shift I + b L_t) y = scale · line` in place on `w.line` (Thomas algorithm,
-/// `w.tmp` holds the modified super-diagonal). With `pin`, the singular Neumann zero mode
-/// is made regular by fixing `y_0 = 0` (the mean is removed afterwards).
-fn thomas_line(op: AxisOperator, shift: Real, b: Real, scale: Real, pin: bool, w: &mut Worker) {
+/// Solves `(shift_b I + b L_t) y_b = scale · rhs_b` for the [`BLOCK`] lines of a block in
+/// place on `w.block` (layout `[r * BLOCK + b]`), by the Thomas algorithm run across the
+/// lines in lock-step so that the divisions of different lines overlap (SIMD lanes); `w.tmp`
+/// holds the modified super-diagonals. With `pin[b]`, the singular Neumann zero mode of
+/// line `b` is made regular by fixing `y_0 = 0` (the mean is removed afterwards). Lanes
+/// beyond the block's real lines solve a harmless copy of line 0 and are not written back.
+fn thomas_block(
+    op: AxisOperator,
+    shift: &[Real; BLOCK],
+    b: Real,
+    scale: Real,
+    pin: &[bool; BLOCK],
+    w: &mut Worker,
+) {
     let m = op.m;
     let s = b / (op.h * op.h);
-    let Worker { line, tmp, .. } = w;
-    let (y, c) = (&mut line[..m], &mut tmp[..m]);
-    let row = |r: usize| {
-        let (lo, d, up) = op.row(r);
-        (s * lo, shift + s * d, s * up)
-    };
-    // Forward sweep.
-    let (_, d0, u0) = row(0);
-    let (d0, u0, y0) = if pin { (1.0, 0.0, 0.0) } else { (d0, u0, y[0] * scale) };
-    c[0] = u0 / d0;
-    y[0] = y0 / d0;
+    let Worker { block, tmp, .. } = w;
+    let (y, c) = (&mut block[..m * BLOCK], &mut tmp[..m * BLOCK]);
+    let (_, d0, u0) = op.row(0);
+    for l in 0..BLOCK {
+        let (dd, uu, yy) = if pin[l] {
+            (1.0, 0.0, 0.0)
+        } else {
+            (shift[l] + s * d0, s * u0, y[l] * scale)
+        };
+        c[l] = uu / dd;
+        y[l] = yy / dd;
+    }
     for r in 1..m {
-        let (lo, d, up) = row(r);
-        let den = d - lo * c[r - 1];
-        c[r] = up / den;
-        y[r] = (y[r] * scale - lo * y[r - 1]) / den;
+        let (lo, d, up) = op.row(r);
+        let (lo, d, up) = (s * lo, s * d, s * up);
+        let (prev, cur) = y.split_at_mut(r * BLOCK);
+        let (cprev, ccur) = c.split_at_mut(r * BLOCK);
+        let yp = &prev[(r - 1) * BLOCK..];
+        let cp = &cprev[(r - 1) * BLOCK..];
+        for l in 0..BLOCK {
+            let den = shift[l] + d - lo * cp[l];
+            ccur[l] = up / den;
+            cur[l] = (cur[l] * scale - lo * yp[l]) / den;
+        }
     }
     for r in (0..m - 1).rev() {
-        y[r] -= c[r] * y[r + 1];
+        let (cur, next) = y.split_at_mut((r + 1) * BLOCK);
+        let cr = &c[r * BLOCK..(r + 1) * BLOCK];
+        for l in 0..BLOCK {
+            cur[r * BLOCK + l] -= cr[l] * next[l];
+        }
     }
 }
 
@@ -601,7 +769,10 @@ mod tests {
                 if r + 1 < n {
                     av += e[r] * q[r + 1 + n * c];
                 }
-                assert!((av - vals[c] * q[r + n * c]).abs() < 1e-12, "A q = λ q fails at ({r},{c})");
+                assert!(
+                    (av - vals[c] * q[r + n * c]).abs() < 1e-12,
+                    "A q = λ q fails at ({r},{c})"
+                );
             }
             let norm: Real = (0..n).map(|r| q[r + n * c].powi(2)).sum();
             assert!((norm - 1.0).abs() < 1e-12);

@@ -47,4 +47,22 @@ pub trait EllipticSolver: Send {
         rhs: &[Real],
         x: &mut [Real],
     ) -> Result<SolveStats, SolveError>;
+
+    /// Whether [`EllipticSolver::solve_in_place`] is supported and cheaper than
+    /// [`EllipticSolver::solve`] (direct solvers: it saves two copies of the data).
+    fn prefers_in_place(&self) -> bool {
+        false
+    }
+
+    /// Solves `(a I + b L) x = r` with `x` holding `r` on entry and the solution on exit.
+    /// The default reports that the solver does not support it.
+    fn solve_in_place(
+        &mut self,
+        a: Real,
+        b: Real,
+        x: &mut [Real],
+    ) -> Result<SolveStats, SolveError> {
+        let _ = (a, b, x);
+        Err(SolveError::Size("this solver has no in-place solve".into()))
+    }
 }
