@@ -5,18 +5,40 @@
 //! [`report::Report`]: the case it ran, every measured number, the reference values and a
 //! pass/fail verdict per criterion, plus the series to plot.
 
-pub mod report;
 pub mod bench_fluid;
+pub mod channel;
 pub mod bench_membrane;
+pub mod report;
 pub mod stretching;
 pub mod taylor_green;
 
 /// A named validation: `(name, description, runner)`.
-pub type Validation = (&'static str, &'static str, fn(bool) -> Result<report::Report, String>);
+pub type Validation = (
+    &'static str,
+    &'static str,
+    fn(bool) -> Result<report::Report, String>,
+);
 
 /// Every validation `cellflow validate` knows, in the order `--list` prints them.
 pub fn registry() -> Vec<Validation> {
     vec![
         ("taylor-green", "2D Taylor–Green vortex, space and time convergence vs paper Table 1 (§4.1)", taylor_green::taylor_green),
+        ("channel-flows", "plane Couette and Poiseuille flow reach their exact profiles", channel::channel_flows),
+        ("abc-flow", "3D ABC flow decays as exp(-t/Re), second-order convergence", channel::abc_flow),
     ]
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn channel_flows_quick_passes() {
+        let r = crate::channel::channel_flows(true).unwrap();
+        assert!(r.passed(), "{}", r.markdown());
+    }
+
+    #[test]
+    fn abc_flow_quick_passes() {
+        let r = crate::channel::abc_flow(true).unwrap();
+        assert!(r.passed(), "{}", r.markdown());
+    }
 }

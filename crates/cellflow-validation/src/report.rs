@@ -383,6 +383,19 @@ fn fmt_num(v: f64) -> String {
     }
 }
 
+fn fmt_tick(v: f64) -> String {
+    let a = v.abs();
+    if a == 0.0 {
+        "0".into()
+    } else if !(1e-3..1e4).contains(&a) {
+        format!("{v:.0e}")
+    } else {
+        let s = format!("{v:.4}");
+        let s = s.trim_end_matches('0').trim_end_matches('.');
+        s.to_string()
+    }
+}
+
 fn bounds(vals: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
     let mut lo = f64::INFINITY;
     let mut hi = f64::NEG_INFINITY;
@@ -437,6 +450,8 @@ where
             let mut chart = $chart;
             chart
                 .configure_mesh()
+                .x_label_formatter(&|v| fmt_tick(*v))
+                .y_label_formatter(&|v| fmt_tick(*v))
                 .x_desc(plot.x_label.as_str())
                 .y_desc(plot.y_label.as_str())
                 .label_style(("sans-serif", 13))

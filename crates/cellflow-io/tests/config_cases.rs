@@ -1,0 +1,112 @@
+//! Case files: every shipped case parses and resolves; bad input is rejected with the key named.
+
+use std::path::Path;
+
+use cellflow_io::config::{load_case, parse_case};
+
+const GOOD: &str = r#"
+[case]
+name = "t"
+[domain]
+cells = [8, 16, 1]
+length = ["5 um", "20 um", "1 um"]
+topology = ["periodic", "bounded", "flat"]
+[fluid]
+density = "1000 kg/m^3"
+viscosity = "1e-3 Pa*s"
+[walls]
+y_low = ["-0.1 m/s", "0 m/s", "0 m/s"]
+y_high = ["0.1 m/s", "0 m/s", "0 m/s"]
+[time]
+dt = "1e-6 s"
+steps = 10
+"#;
+
+fn err(text: &str, overrides: &[&str]) -> String {
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    match parse_case(text, "case.toml", &o) {
+        Ok(_) => panic!("case was accepted: {overrides:?}"),
+        Err(e) => e.to_string(),
+    }
+}
+
+#[test]
+fn every_shipped_case_parses_and_resolves() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../cases");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let p = entry.unwrap().path();
+        if p.extension().and_then(|e| e.to_str()) == Some("toml") {
+            let rc = load_case(&p, &[]).unwrap_or_else(|e| panic!("{e}"));
+            assert!(
+                rc.steps > 0 && rc.dt > 0.0 && rc.derived.reynolds > 0.0,
+                "{}",
+                p.display()
+            );
+            rc.initial_state()
+                .unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            n += 1;
+        }
+    }
+    assert!(n >= 4, "expected the shipped cases, found {n}");
+}
+
+#[test]
+fn good_case_resolves_with_derived_numbers() {
+    let rc = parse_case(GOOD, "case.toml", &[]).unwrap();
+    // L_c = 20 µm (the bounded axis), U_c = 0.1 m/s (wall speed): Re = 1000·0.1·2e-5/1e-3 = 2.
+    assert!((rc.derived.reynolds - 2.0).abs() < 1e-12);
+    assert!((rc.dt - 1e-6 / (2e-5 / 0.1)).abs() < 1e-15);
+    assert_eq!(rc.steps, 10);
+}
+
+#[test]
+fn overrides_apply_by_dotted_key() {
+    let o = vec![
+        "time.steps=3".to_string(),
+        "fluid.viscosity=\"2e-3 Pa*s\"".to_string(),
+    ];
+    let rc = parse_case(GOOD, "case.toml", &o).unwrap();
+    assert_eq!(rc.steps, 3);
+    assert!((rc.derived.reynolds - 1.0).abs() < 1e-12);
+}
+
+#[test]
+fn bad_input_is_rejected_naming_the_key() {
+    let cases: &[(&[&str], &str)] = &[
+        (&["fluid.viscosity=\"-1e-3 Pa*s\""], "fluid.viscosity"),
+        (&["fluid.viscosity=\"1e-3 um\""], "fluid.viscosity"),
+        (&["fluid.colour=\"red\""], "colour"),
+        (&["domain.cells=[8, 0, 1]"], "domain.cells[1]"),
+        (&["domain.cells=[8, 16, 2]"], "domain.cells[2]"),
+        (
+            &["domain.length=[\"5 um\", \"-20 um\", \"1 um\"]"],
+            "domain.length[1]",
+        ),
+        (&["time.dt=\"1e-3 s\""], "time.dt"),
+        (
+            &["walls.x_low=[\"1 m/s\", \"0 m/s\", \"0 m/s\"]"],
+            "walls.x_low",
+        ),
+        (
+            &["walls.y_low=[\"0 m/s\", \"1 m/s\", \"0 m/s\"]"],
+            "walls.y_low",
+        ),
+        (&["time.steps=0"], "time.steps"),
+        (&["case.units=\"furlongs\""], "units"),
+        (&["fluid.advection=\"rk4\""], "advection"),
+    ];
+    for (o, key) in cases {
+        let e = err(GOOD, o);
+        assert!(e.contains(key), "{o:?}: message does not name {key}: {e}");
+        assert!(e.starts_with("case.toml"), "{e}");
+    }
+}
+
+#[test]
+fn malformed_toml_is_rejected_with_a_position() {
+    let e = err("[case\nname = 1", &[]);
+    assert!(e.contains("case.toml") && e.contains("line"), "{e}");
+    let e = err("", &[]);
+    assert!(e.contains("case"), "{e}");
+}
