@@ -238,4 +238,38 @@ mod tests {
             .fold(0.0, f64::max);
         assert!(err < 1e-11, "D G != L_neumann: {err:e}");
     }
+
+    /// The flux-form advection of a smooth periodic (non-solenoidal) field converges to
+    /// the analytic `∇·(u u)` at second order.
+    #[test]
+    fn advection_converges_at_second_order() {
+        use std::f64::consts::PI;
+        let mut errs = vec![];
+        let ns = [16usize, 32, 64];
+        for &n in &ns {
+            let l = 2.0 * PI;
+            let g = Grid::new([n, n, n], [l; 3], [0.0; 3], [Topology::Periodic; 3]).unwrap();
+            let mut u = MacVector::zeros(&g);
+            // u = (sin y, cos z + 0.5 sin x, sin x cos y)
+            u.x.fill_with(&g, |p| p.y.sin());
+            u.y.fill_with(&g, |p| p.z.cos() + 0.5 * p.x.sin());
+            u.z.fill_with(&g, |p| p.x.sin() * p.y.cos());
+            let bc = FluidBoundaries::no_slip(&g);
+            fill_ghosts_velocity(&g, &bc, &mut u);
+            let mut n_u = MacVector::zeros(&g);
+            advection(&g, &u, &mut n_u);
+            // x-component: ∂(uu)/∂x + ∂(uv)/∂y + ∂(uw)/∂z with u = sin y, v = cos z + ½ sin x,
+            // w = sin x cos y: = 0 + cos y (cos z + ½ sin x) + sin y · 0 (∂w/∂z = 0, u indep. of z).
+            let mut e: f64 = 0.0;
+            n_u.x.for_each_interior(|i, j, k, v| {
+                let p = g.position::<crate::grid::FaceX>(i, j, k);
+                let exact = p.y.cos() * (p.z.cos() + 0.5 * p.x.sin());
+                e = e.max((v - exact).abs());
+            });
+            errs.push(e);
+        }
+        let o1 = (errs[0] / errs[1]).log2();
+        let o2 = (errs[1] / errs[2]).log2();
+        assert!(o1 > 1.9 && o2 > 1.9, "advection orders {o1:.3}, {o2:.3}; errors {errs:?}");
+    }
 }

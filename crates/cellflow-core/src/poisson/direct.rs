@@ -64,11 +64,15 @@ struct AxisPlan {
     scale: Real,
 }
 
-/// Lines gathered together along y and z (8 doubles = one 64-byte cache line).
+/// Lines solved together by the line solve (SIMD lanes; 8 doubles = one 64-byte cache line).
 const BLOCK: usize = 8;
+/// Lines gathered together for the transforms along y and z: 32 neighbouring x-lines touch
+/// four cache lines per memory page, which keeps TLB misses low for the large z stride.
+const TBLOCK: usize = 32;
 
 struct Worker {
     block: Vec<Real>,
+    tblock: Vec<Real>,
     tmp: Vec<Real>,
     cplx: Vec<Complex<Real>>,
     cscratch: Vec<Complex<Real>>,
@@ -79,6 +83,7 @@ impl Worker {
     fn new(m: usize, clen: usize, cs: usize, rs: usize) -> Self {
         Worker {
             block: vec![0.0; m * BLOCK],
+            tblock: vec![0.0; m * TBLOCK],
             tmp: vec![0.0; m * BLOCK],
             cplx: vec![Complex::new(0.0, 0.0); clen],
             cscratch: vec![Complex::new(0.0, 0.0); cs],
@@ -258,7 +263,7 @@ impl DirectSolver {
 
     /// Applies the forward or inverse 1D transform of `plan` to every line along `axis`.
     /// Lines along x are contiguous and are transformed where they lie; lines along y and z
-    /// are gathered [`BLOCK`] at a time into `worker.block` (line-major), transformed there,
+    /// are gathered [`TBLOCK`] at a time into `worker.block` (line-major), transformed there,
     /// and scattered back, so every memory access uses a whole cache line.
     fn transform_axis(
         work: &mut [Real],
@@ -293,19 +298,19 @@ impl DirectSolver {
         } else {
             (mx * my, my)
         };
-        let nblocks = mx.div_ceil(BLOCK);
+        let nblocks = mx.div_ceil(TBLOCK);
         let ptr = SyncPtr(work.as_mut_ptr());
         (0..nblocks * outer).into_par_iter().for_each(move |task| {
             let p = ptr;
             let (ib, o) = (task % nblocks, task / nblocks);
-            let b0 = ib * BLOCK;
-            let nb = BLOCK.min(mx - b0);
+            let b0 = ib * TBLOCK;
+            let nb = TBLOCK.min(mx - b0);
             let base = b0 + if axis == 1 { mx * my * o } else { mx * o };
             debug_assert!(base + stride * (m - 1) + nb <= len);
             let t = rayon::current_thread_index().unwrap_or(0) % workers.len();
             let mut guard = workers[t].lock().unwrap_or_else(|e| e.into_inner());
             let w = &mut *guard;
-            let mut block = std::mem::take(&mut w.block);
+            let mut block = std::mem::take(&mut w.tblock);
             for r in 0..m {
                 // SAFETY: tasks address disjoint sets of lines (distinct (block, outer)
                 // pairs), all inside `work` (checked above); no other access is live.
@@ -324,7 +329,7 @@ impl DirectSolver {
                     *v = block[b * m + r];
                 }
             }
-            w.block = block;
+            w.tblock = block;
         });
     }
 
