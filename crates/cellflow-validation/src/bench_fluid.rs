@@ -15,6 +15,7 @@ use cellflow_core::fluid::{FluidBoundaries, FluidParams, FluidSolver, FluidState
 use cellflow_core::grid::{Axis, Center, FaceX, Grid, Side, Topology};
 use cellflow_core::ops::axis::OperatorSpec;
 use cellflow_core::poisson::direct::DirectSolver;
+use cellflow_core::poisson::multigrid::{Multigrid, MultigridOptions};
 use cellflow_core::poisson::EllipticSolver;
 use cellflow_core::{Real, Vec3};
 
@@ -55,6 +56,12 @@ pub struct FluidBenchRow {
     pub transform_pair_ms: f64,
     /// Cell updates per second of the full step.
     pub cell_updates_per_s: f64,
+    /// Median multigrid Poisson solve (to 1e-12), ms.
+    pub multigrid_poisson_ms: f64,
+    /// Multigrid V-cycles and mean convergence factor per cycle.
+    pub multigrid_cycles: usize,
+    /// Multigrid convergence factor per cycle.
+    pub multigrid_factor: f64,
 }
 
 /// Runs the benchmark for the given sizes; `steps` timed steps per size.
@@ -89,6 +96,7 @@ pub fn bench_fluid(sizes: &[usize], steps: usize) -> Result<(Table, Vec<FluidBen
             "FFT pair ms",
             "step / FFT pair",
             "Mcell-updates/s",
+            "MG Poisson ms (cycles, factor)",
         ]
         .map(String::from)
         .to_vec(),
@@ -104,6 +112,7 @@ pub fn bench_fluid(sizes: &[usize], steps: usize) -> Result<(Table, Vec<FluidBen
                     format!("{:.1}", r.transform_pair_ms),
                     format!("{:.2}", r.step_ms / r.transform_pair_ms),
                     format!("{:.1}", r.cell_updates_per_s / 1e6),
+                    format!("{:.0} ({}, {:.3})", r.multigrid_poisson_ms, r.multigrid_cycles, r.multigrid_factor),
                 ]
             })
             .collect(),
@@ -162,6 +171,15 @@ fn bench_one(n: usize, steps: usize, threads: usize) -> Result<FluidBenchRow, St
     });
     let mut data = rhs.clone();
     let pair = time_it(steps, || ps.transform_round_trip(&mut data));
+    let mut mg = Multigrid::new(pspec, MultigridOptions::default()).map_err(e)?;
+    let mut stats = Default::default();
+    let mg_ms = time_it(steps.min(3), || {
+        x.iter_mut().for_each(|v| *v = 0.0);
+        if let Ok(s) = mg.solve(0.0, 1.0, &rhs, &mut x) {
+            stats = s;
+        }
+    });
+    let stats: cellflow_core::poisson::SolveStats = stats;
     Ok(FluidBenchRow {
         n,
         threads,
@@ -170,5 +188,8 @@ fn bench_one(n: usize, steps: usize, threads: usize) -> Result<FluidBenchRow, St
         helmholtz_ms: helm * 1e3,
         transform_pair_ms: pair * 1e3,
         cell_updates_per_s: (n * n * n) as f64 / step,
+        multigrid_poisson_ms: mg_ms * 1e3,
+        multigrid_cycles: stats.iterations,
+        multigrid_factor: stats.convergence_factor,
     })
 }

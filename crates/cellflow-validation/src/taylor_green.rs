@@ -41,6 +41,8 @@ pub struct TgCase {
     /// Uniform background velocity `U₀` (Galilean-translated vortex): the exact solution is
     /// `U₀ + u_TG(x − U₀t, t)`, whose advection term is not a gradient.
     pub background: [Real; 2],
+    /// Rotational pressure update instead of the standard one.
+    pub rotational: bool,
 }
 
 impl TgCase {
@@ -62,6 +64,7 @@ impl TgCase {
             advection,
             nz: 1,
             background: [0.0; 2],
+            rotational: false,
         }
     }
 }
@@ -425,6 +428,28 @@ pub fn taylor_green(quick: bool) -> Result<Report, String> {
         log_x: true,
         log_y: true,
         series: tseries,
+    });
+
+    // Rotational pressure update on the translated vortex: same spatial order.
+    let mut rrows = vec![];
+    let (mut rh, mut re_) = (vec![], vec![]);
+    for &m in &ms {
+        let r = run(TgCase {
+            background: bg,
+            rotational: true,
+            ..TgCase::with_cfl(m, 10.0, t_end, cfl / 1.5, AdvectionScheme::AdamsBashforth2)
+        })
+        .map_err(err)?;
+        rh.push(r.h);
+        re_.push(r.l2_error);
+        rrows.push(vec![m.to_string(), format!("{:.3e}", r.l2_error)]);
+    }
+    let ro = *pairwise_orders(&rh, &re_).last().unwrap_or(&0.0);
+    rep.check_ge("order at finest pair, translated vortex, rotational pressure update", ro, 1.9);
+    rep.tables.push(Table {
+        title: "Rotational pressure update, translated vortex, Re = 10, AB2".into(),
+        header: ["M", "E"].map(String::from).to_vec(),
+        rows: rrows,
     });
 
     // The same field through 3D (uniform in z, periodic, 4 cells).

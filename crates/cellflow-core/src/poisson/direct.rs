@@ -741,9 +741,9 @@ fn thomas_block(
         let yp = &prev[(r - 1) * BLOCK..];
         let cp = &cprev[(r - 1) * BLOCK..];
         for l in 0..BLOCK {
-            let den = shift[l] + d - lo * cp[l];
-            ccur[l] = up / den;
-            cur[l] = (cur[l] * scale - lo * yp[l]) / den;
+            let inv = 1.0 / (shift[l] + d - lo * cp[l]);
+            ccur[l] = up * inv;
+            cur[l] = (cur[l] * scale - lo * yp[l]) * inv;
         }
     }
     for r in (0..m - 1).rev() {
