@@ -315,6 +315,7 @@ impl FluidSolver {
             &self.nonlin.x,
             &state.advection_prev.x,
             forcing.map(|f| &f.x),
+            (&state.p, 0),
             [alpha, dt, wn, wp, g.x],
         );
         predictor_rhs(
@@ -324,6 +325,7 @@ impl FluidSolver {
             &self.nonlin.y,
             &state.advection_prev.y,
             forcing.map(|f| &f.y),
+            (&state.p, 1),
             [alpha, dt, wn, wp, g.y],
         );
         predictor_rhs(
@@ -333,9 +335,9 @@ impl FluidSolver {
             &self.nonlin.z,
             &state.advection_prev.z,
             forcing.map(|f| &f.z),
+            (&state.p, 2),
             [alpha, dt, wn, wp, g.z],
         );
-        add_gradient(grid, &state.p, -dt, &mut self.rhs);
         add_wall_lift(grid, &self.bc, 0, alpha, &mut self.rhs.x);
         add_wall_lift(grid, &self.bc, 1, alpha, &mut self.rhs.y);
         add_wall_lift(grid, &self.bc, 2, alpha, &mut self.rhs.z);
@@ -443,8 +445,9 @@ impl FluidSolver {
     }
 }
 
-/// `rhs = u + α L u + Δt (g + f − w_n Nⁿ − w_p Nⁿ⁻¹)` on the unknowns of one component
-/// (`c = [α, Δt, w_n, w_p, g]`), fused into one pass. Needs the ghosts of `u`.
+/// `rhs = u + α L u + Δt (g + f − w_n Nⁿ − w_p Nⁿ⁻¹ − (G p)_c)` on the unknowns of
+/// component `c` (`coef = [α, Δt, w_n, w_p, g]`), fused into one pass. Needs the ghosts of
+/// `u` and `p`.
 fn predictor_rhs<L: Location>(
     grid: &Grid,
     rhs: &mut Field<L>,
@@ -452,9 +455,12 @@ fn predictor_rhs<L: Location>(
     n_now: &Field<L>,
     n_prev: &Field<L>,
     forcing: Option<&Field<L>>,
-    c: [Real; 5],
+    (p, c): (&Field<Center>, usize),
+    coef: [Real; 5],
 ) {
-    let [alpha, dt, wn, wp, g] = c;
+    let [alpha, dt, wn, wp, g] = coef;
+    let (pd, ps) = (p.data(), p.stride()[c]);
+    let inv_hc = 1.0 / grid.h()[c];
     let h = grid.h();
     let w = [
         alpha / (h[0] * h[0]),
@@ -468,13 +474,16 @@ fn predictor_rhs<L: Location>(
         let base = u.idx(i0, j, k);
         let len = row.len();
         let ff = forcing.map(|f| &f.data()[base..base + len]);
+        let pb = p.idx(i0, j, k);
+        let p0 = &pd[pb..pb + len];
+        let pm = &pd[pb - ps..pb - ps + len];
         for (q, v) in row.iter_mut().enumerate() {
             let n = base + q;
             let lap = diag * d[n]
                 + w[0] * (d[n - 1] + d[n + 1])
                 + w[1] * (d[n - st[1]] + d[n + st[1]])
                 + w[2] * (d[n - st[2]] + d[n + st[2]]);
-            let mut t = g - wn * nn[n] - wp * np[n];
+            let mut t = g - wn * nn[n] - wp * np[n] - (p0[q] - pm[q]) * inv_hc;
             if let Some(f) = ff {
                 t += f[q];
             }
