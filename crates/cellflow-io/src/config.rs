@@ -13,7 +13,7 @@
 //! In `units = "dimensionless"` cases, numbers are used as they are and `fluid.reynolds`
 //! is given directly.
 //!
-//! The reference of every key, with units and defaults, is [`reference`]; `docs/guide.md`
+//! The reference of every key, with units and defaults, is [`reference()`]; `docs/case-files.md`
 //! prints it.
 
 use std::path::Path;

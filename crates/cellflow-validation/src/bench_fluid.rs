@@ -7,6 +7,7 @@
 //! * one Poisson solve and one Helmholtz solve (direct solver) alone;
 //! * the raw transform pair: real FFT forward + inverse along both periodic axes of a
 //!   cell-centred array (what any spectral solve must at least do), for the ratio.
+//!
 //! Each figure is the median of repeated runs after a warm-up.
 
 use std::time::Instant;
@@ -112,7 +113,10 @@ pub fn bench_fluid(sizes: &[usize], steps: usize) -> Result<(Table, Vec<FluidBen
                     format!("{:.1}", r.transform_pair_ms),
                     format!("{:.2}", r.step_ms / r.transform_pair_ms),
                     format!("{:.1}", r.cell_updates_per_s / 1e6),
-                    format!("{:.0} ({}, {:.3})", r.multigrid_poisson_ms, r.multigrid_cycles, r.multigrid_factor),
+                    format!(
+                        "{:.0} ({}, {:.3})",
+                        r.multigrid_poisson_ms, r.multigrid_cycles, r.multigrid_factor
+                    ),
                 ]
             })
             .collect(),
@@ -136,9 +140,11 @@ fn bench_one(n: usize, steps: usize, threads: usize) -> Result<FluidBenchRow, St
         .map_err(e)?;
     let mut solver = FluidSolver::new(grid.clone(), bc, FluidParams::default()).map_err(e)?;
     let mut s = FluidState::at_rest(&grid);
-    s.u.x
-        .fill_with(&grid, |p| 2.0 * p.y - 1.0 + 0.1 * (6.28 * p.z).sin());
-    s.u.z.fill_with(&grid, |p| 0.1 * (6.28 * p.x).sin());
+    s.u.x.fill_with(&grid, |p| {
+        2.0 * p.y - 1.0 + 0.1 * (std::f64::consts::TAU * p.z).sin()
+    });
+    s.u.z
+        .fill_with(&grid, |p| 0.1 * (std::f64::consts::TAU * p.x).sin());
     solver.prepare(&mut s);
     let dt = 0.2 / n as Real;
     let mut err = None;

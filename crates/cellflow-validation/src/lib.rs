@@ -6,8 +6,8 @@
 //! pass/fail verdict per criterion, plus the series to plot.
 
 pub mod bench_fluid;
-pub mod channel;
 pub mod bench_membrane;
+pub mod channel;
 pub mod report;
 pub mod stretching;
 pub mod taylor_green;
@@ -22,9 +22,26 @@ pub type Validation = (
 /// Every validation `cellflow validate` knows, in the order `--list` prints them.
 pub fn registry() -> Vec<Validation> {
     vec![
-        ("taylor-green", "2D Taylor–Green vortex, space and time convergence vs paper Table 1 (§4.1)", taylor_green::taylor_green),
-        ("channel-flows", "plane Couette and Poiseuille flow reach their exact profiles", channel::channel_flows),
-        ("abc-flow", "3D ABC flow decays as exp(-t/Re), second-order convergence", channel::abc_flow),
+        (
+            "taylor-green",
+            "2D Taylor–Green vortex, space and time convergence vs paper Table 1 (§4.1)",
+            taylor_green::taylor_green,
+        ),
+        (
+            "channel-flows",
+            "plane Couette and Poiseuille flow reach their exact profiles",
+            channel::channel_flows,
+        ),
+        (
+            "abc-flow",
+            "3D ABC flow decays as exp(-t/Re), second-order convergence",
+            channel::abc_flow,
+        ),
+        (
+            "stretching",
+            "RBC optical-tweezers stretching vs Mills et al. 2004, N = 100..5000 (§4.3)",
+            |q| Ok(stretching::stretching(q)),
+        ),
     ]
 }
 

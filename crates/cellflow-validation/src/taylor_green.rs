@@ -258,9 +258,9 @@ pub fn taylor_green(quick: bool) -> Result<Report, String> {
                     r.max_divergence,
                     1e-10,
                 );
-                case_json["runs"]
-                    .as_array_mut()
-                    .map(|a| a.push(serde_json::to_value(r).unwrap_or_default()));
+                if let Some(a) = case_json["runs"].as_array_mut() {
+                    a.push(serde_json::to_value(r).unwrap_or_default());
+                }
             }
             let last = *orders.last().unwrap_or(&0.0);
             rep.check_ge(
@@ -445,7 +445,11 @@ pub fn taylor_green(quick: bool) -> Result<Report, String> {
         rrows.push(vec![m.to_string(), format!("{:.3e}", r.l2_error)]);
     }
     let ro = *pairwise_orders(&rh, &re_).last().unwrap_or(&0.0);
-    rep.check_ge("order at finest pair, translated vortex, rotational pressure update", ro, 1.9);
+    rep.check_ge(
+        "order at finest pair, translated vortex, rotational pressure update",
+        ro,
+        1.9,
+    );
     rep.tables.push(Table {
         title: "Rotational pressure update, translated vortex, Re = 10, AB2".into(),
         header: ["M", "E"].map(String::from).to_vec(),

@@ -448,6 +448,7 @@ impl FluidSolver {
 /// `rhs = u + α L u + Δt (g + f − w_n Nⁿ − w_p Nⁿ⁻¹ − (G p)_c)` on the unknowns of
 /// component `c` (`coef = [α, Δt, w_n, w_p, g]`), fused into one pass. Needs the ghosts of
 /// `u` and `p`.
+#[allow(clippy::too_many_arguments)]
 fn predictor_rhs<L: Location>(
     grid: &Grid,
     rhs: &mut Field<L>,

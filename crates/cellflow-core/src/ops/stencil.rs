@@ -270,6 +270,9 @@ mod tests {
         }
         let o1 = (errs[0] / errs[1]).log2();
         let o2 = (errs[1] / errs[2]).log2();
-        assert!(o1 > 1.9 && o2 > 1.9, "advection orders {o1:.3}, {o2:.3}; errors {errs:?}");
+        assert!(
+            o1 > 1.9 && o2 > 1.9,
+            "advection orders {o1:.3}, {o2:.3}; errors {errs:?}"
+        );
     }
 }

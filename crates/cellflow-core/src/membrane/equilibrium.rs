@@ -1,0 +1,318 @@
+//! Static equilibrium of a membrane under fixed external nodal loads.
+//!
+//! The optical-tweezers experiment (SPEC §2, paper §4.3) relaxes the damped dynamics
+//! `dxᵢ/dt = vᵢ`, `m dvᵢ/dt = Fᵢ(x) + Fᵢᵉˣᵗ − γ vᵢ` to rest. Its rest states are exactly the
+//! stationary points of the potential
+//!
+//! ```text
+//! Φ(x) = E(x) − Σᵢ Fᵢᵉˣᵗ · xᵢ,        ∇Φ = −(F(x) + Fᵉˣᵗ)
+//! ```
+//!
+//! (the loads are dead loads), and the stable ones are its local minima. [`minimise`] finds
+//! them with **L-BFGS** (Nocedal & Wright 2006, Alg. 7.4/7.5): two-loop recursion with
+//! memory `m` (default 12), initial inverse-Hessian scaling `γ_k = sᵀy/yᵀy`, a backtracking
+//! line search on the Armijo condition `Φ(x + αd) ≤ Φ(x) + 10⁻⁴ α ∇Φᵀd` — or, once the
+//! decrease is below round-off, the approximate Wolfe condition of Hager & Zhang 2005
+//! (`Φ(x + αd) ≤ Φ(x) + 10⁻¹² |Φ|` and `∇Φ(x + αd)ᵀd ≤ 0.8 |∇Φᵀd|`) — with safeguarded
+//! quadratic step reduction, rejecting non-finite energies (a spring at `l ≥ l_max`), and pairs
+//! with `sᵀy ≤ 0` skipped. Convergence: the largest residual nodal force
+//! `maxᵢ |Fᵢ + Fᵢᵉˣᵗ|` (pN) below the tolerance. Each iteration costs one force evaluation
+//! plus O(m N) vector work; no allocation inside the loop.
+//!
+//! [`damped_dynamics`] integrates the damped equations (semi-implicit Euler:
+//! `v ← (v + Δt (F + Fᵉˣᵗ)/m)/(1 + γΔt/m)`, `x ← x + Δt v`) to the same rest state; it is
+//! the slow reference the minimiser is checked against (`tests/membrane_equilibrium.rs`).
+//! Units: µm, pN, pN·µm.
+
+use thiserror::Error;
+
+use super::model::MembraneModel;
+use crate::real::{Real, Vec3};
+
+/// Why an equilibrium computation could not start.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum EquilibriumError {
+    /// Array lengths differ from the model's vertex count.
+    #[error(
+        "expected {expected} positions and loads, got {positions} positions and {loads} loads"
+    )]
+    LengthMismatch {
+        /// Vertices of the model.
+        expected: usize,
+        /// Positions given.
+        positions: usize,
+        /// Loads given.
+        loads: usize,
+    },
+    /// The starting state has a non-finite energy or force.
+    #[error("the initial state is inadmissible (energy {energy})")]
+    Inadmissible {
+        /// The energy found.
+        energy: Real,
+    },
+}
+
+/// Options of [`minimise`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MinimiserOptions {
+    /// L-BFGS memory (pairs kept).
+    pub memory: usize,
+    /// Iteration limit.
+    pub max_iterations: usize,
+    /// Convergence: `maxᵢ |Fᵢ + Fᵢᵉˣᵗ| ≤ force_tolerance` (pN).
+    pub force_tolerance: Real,
+    /// Largest vertex displacement of the first (steepest-descent) step (µm).
+    pub initial_step: Real,
+}
+
+impl Default for MinimiserOptions {
+    fn default() -> Self {
+        MinimiserOptions {
+            memory: 12,
+            max_iterations: 100_000,
+            force_tolerance: 1e-6,
+            initial_step: 1e-3,
+        }
+    }
+}
+
+/// What [`minimise`] or [`damped_dynamics`] did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EquilibriumReport {
+    /// Iterations (minimiser) or time steps (dynamics).
+    pub iterations: usize,
+    /// Force evaluations.
+    pub evaluations: usize,
+    /// Final `maxᵢ |Fᵢ + Fᵢᵉˣᵗ|` (pN).
+    pub residual: Real,
+    /// Final `Φ = E − Σ Fᵉˣᵗ·x` (pN·µm).
+    pub potential: Real,
+    /// Whether the tolerance was reached.
+    pub converged: bool,
+}
+
+fn dot(a: &[Vec3], b: &[Vec3]) -> Real {
+    a.iter().zip(b).map(|(p, q)| p.dot(*q)).sum()
+}
+
+fn max_norm(a: &[Vec3]) -> Real {
+    a.iter().map(|v| v.length()).fold(0.0, Real::max)
+}
+
+/// Φ and ∇Φ at `x` (into `g`).
+fn evaluate(model: &MembraneModel, load: &[Vec3], x: &[Vec3], g: &mut [Vec3]) -> Real {
+    g.iter_mut().for_each(|v| *v = Vec3::ZERO);
+    let energy = model.add_forces_and_energy(x, g);
+    let mut work = 0.0;
+    for ((gi, li), xi) in g.iter_mut().zip(load).zip(x) {
+        *gi = -(*gi + *li);
+        work += li.dot(*xi);
+    }
+    let phi = energy - work;
+    if g.iter().all(|v| v.is_finite()) {
+        phi
+    } else {
+        Real::INFINITY
+    }
+}
+
+fn check(model: &MembraneModel, load: &[Vec3], x: &[Vec3]) -> Result<(), EquilibriumError> {
+    let n = model.vertex_count();
+    if x.len() != n || load.len() != n {
+        return Err(EquilibriumError::LengthMismatch {
+            expected: n,
+            positions: x.len(),
+            loads: load.len(),
+        });
+    }
+    Ok(())
+}
+
+/// Minimises `Φ(x) = E(x) − Σ Fᵉˣᵗ·x` from the positions in `x` (overwritten by the result)
+/// by L-BFGS. Non-convergence within the iteration limit is reported, not an error.
+pub fn minimise(
+    model: &MembraneModel,
+    load: &[Vec3],
+    x: &mut [Vec3],
+    options: &MinimiserOptions,
+) -> Result<EquilibriumReport, EquilibriumError> {
+    check(model, load, x)?;
+    let n = x.len();
+    let m = options.memory.max(1);
+    let mut g = vec![Vec3::ZERO; n];
+    let mut g_new = vec![Vec3::ZERO; n];
+    let mut x_new = vec![Vec3::ZERO; n];
+    let mut d = vec![Vec3::ZERO; n];
+    let mut s_hist = vec![vec![Vec3::ZERO; n]; m];
+    let mut y_hist = vec![vec![Vec3::ZERO; n]; m];
+    let mut rho = vec![0.0; m];
+    let mut alpha_k = vec![0.0; m];
+    let (mut head, mut stored) = (0usize, 0usize);
+    let mut phi = evaluate(model, load, x, &mut g);
+    let mut evaluations = 1;
+    if !phi.is_finite() {
+        return Err(EquilibriumError::Inadmissible { energy: phi });
+    }
+    let mut residual = max_norm(&g);
+    let mut iterations = 0;
+    while residual > options.force_tolerance && iterations < options.max_iterations {
+        iterations += 1;
+        // Search direction d = −H g by the two-loop recursion.
+        for (di, gi) in d.iter_mut().zip(&g) {
+            *di = -*gi;
+        }
+        let mut first_step = 1.0;
+        if stored == 0 {
+            first_step = (options.initial_step / residual).min(1.0);
+        } else {
+            for k in 0..stored {
+                let j = (head + m - 1 - k) % m;
+                let a = rho[j] * dot(&s_hist[j], &d);
+                alpha_k[j] = a;
+                for (di, yi) in d.iter_mut().zip(&y_hist[j]) {
+                    *di -= a * *yi;
+                }
+            }
+            let j = (head + m - 1) % m;
+            let gamma = dot(&s_hist[j], &y_hist[j]) / dot(&y_hist[j], &y_hist[j]);
+            d.iter_mut().for_each(|v| *v *= gamma);
+            for k in (0..stored).rev() {
+                let j = (head + m - 1 - k) % m;
+                let b = rho[j] * dot(&y_hist[j], &d);
+                let a = alpha_k[j];
+                for (di, si) in d.iter_mut().zip(&s_hist[j]) {
+                    *di += (a - b) * *si;
+                }
+            }
+        }
+        let mut slope = dot(&g, &d);
+        if !(slope < 0.0) {
+            // Not a descent direction: restart with steepest descent.
+            for (di, gi) in d.iter_mut().zip(&g) {
+                *di = -*gi;
+            }
+            stored = 0;
+            first_step = (options.initial_step / residual).min(1.0);
+            slope = dot(&g, &d);
+        }
+        // Backtracking Armijo line search with safeguarded quadratic interpolation.
+        let mut alpha = first_step;
+        let mut accepted = false;
+        for _ in 0..60 {
+            for ((xn, xi), di) in x_new.iter_mut().zip(x.iter()).zip(&d) {
+                *xn = *xi + alpha * *di;
+            }
+            let phi_new = evaluate(model, load, &x_new, &mut g_new);
+            evaluations += 1;
+            let armijo = phi_new <= phi + 1e-4 * alpha * slope;
+            // Near convergence the decrease of Φ drops below its round-off; then accept on
+            // the approximate Wolfe condition of Hager & Zhang (2005): Φ not increased beyond
+            // round-off and the directional derivative reduced, Φ'(α) ≤ 0.8 |Φ'(0)|.
+            let approx_wolfe =
+                phi_new <= phi + 1e-12 * phi.abs() && dot(&g_new, &d) <= -0.8 * slope;
+            if phi_new.is_finite() && (armijo || approx_wolfe) {
+                // Accept: update the history.
+                let j = head;
+                let mut sy = 0.0;
+                let mut yy = 0.0;
+                for i in 0..n {
+                    let s = x_new[i] - x[i];
+                    let y = g_new[i] - g[i];
+                    s_hist[j][i] = s;
+                    y_hist[j][i] = y;
+                    sy += s.dot(y);
+                    yy += y.dot(y);
+                }
+                if sy > 1e-300 && yy > 0.0 {
+                    rho[j] = 1.0 / sy;
+                    head = (head + 1) % m;
+                    stored = (stored + 1).min(m);
+                }
+                x.copy_from_slice(&x_new);
+                std::mem::swap(&mut g, &mut g_new);
+                phi = phi_new;
+                accepted = true;
+                break;
+            }
+            let next = if phi_new.is_finite() {
+                // Minimiser of the quadratic through φ(0), φ'(0), φ(α).
+                let denom = 2.0 * (phi_new - phi - slope * alpha);
+                if denom > 0.0 {
+                    -slope * alpha * alpha / denom
+                } else {
+                    0.5 * alpha
+                }
+            } else {
+                0.25 * alpha
+            };
+            alpha = next.clamp(0.05 * alpha, 0.5 * alpha);
+        }
+        residual = max_norm(&g);
+        if !accepted {
+            if stored == 0 {
+                break; // even steepest descent failed: round-off floor reached
+            }
+            stored = 0; // drop the curvature history and retry with steepest descent
+        }
+    }
+    Ok(EquilibriumReport {
+        iterations,
+        evaluations,
+        residual,
+        potential: phi,
+        converged: residual <= options.force_tolerance,
+    })
+}
+
+/// Options of [`damped_dynamics`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DampedDynamicsOptions {
+    /// Nodal mass m (pN·s²/µm).
+    pub mass: Real,
+    /// Damping γ (pN·s/µm).
+    pub damping: Real,
+    /// Time step Δt (s).
+    pub time_step: Real,
+    /// Step limit.
+    pub max_steps: usize,
+    /// Stop when `maxᵢ |Fᵢ + Fᵢᵉˣᵗ| ≤ force_tolerance` (pN).
+    pub force_tolerance: Real,
+}
+
+/// Integrates `m dv/dt = F + Fᵉˣᵗ − γv` from rest at `x` (overwritten) until the residual
+/// force is below the tolerance.
+pub fn damped_dynamics(
+    model: &MembraneModel,
+    load: &[Vec3],
+    x: &mut [Vec3],
+    options: &DampedDynamicsOptions,
+) -> Result<EquilibriumReport, EquilibriumError> {
+    check(model, load, x)?;
+    let n = x.len();
+    let mut v = vec![Vec3::ZERO; n];
+    let mut g = vec![Vec3::ZERO; n];
+    let mut phi = evaluate(model, load, x, &mut g);
+    if !phi.is_finite() {
+        return Err(EquilibriumError::Inadmissible { energy: phi });
+    }
+    let (dt, mass) = (options.time_step, options.mass);
+    let shrink = 1.0 / (1.0 + options.damping * dt / mass);
+    let mut residual = max_norm(&g);
+    let mut steps = 0;
+    while residual > options.force_tolerance && steps < options.max_steps && phi.is_finite() {
+        for i in 0..n {
+            v[i] = (v[i] - g[i] * (dt / mass)) * shrink;
+            x[i] += dt * v[i];
+        }
+        phi = evaluate(model, load, x, &mut g);
+        residual = max_norm(&g);
+        steps += 1;
+    }
+    Ok(EquilibriumReport {
+        iterations: steps,
+        evaluations: steps + 1,
+        residual,
+        potential: phi,
+        converged: residual <= options.force_tolerance,
+    })
+}

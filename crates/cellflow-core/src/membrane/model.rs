@@ -1,0 +1,323 @@
+//! [`MembraneModel`]: the hybrid cell model's energy `V = V_springs + H_bend + V_area +
+//! V_volume` (SPEC §2 eq. 2.1) composed of switchable terms, built from physical parameters.
+//!
+//! Construction: the reference state gives rest lengths/areas/volume; the representative
+//! spring length `l₀ = √(4 S₀/(√3 Nt))` and the physical `µ₀, T, x₀, m` give `p, l_max, k_p`
+//! by the Fedosov relations ([`super::params`]); every spring gets its own `l₀,j`,
+//! `l_max,j = l₀,j/x₀` and `k_p,j` (zero force at `l₀,j`). The nodal force is the sum of the
+//! terms' exact negative gradients (pN; positions µm, energies pN·µm).
+
+use super::energy::area::AreaConstraint;
+use super::energy::bending::{BendingModel, JulicherBending};
+use super::energy::volume::VolumeConstraint;
+use super::energy::wlc_pow::WlcPowSprings;
+use super::energy::EnergyTerm;
+use super::mesh::TriMesh;
+use super::params::{MembraneParameters, ParameterError, SpringParameters};
+use super::reference::ReferenceState;
+use crate::real::{Real, Vec3};
+
+/// One term of the model, to evaluate terms separately.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Term {
+    /// WLC–POW springs.
+    Springs,
+    /// Local + global area.
+    Area,
+    /// Volume.
+    Volume,
+    /// Bending.
+    Bending,
+}
+
+impl Term {
+    /// All terms.
+    pub const ALL: [Term; 4] = [Term::Springs, Term::Area, Term::Volume, Term::Bending];
+    /// Name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Term::Springs => "wlc-pow",
+            Term::Area => "area",
+            Term::Volume => "volume",
+            Term::Bending => "bending",
+        }
+    }
+}
+
+/// Energies of the separate terms (pN·µm); `None` for terms switched off (or a force-only
+/// bending model).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EnergyBreakdown {
+    /// Springs.
+    pub springs: Option<Real>,
+    /// Area.
+    pub area: Option<Real>,
+    /// Volume.
+    pub volume: Option<Real>,
+    /// Bending.
+    pub bending: Option<Real>,
+}
+
+impl EnergyBreakdown {
+    /// Sum of the available terms.
+    pub fn total(&self) -> Real {
+        [self.springs, self.area, self.volume, self.bending]
+            .iter()
+            .flatten()
+            .sum()
+    }
+}
+
+/// The membrane model: switchable energy terms over one mesh topology.
+#[derive(Debug)]
+pub struct MembraneModel {
+    springs: Option<WlcPowSprings>,
+    area: Option<AreaConstraint>,
+    volume: Option<VolumeConstraint>,
+    bending: Option<Box<dyn BendingModel>>,
+    parameters: MembraneParameters,
+    spring_parameters: SpringParameters,
+    reference: ReferenceState,
+    vertex_count: usize,
+}
+
+impl MembraneModel {
+    /// The model with the mesh's own positions as stress-free reference.
+    pub fn from_mesh(
+        mesh: &TriMesh,
+        parameters: &MembraneParameters,
+    ) -> Result<MembraneModel, ParameterError> {
+        Self::new(mesh, ReferenceState::from_mesh(mesh), parameters)
+    }
+
+    /// The model with an explicit reference state (of the same topology).
+    pub fn new(
+        mesh: &TriMesh,
+        reference: ReferenceState,
+        parameters: &MembraneParameters,
+    ) -> Result<MembraneModel, ParameterError> {
+        parameters.validate()?;
+        if reference.rest_lengths.len() != mesh.edge_count()
+            || reference.rest_areas.len() != mesh.triangle_count()
+        {
+            return Err(ParameterError::invalid(
+                "reference",
+                "the reference state does not match the mesh topology",
+            ));
+        }
+        let l0 = reference.lattice_rest_length();
+        let spring_parameters = SpringParameters::from_shear_modulus(
+            parameters.temperature,
+            parameters.shear_modulus,
+            l0,
+            parameters.x0,
+            parameters.pow_exponent,
+        )?;
+        let t = parameters.terms;
+        let springs = if t.springs {
+            Some(WlcPowSprings::new(
+                mesh.edges(),
+                &reference.rest_lengths,
+                &spring_parameters,
+            )?)
+        } else {
+            None
+        };
+        let area = if t.area {
+            Some(AreaConstraint::new(
+                mesh.triangles(),
+                &reference.rest_areas,
+                parameters.local_area_modulus,
+                parameters.global_area_modulus,
+                reference.area,
+            ))
+        } else {
+            None
+        };
+        let volume = if t.volume {
+            Some(VolumeConstraint::new(
+                mesh.triangles(),
+                parameters.volume_modulus,
+                reference.volume,
+            ))
+        } else {
+            None
+        };
+        let bending: Option<Box<dyn BendingModel>> = if t.bending {
+            Some(Box::new(JulicherBending::new(
+                mesh,
+                parameters.bending_modulus,
+                parameters.spontaneous_curvature,
+            )))
+        } else {
+            None
+        };
+        Ok(MembraneModel {
+            springs,
+            area,
+            volume,
+            bending,
+            parameters: parameters.clone(),
+            spring_parameters,
+            reference,
+            vertex_count: mesh.vertex_count(),
+        })
+    }
+
+    /// Replaces the bending model (e.g. by the level-set/ENO force); `None` switches it off.
+    pub fn with_bending_model(mut self, bending: Option<Box<dyn BendingModel>>) -> Self {
+        self.bending = bending;
+        self
+    }
+
+    /// Number of vertices.
+    pub fn vertex_count(&self) -> usize {
+        self.vertex_count
+    }
+    /// The physical parameters.
+    pub fn parameters(&self) -> &MembraneParameters {
+        &self.parameters
+    }
+    /// The derived spring parameters.
+    pub fn spring_parameters(&self) -> &SpringParameters {
+        &self.spring_parameters
+    }
+    /// The reference state.
+    pub fn reference(&self) -> &ReferenceState {
+        &self.reference
+    }
+
+    /// Total energy (pN·µm; the bending term counts only if it has an energy).
+    pub fn energy(&self, x: &[Vec3]) -> Real {
+        self.energy_breakdown(x).total()
+    }
+
+    /// Energy of every term.
+    pub fn energy_breakdown(&self, x: &[Vec3]) -> EnergyBreakdown {
+        EnergyBreakdown {
+            springs: self.springs.as_ref().map(|t| t.energy(x)),
+            area: self.area.as_ref().map(|t| t.energy(x)),
+            volume: self.volume.as_ref().map(|t| t.energy(x)),
+            bending: self.bending.as_ref().and_then(|t| t.energy(x)),
+        }
+    }
+
+    /// Energy of one term (`None` if off).
+    pub fn term_energy(&self, term: Term, x: &[Vec3]) -> Option<Real> {
+        match term {
+            Term::Springs => self.springs.as_ref().map(|t| t.energy(x)),
+            Term::Area => self.area.as_ref().map(|t| t.energy(x)),
+            Term::Volume => self.volume.as_ref().map(|t| t.energy(x)),
+            Term::Bending => self.bending.as_ref().and_then(|t| t.energy(x)),
+        }
+    }
+
+    /// Adds one term's nodal forces to `f`; returns whether the term is on.
+    ///
+    /// # Panics
+    /// If `x` or `f` is shorter than the number of vertices.
+    pub fn add_term_forces(&self, term: Term, x: &[Vec3], f: &mut [Vec3]) -> bool {
+        match term {
+            Term::Springs => self.springs.as_ref().map(|t| t.add_forces(x, f)).is_some(),
+            Term::Area => self.area.as_ref().map(|t| t.add_forces(x, f)).is_some(),
+            Term::Volume => self.volume.as_ref().map(|t| t.add_forces(x, f)).is_some(),
+            Term::Bending => self.bending.as_ref().map(|t| t.add_forces(x, f)).is_some(),
+        }
+    }
+
+    /// Adds all nodal forces (pN) to `f`.
+    ///
+    /// # Panics
+    /// If `x` or `f` is shorter than the number of vertices.
+    pub fn add_forces(&self, x: &[Vec3], f: &mut [Vec3]) {
+        for term in Term::ALL {
+            self.add_term_forces(term, x, f);
+        }
+    }
+
+    /// Adds all nodal forces (pN) to `f` and returns the total energy (pN·µm), sharing the
+    /// work of the two (the minimiser's evaluation).
+    ///
+    /// # Panics
+    /// If `x` or `f` is shorter than the number of vertices.
+    pub fn add_forces_and_energy(&self, x: &[Vec3], f: &mut [Vec3]) -> Real {
+        let mut e = 0.0;
+        if let Some(t) = &self.springs {
+            e += t.add_forces_and_energy(x, f);
+        }
+        if let Some(t) = &self.area {
+            e += t.add_forces_and_energy(x, f);
+        }
+        if let Some(t) = &self.volume {
+            e += t.add_forces_and_energy(x, f);
+        }
+        if let Some(t) = &self.bending {
+            e += t.add_forces_and_energy(x, f).unwrap_or(0.0);
+        }
+        e
+    }
+
+    /// Overwrites `f` with all nodal forces (pN).
+    pub fn forces(&self, x: &[Vec3], f: &mut [Vec3]) {
+        f.iter_mut().for_each(|v| *v = Vec3::ZERO);
+        self.add_forces(x, f);
+    }
+
+    /// A printable summary of the physical and derived parameters.
+    pub fn summary(&self) -> ModelSummary {
+        ModelSummary {
+            vertices: self.vertex_count,
+            parameters: self.parameters.clone(),
+            springs: self.spring_parameters.clone(),
+            reference_area: self.reference.area,
+            reference_volume: self.reference.volume,
+            mean_rest_length: self.reference.mean_rest_length(),
+            bending_model: self.bending.as_ref().map(|b| b.name()),
+        }
+    }
+}
+
+/// Physical and derived parameters of a [`MembraneModel`], for printing.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelSummary {
+    /// N.
+    pub vertices: usize,
+    /// Physical parameters.
+    pub parameters: MembraneParameters,
+    /// Derived spring parameters.
+    pub springs: SpringParameters,
+    /// S₀ (µm²).
+    pub reference_area: Real,
+    /// V₀ (µm³).
+    pub reference_volume: Real,
+    /// Mean rest edge length (µm).
+    pub mean_rest_length: Real,
+    /// Name of the bending model, if any.
+    pub bending_model: Option<&'static str>,
+}
+
+impl std::fmt::Display for ModelSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let p = &self.parameters;
+        writeln!(
+            f,
+            "membrane: N = {}, S0 = {:.4} µm², V0 = {:.4} µm³, mean edge {:.5} µm",
+            self.vertices, self.reference_area, self.reference_volume, self.mean_rest_length
+        )?;
+        writeln!(
+            f,
+            "physical: T = {} K, mu0 = {} µN/m, kc = {:.4e} J ({:.2} kBT), H0 = {} 1/µm, kt = {:.4} µN/m, ks = {:.4} µN/m, kv = {:.4e} N/m², terms {:?}",
+            p.temperature,
+            p.shear_modulus,
+            p.bending_modulus * 1e-18,
+            p.bending_modulus / p.thermal_energy(),
+            p.spontaneous_curvature,
+            p.local_area_modulus,
+            p.global_area_modulus,
+            p.volume_modulus,
+            p.terms
+        )?;
+        writeln!(f, "bending model: {}", self.bending_model.unwrap_or("off"))?;
+        write!(f, "{}", self.springs)
+    }
+}
