@@ -30,8 +30,9 @@ fn bench(c: &mut Criterion) {
         .unwrap();
     let mut solver = FluidSolver::new(g.clone(), bc, FluidParams::default()).unwrap();
     let mut s = FluidState::at_rest(&g);
-    s.u.x
-        .fill_with(&g, |p| 2.0 * p.y - 1.0 + 0.1 * (std::f64::consts::TAU * p.z).sin());
+    s.u.x.fill_with(&g, |p| {
+        2.0 * p.y - 1.0 + 0.1 * (std::f64::consts::TAU * p.z).sin()
+    });
     solver.prepare(&mut s);
     c.bench_function("fluid step 64^3", |b| {
         b.iter(|| solver.step(&mut s, None, 1e-3).unwrap())

@@ -198,28 +198,43 @@ impl<L: Location> Field<L> {
     }
 
     /// Copies the interior values in the box `start .. start + count` (per axis) into `out`
-    /// (x fastest, contiguous). Used to hand unknowns to an elliptic solver.
+    /// (x fastest, contiguous). Used to hand unknowns to an elliptic solver. Parallel over
+    /// rows.
     pub fn gather_box(&self, start: [usize; 3], count: [usize; 3], out: &mut [Real]) {
         debug_assert_eq!(out.len(), count[0] * count[1] * count[2]);
-        for k in 0..count[2] {
-            for j in 0..count[1] {
+        out.par_chunks_mut(count[0])
+            .enumerate()
+            .for_each(|(r, row)| {
+                let (j, k) = (r % count[1], r / count[1]);
                 let src = self.idx(start[0], start[1] + j, start[2] + k);
-                let dst = count[0] * (j + count[1] * k);
-                out[dst..dst + count[0]].copy_from_slice(&self.data[src..src + count[0]]);
-            }
-        }
+                row.copy_from_slice(&self.data[src..src + count[0]]);
+            });
     }
 
-    /// Inverse of [`Field::gather_box`]: overwrites the box with `values`.
+    /// Inverse of [`Field::gather_box`]: overwrites the box with `values`. Parallel over
+    /// rows.
     pub fn scatter_box(&mut self, start: [usize; 3], count: [usize; 3], values: &[Real]) {
         debug_assert_eq!(values.len(), count[0] * count[1] * count[2]);
-        for k in 0..count[2] {
-            for j in 0..count[1] {
-                let dst = self.idx(start[0], start[1] + j, start[2] + k);
+        let s = self.shape;
+        let sx = self.stride[1];
+        let rows_per_plane = s[1] + 2 * GHOST;
+        self.data
+            .par_chunks_mut(sx)
+            .enumerate()
+            .for_each(|(r, row)| {
+                let (jj, kk) = (r % rows_per_plane, r / rows_per_plane);
+                if jj < GHOST + start[1]
+                    || jj >= GHOST + start[1] + count[1]
+                    || kk < GHOST + start[2]
+                    || kk >= GHOST + start[2] + count[2]
+                {
+                    return;
+                }
+                let (j, k) = (jj - GHOST - start[1], kk - GHOST - start[2]);
                 let src = count[0] * (j + count[1] * k);
-                self.data[dst..dst + count[0]].copy_from_slice(&values[src..src + count[0]]);
-            }
-        }
+                row[GHOST + start[0]..GHOST + start[0] + count[0]]
+                    .copy_from_slice(&values[src..src + count[0]]);
+            });
     }
 }
 
