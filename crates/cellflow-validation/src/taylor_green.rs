@@ -15,7 +15,7 @@ use std::f64::consts::PI;
 use std::time::Instant;
 
 use cellflow_core::fluid::{
-    AdvectionScheme, FluidBoundaries, FluidParams, FluidSolver, FluidState,
+    AdvectionScheme, FluidBoundaries, FluidParams, FluidSolver, FluidState, PressureUpdate,
 };
 use cellflow_core::grid::{Center, FaceX, FaceY, Grid, Topology};
 use cellflow_core::{Real, SolveError};
@@ -84,6 +84,8 @@ pub struct TgResult {
     pub max_divergence: Real,
     /// Kinetic energy at `t_end` relative to the exact value, minus 1.
     pub energy_error: Real,
+    /// RMS error of the pressure at `t_end` (both fields with their mean removed).
+    pub pressure_error: Real,
     /// Wall time, seconds.
     pub wall_seconds: Real,
 }
@@ -100,8 +102,8 @@ pub fn exact_translated(x: Real, y: Real, t: Real, re: Real, b: [Real; 2]) -> (R
     (u + b[0], v + b[1])
 }
 
-/// Runs one case.
-pub fn run(case: TgCase) -> Result<TgResult, SolveError> {
+/// Builds the grid, the solver and the initial state of a case.
+fn setup(case: &TgCase) -> Result<(Grid, FluidSolver, FluidState), SolveError> {
     let m = case.m;
     let l = 2.0 * PI;
     let tz = if case.nz == 1 {
@@ -124,12 +126,16 @@ pub fn run(case: TgCase) -> Result<TgResult, SolveError> {
     let params = FluidParams {
         reynolds: case.reynolds,
         advection: case.advection,
+        pressure: if case.rotational {
+            PressureUpdate::Rotational
+        } else {
+            PressureUpdate::Standard
+        },
         ..Default::default()
     };
-    let mut solver = FluidSolver::new(grid.clone(), FluidBoundaries::no_slip(&grid), params)
+    let solver = FluidSolver::new(grid.clone(), FluidBoundaries::no_slip(&grid), params)
         .map_err(|e| SolveError::Size(e.to_string()))?;
-    let re = case.reynolds;
-    let b = case.background;
+    let (re, b) = (case.reynolds, case.background);
     let mut s = FluidState::at_rest(&grid);
     s.u.x
         .fill_with(&grid, |p| exact_translated(p.x, p.y, 0.0, re, b).0);
@@ -137,6 +143,13 @@ pub fn run(case: TgCase) -> Result<TgResult, SolveError> {
         .fill_with(&grid, |p| exact_translated(p.x, p.y, 0.0, re, b).1);
     s.p.fill_with(&grid, |p| -0.25 * ((2.0 * p.x).cos() + (2.0 * p.y).cos()));
     solver.prepare(&mut s);
+    Ok((grid, solver, s))
+}
+
+/// Runs one case.
+pub fn run(case: TgCase) -> Result<TgResult, SolveError> {
+    let (grid, mut solver, mut s) = setup(&case)?;
+    let (re, b) = (case.reynolds, case.background);
     let dt = case.t_end / case.steps as Real;
     let start = Instant::now();
     let mut max_div: Real = 0.0;
@@ -156,18 +169,40 @@ pub fn run(case: TgCase) -> Result<TgResult, SolveError> {
         let p = grid.position::<FaceY>(i, j, k);
         sum += (v - exact_translated(p.x, p.y, t, re, b).1).powi(2);
     });
-    let _ = Center;
     let l2 = (sum / grid.num_cells() as Real).sqrt();
+    // Pressure at the centres against −¼(cos 2ξ + cos 2η) e^{−4t/Re}, ξ = x − b_x t (mean-free),
+    // at t − Δt/2: the incremental projection's pⁿ⁺¹ approximates the pressure at the half step.
+    let tp = t - 0.5 * dt;
+    let mut pv = vec![];
+    s.p.for_each_interior(|i, j, k, v| {
+        let q = grid.position::<Center>(i, j, k);
+        let (xi, eta) = (q.x - b[0] * tp, q.y - b[1] * tp);
+        pv.push((
+            v,
+            -0.25 * ((2.0 * xi).cos() + (2.0 * eta).cos()) * (-4.0 * tp / re).exp(),
+        ));
+    });
+    let n = pv.len() as Real;
+    let (mn, me) = pv
+        .iter()
+        .fold((0.0, 0.0), |a, p| (a.0 + p.0 / n, a.1 + p.1 / n));
+    let pressure_error = (pv
+        .iter()
+        .map(|p| ((p.0 - mn) - (p.1 - me)).powi(2))
+        .sum::<Real>()
+        / n)
+        .sqrt();
     // Exact energy: ½ ∫ |u_e|² = ½ V (|U₀|² + ½ e^{−4t/Re}).
     let volume: Real = grid.lengths().iter().product();
     let ke_exact = 0.5 * volume * (b[0] * b[0] + b[1] * b[1] + 0.5 * (-4.0 * t / re).exp());
     Ok(TgResult {
         case,
-        h: l / m as Real,
+        h: grid.h()[0],
         dt,
         l2_error: l2,
         max_divergence: max_div,
         energy_error: ke / ke_exact - 1.0,
+        pressure_error,
         wall_seconds: start.elapsed().as_secs_f64(),
     })
 }
@@ -430,29 +465,51 @@ pub fn taylor_green(quick: bool) -> Result<Report, String> {
         series: tseries,
     });
 
-    // Rotational pressure update on the translated vortex: same spatial order.
+    // Pressure update variants on the translated vortex. On a periodic box the variant
+    // changes only the pressure (the extra term −(ν/2)∇(D u#) is a gradient and is projected
+    // out of the velocity), so both the velocity and the pressure errors are reported.
     let mut rrows = vec![];
-    let (mut rh, mut re_) = (vec![], vec![]);
-    for &m in &ms {
-        let r = run(TgCase {
-            background: bg,
-            rotational: true,
-            ..TgCase::with_cfl(m, 10.0, t_end, cfl / 1.5, AdvectionScheme::AdamsBashforth2)
-        })
-        .map_err(err)?;
-        rh.push(r.h);
-        re_.push(r.l2_error);
-        rrows.push(vec![m.to_string(), format!("{:.3e}", r.l2_error)]);
+    for rotational in [false, true] {
+        let (mut hh, mut eu, mut ep) = (vec![], vec![], vec![]);
+        for &m in &ms {
+            let r = run(TgCase {
+                background: bg,
+                rotational,
+                ..TgCase::with_cfl(m, 10.0, t_end, cfl / 1.5, AdvectionScheme::AdamsBashforth2)
+            })
+            .map_err(err)?;
+            hh.push(r.h);
+            eu.push(r.l2_error);
+            ep.push(r.pressure_error);
+            rrows.push(vec![
+                if rotational { "rotational" } else { "standard" }.to_string(),
+                m.to_string(),
+                format!("{:.3e}", r.l2_error),
+                format!("{:.3e}", r.pressure_error),
+            ]);
+        }
+        let name = if rotational { "rotational" } else { "standard" };
+        let ou = *pairwise_orders(&hh, &eu).last().unwrap_or(&0.0);
+        let op = *pairwise_orders(&hh, &ep).last().unwrap_or(&0.0);
+        rep.check_ge(
+            format!("velocity order at finest pair, translated vortex, {name} pressure update"),
+            ou,
+            1.9,
+        );
+        rep.metric(
+            format!("pressure order at finest pair, translated vortex, {name}"),
+            op,
+            "-",
+        );
+        rep.check_ge(
+            format!("pressure order at finest pair, translated vortex, {name} pressure update"),
+            op,
+            1.9,
+        );
     }
-    let ro = *pairwise_orders(&rh, &re_).last().unwrap_or(&0.0);
-    rep.check_ge(
-        "order at finest pair, translated vortex, rotational pressure update",
-        ro,
-        1.9,
-    );
     rep.tables.push(Table {
-        title: "Rotational pressure update, translated vortex, Re = 10, AB2".into(),
-        header: ["M", "E"].map(String::from).to_vec(),
+        title: "Pressure update variants, translated vortex, Re = 10, AB2 (pressure error: RMS, means removed)".into(),
+        header: ["update", "M", "E velocity", "E pressure"].map(String::from).to_vec(),
         rows: rrows,
     });
 
@@ -493,28 +550,17 @@ fn run_steps(
     scheme: AdvectionScheme,
     b: [Real; 2],
 ) -> Result<Vec<Real>, SolveError> {
-    let l = 2.0 * PI;
-    let grid = Grid::new(
-        [m, m, 1],
-        [l, l, 1.0],
-        [0.0; 3],
-        [Topology::Periodic, Topology::Periodic, Topology::Flat],
-    )
-    .map_err(|e| SolveError::Size(e.to_string()))?;
-    let params = FluidParams {
+    let case = TgCase {
+        m,
         reynolds: re,
+        t_end,
+        steps,
         advection: scheme,
-        ..Default::default()
+        nz: 1,
+        background: b,
+        rotational: false,
     };
-    let mut solver = FluidSolver::new(grid.clone(), FluidBoundaries::no_slip(&grid), params)
-        .map_err(|e| SolveError::Size(e.to_string()))?;
-    let mut s = FluidState::at_rest(&grid);
-    s.u.x
-        .fill_with(&grid, |p| exact_translated(p.x, p.y, 0.0, re, b).0);
-    s.u.y
-        .fill_with(&grid, |p| exact_translated(p.x, p.y, 0.0, re, b).1);
-    s.p.fill_with(&grid, |p| -0.25 * ((2.0 * p.x).cos() + (2.0 * p.y).cos()));
-    solver.prepare(&mut s);
+    let (_, mut solver, mut s) = setup(&case)?;
     let dt = t_end / steps as Real;
     for _ in 0..steps {
         solver.step(&mut s, None, dt)?;
