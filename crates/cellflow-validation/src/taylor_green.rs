@@ -594,4 +594,34 @@ mod tests {
             rep.markdown()
         );
     }
+
+    /// Regression: the rotational run was once built with the standard pressure update, so
+    /// the check of the rotational form compared a scheme with itself. The two variants must
+    /// give the same velocity on a periodic box but different pressures.
+    #[test]
+    fn rotational_pressure_update_is_applied() {
+        let base = TgCase {
+            background: [1.0, 0.5],
+            ..TgCase::with_cfl(16, 10.0, 0.5, 0.3, AdvectionScheme::AdamsBashforth2)
+        };
+        let std_ = run(base).unwrap();
+        let rot = run(TgCase {
+            rotational: true,
+            ..base
+        })
+        .unwrap();
+        assert!(
+            (std_.l2_error - rot.l2_error).abs() <= 1e-12 * std_.l2_error,
+            "{} vs {}",
+            std_.l2_error,
+            rot.l2_error
+        );
+        let d = (std_.pressure_error - rot.pressure_error).abs() / std_.pressure_error;
+        assert!(
+            d > 1e-3,
+            "pressure errors are identical ({} vs {}): the rotational update is not applied",
+            std_.pressure_error,
+            rot.pressure_error
+        );
+    }
 }
