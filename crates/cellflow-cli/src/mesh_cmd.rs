@@ -2,6 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
+use cellflow_core::membrane::energy::bending::JulicherBending;
 use cellflow_core::membrane::generate::{ellipsoid, evans_fung_rbc, oblate_spheroid, sphere};
 use cellflow_core::membrane::{geometry, EvansFung, MeshQuality, TriMesh};
 use cellflow_core::Vec3;
@@ -85,6 +86,8 @@ fn save(mesh: &TriMesh, path: &Path, force: bool) -> Result<(), String> {
         let valence: Vec<f64> = (0..mesh.vertex_count())
             .map(|v| mesh.valence(v) as f64)
             .collect();
+        // Discrete mean curvature (Jülicher: edge-length-weighted dihedral angles over the vertex area).
+        let (curvature, _) = JulicherBending::new(mesh, 1.0, 0.0).mean_curvatures(x);
         write_vtp(
             path,
             &TriangleMesh {
@@ -95,6 +98,7 @@ fn save(mesh: &TriMesh, path: &Path, force: bool) -> Result<(), String> {
                 DataArray::vectors3("normal", &normals),
                 DataArray::scalars("vertex_area", &areas),
                 DataArray::scalars("valence", &valence),
+                DataArray::scalars("mean_curvature", &curvature),
             ],
             &[],
         )

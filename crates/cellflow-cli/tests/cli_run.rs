@@ -172,3 +172,60 @@ fn blow_up_stops_with_step_and_location_and_keeps_outputs() {
     );
     let _ = std::fs::remove_dir_all(&d);
 }
+
+#[test]
+fn mesh_generate_info_convert_and_bad_files() {
+    let d = tmp("mesh");
+    let off = d.join("rbc.off");
+    let o = bin()
+        .args(["mesh", "generate", "rbc", "--vertices", "642", "--out"])
+        .arg(&off)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(
+        text.contains("vertices 642") && text.contains("reduced volume"),
+        "{text}"
+    );
+    // Never overwrite without --force.
+    let o = bin()
+        .args(["mesh", "generate", "rbc", "--vertices", "642", "--out"])
+        .arg(&off)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    for ext in ["ply", "obj", "vtp"] {
+        let out = d.join(format!("rbc.{ext}"));
+        let o = bin()
+            .args(["mesh", "convert"])
+            .arg(&off)
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{ext}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    let o = bin()
+        .args(["mesh", "info"])
+        .arg(d.join("rbc.ply"))
+        .output()
+        .unwrap();
+    assert!(o.status.success() && String::from_utf8_lossy(&o.stdout).contains("vertices 642"));
+    // An open mesh and a garbage file: exit 1, the file and the element named.
+    let open = d.join("open.off");
+    std::fs::write(&open, "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n").unwrap();
+    let o = bin().args(["mesh", "info"]).arg(&open).output().unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let e = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(e.contains("open.off") && e.contains("open"), "{e}");
+    let junk = d.join("junk.obj");
+    std::fs::write(&junk, "v 1 2\nf 1 2 3\n").unwrap();
+    let o = bin().args(["mesh", "info"]).arg(&junk).output().unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("junk.obj"));
+    let _ = std::fs::remove_dir_all(&d);
+}
