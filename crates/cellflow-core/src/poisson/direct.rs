@@ -73,6 +73,9 @@ const TBLOCK: usize = 32;
 struct Worker {
     block: Vec<Real>,
     tblock: Vec<Real>,
+    /// y–z slab of [`BLOCK`] x-lines (fused path when the line axis is y), and a z-line.
+    slab: Vec<Real>,
+    zline: Vec<Real>,
     tmp: Vec<Real>,
     cplx: Vec<Complex<Real>>,
     cscratch: Vec<Complex<Real>>,
@@ -84,6 +87,8 @@ impl Worker {
         Worker {
             block: vec![0.0; m * BLOCK],
             tblock: vec![0.0; m * TBLOCK],
+            slab: vec![],
+            zline: vec![],
             tmp: vec![0.0; m * BLOCK],
             cplx: vec![Complex::new(0.0, 0.0); clen],
             cscratch: vec![Complex::new(0.0, 0.0); cs],
@@ -182,6 +187,7 @@ impl DirectSolver {
         for a in 0..3 {
             solver.plans[a].scale = solver.measure_scale(a);
         }
+        solver.ensure_workers();
         solver.total_scale = solver.plans.iter().map(|p| p.scale).product();
         Ok(solver)
     }
@@ -360,6 +366,117 @@ impl DirectSolver {
                 self.workers.push(Mutex::new(Worker::new(m, c, cs, rs)));
             }
         }
+        if self.line_axis == Some(1) {
+            let [_, my, mz] = self.spec.dims();
+            for w in &self.workers {
+                let mut w = w.lock().unwrap_or_else(|e| e.into_inner());
+                if w.slab.len() < BLOCK * my * mz {
+                    w.slab = vec![0.0; BLOCK * my * mz];
+                    w.zline = vec![0.0; mz];
+                }
+            }
+        }
+    }
+
+    /// The fused y–z pass used when the line axis is y: for each block of [`BLOCK`]
+    /// neighbouring x-indices, the whole y–z slab is gathered once (8 contiguous values per
+    /// (j, k)), transformed along z, line-solved along y for every k with the 8 lines in
+    /// SIMD lanes, transformed back along z, and scattered: two memory passes instead of six.
+    #[allow(clippy::too_many_arguments)]
+    fn slab_yz(
+        work: &mut [Real],
+        dims: [usize; 3],
+        workers: &[Mutex<Worker>],
+        plans: &[AxisPlan],
+        op: AxisOperator,
+        a: Real,
+        b: Real,
+        inv_scale: Real,
+        singular: bool,
+    ) {
+        let [mx, my, mz] = dims;
+        let nblocks = mx.div_ceil(BLOCK);
+        let len = work.len();
+        let ptr = SyncPtr(work.as_mut_ptr());
+        let zplan = &plans[2];
+        let ztrans = !matches!(zplan.transform, Transform::Identity);
+        let (ex, ez) = (&plans[0].eig, &plans[2].eig);
+        (0..nblocks).into_par_iter().for_each(move |ib| {
+            let p = ptr;
+            let i0 = ib * BLOCK;
+            let nb = BLOCK.min(mx - i0);
+            let t = rayon::current_thread_index().unwrap_or(0) % workers.len();
+            let mut guard = workers[t].lock().unwrap_or_else(|e| e.into_inner());
+            let w = &mut *guard;
+            let mut slab = std::mem::take(&mut w.slab);
+            let mut zl = std::mem::take(&mut w.zline);
+            debug_assert!(i0 + nb - 1 + mx * (my - 1 + my * (mz - 1)) < len);
+            for k in 0..mz {
+                for j in 0..my {
+                    let src = i0 + mx * (j + my * k);
+                    let dst = (k * my + j) * BLOCK;
+                    for l in 0..BLOCK {
+                        // SAFETY: each task reads and writes only the x-indices
+                        // i0..i0+nb of every (j, k), disjoint between tasks, inside `work`.
+                        slab[dst + l] = unsafe { *p.0.add(src + l.min(nb - 1)) };
+                    }
+                }
+            }
+            let zpass = |slab: &mut [Real], zl: &mut [Real], w: &mut Worker, fwd: bool| {
+                for j in 0..my {
+                    for l in 0..nb {
+                        for k in 0..mz {
+                            zl[k] = slab[(k * my + j) * BLOCK + l];
+                        }
+                        if fwd {
+                            forward(zplan, mz, &mut zl[..mz], w);
+                        } else {
+                            inverse(zplan, mz, &mut zl[..mz], w);
+                        }
+                        for k in 0..mz {
+                            slab[(k * my + j) * BLOCK + l] = zl[k];
+                        }
+                    }
+                }
+            };
+            if ztrans {
+                zpass(&mut slab, &mut zl, w, true);
+            }
+            let mut shift = [0.0; BLOCK];
+            let mut pin = [false; BLOCK];
+            for k in 0..mz {
+                for l in 0..BLOCK {
+                    let i = i0 + l.min(nb - 1);
+                    shift[l] = a + b * (ex[i] + ez[k]);
+                    pin[l] = singular && i == 0 && k == 0;
+                }
+                let rows = &mut slab[k * my * BLOCK..(k + 1) * my * BLOCK];
+                thomas_lanes(
+                    op,
+                    &shift,
+                    b,
+                    inv_scale,
+                    &pin,
+                    rows,
+                    &mut w.tmp[..my * BLOCK],
+                );
+            }
+            if ztrans {
+                zpass(&mut slab, &mut zl, w, false);
+            }
+            for k in 0..mz {
+                for j in 0..my {
+                    let dst = i0 + mx * (j + my * k);
+                    let src = (k * my + j) * BLOCK;
+                    for l in 0..nb {
+                        // SAFETY: as above.
+                        unsafe { *p.0.add(dst + l) = slab[src + l] };
+                    }
+                }
+            }
+            w.slab = slab;
+            w.zline = zl;
+        });
     }
 }
 
@@ -646,12 +763,41 @@ impl EllipticSolver for DirectSolver {
         }
         let plans = &self.plans;
         let workers = &self.workers;
+        let inv_scale = 1.0 / self.total_scale;
+        if self.line_axis == Some(1) {
+            let xt = !matches!(plans[0].transform, Transform::Identity);
+            if xt {
+                Self::transform_axis(work, dims, 0, workers, &plans[0], true);
+            }
+            Self::slab_yz(
+                work,
+                dims,
+                workers,
+                plans,
+                self.spec.axes[1],
+                a,
+                b,
+                inv_scale,
+                singular,
+            );
+            if xt {
+                Self::transform_axis(work, dims, 0, workers, &plans[0], false);
+            }
+            if singular {
+                let mean = work.par_iter().sum::<Real>() / n as Real;
+                work.par_iter_mut().for_each(|w| *w -= mean);
+            }
+            return Ok(SolveStats {
+                iterations: 1,
+                residual: 0.0,
+                convergence_factor: 0.0,
+            });
+        }
         for ax in 0..3 {
             if Some(ax) != self.line_axis && !matches!(plans[ax].transform, Transform::Identity) {
                 Self::transform_axis(work, dims, ax, workers, &plans[ax], true);
             }
         }
-        let inv_scale = 1.0 / self.total_scale;
         match self.line_axis {
             None => {
                 let [mx, my, _] = dims;
@@ -720,9 +866,31 @@ fn thomas_block(
     w: &mut Worker,
 ) {
     let m = op.m;
-    let s = b / (op.h * op.h);
     let Worker { block, tmp, .. } = w;
-    let (y, c) = (&mut block[..m * BLOCK], &mut tmp[..m * BLOCK]);
+    thomas_lanes(
+        op,
+        shift,
+        b,
+        scale,
+        pin,
+        &mut block[..m * BLOCK],
+        &mut tmp[..m * BLOCK],
+    );
+}
+
+/// [`thomas_block`] on explicit storage: `y` holds the lines in lane-major layout
+/// `[r * BLOCK + lane]`, `c` is scratch of the same size.
+fn thomas_lanes(
+    op: AxisOperator,
+    shift: &[Real; BLOCK],
+    b: Real,
+    scale: Real,
+    pin: &[bool; BLOCK],
+    y: &mut [Real],
+    c: &mut [Real],
+) {
+    let m = op.m;
+    let s = b / (op.h * op.h);
     let (_, d0, u0) = op.row(0);
     for l in 0..BLOCK {
         let (dd, uu, yy) = if pin[l] {
