@@ -147,6 +147,10 @@ pub struct DomainSection {
     pub origin: Option<[Quantity; 3]>,
     /// Topology per axis.
     pub topology: [TopologyName; 3],
+    /// Optional grid spacing per axis; if given it must equal `length / cells` (a check
+    /// that the grid fits the box).
+    #[serde(default)]
+    pub spacing: Option<[Quantity; 3]>,
 }
 
 /// `[fluid]`.
@@ -485,6 +489,23 @@ fn resolve(case: CaseFile, file: &str) -> Result<ResolvedCase, ConfigError> {
         ));
     }
     let h: Vec<f64> = (0..3).map(|a| len[a] / d.cells[a] as f64).collect();
+    if let Some(sp) = vec3(&d.spacing, file, "domain.spacing", Dim::LENGTH, dimless)? {
+        for a in 0..3 {
+            if topo[a] != Topology::Flat && (sp[a] - h[a]).abs() > 1e-9 * h[a] {
+                return Err(cerr(
+                    file,
+                    &format!("domain.spacing[{a}]"),
+                    format!(
+                        "the grid does not fit the box: {} cells of {} do not make length {} (they make {}); change domain.cells or domain.length",
+                        d.cells[a],
+                        sp[a],
+                        len[a],
+                        sp[a] * d.cells[a] as f64
+                    ),
+                ));
+            }
+        }
+    }
     let active: Vec<usize> = (0..3).filter(|&a| topo[a] != Topology::Flat).collect();
     let hmin_phys = active.iter().map(|&a| h[a]).fold(f64::INFINITY, f64::min);
     if active.len() >= 2 {
@@ -801,6 +822,12 @@ pub fn reference() -> Vec<(&'static str, &'static str, &'static str, &'static st
             "[periodic | bounded | flat; 3]",
             "required",
             "per-axis topology; bounded = walls at both ends",
+        ),
+        (
+            "domain.spacing",
+            "[length; 3]",
+            "—",
+            "optional check: must equal length / cells on every non-flat axis",
         ),
         (
             "fluid.density",

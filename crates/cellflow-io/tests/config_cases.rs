@@ -95,6 +95,10 @@ fn bad_input_is_rejected_naming_the_key() {
         (&["time.steps=0"], "time.steps"),
         (&["case.units=\"furlongs\""], "units"),
         (&["fluid.advection=\"rk4\""], "advection"),
+        (
+            &["domain.spacing=[\"0.625 um\", \"1 um\", \"1 um\"]"],
+            "domain.spacing[1]",
+        ),
     ];
     for (o, key) in cases {
         let e = err(GOOD, o);
