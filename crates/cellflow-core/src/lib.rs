@@ -16,6 +16,7 @@
 //! * [`ops`]: second differences ([`ops::axis`]), divergence, gradient, advection;
 //! * [`poisson`]: `(aI + bL)x = r` by direct transforms or multigrid;
 //! * [`fluid`]: boundary conditions and the projection time step;
+//! * [`levelset`]: narrow-band signed distance to a membrane mesh (BVH, pseudonormal sign);
 //! * [`membrane`]: triangle meshes, membrane energies and nodal forces.
 //!
 //! The core does no file I/O and prints nothing; writers and the command line live in
@@ -25,6 +26,7 @@ pub mod error;
 pub mod field;
 pub mod fluid;
 pub mod grid;
+pub mod levelset;
 pub mod membrane;
 pub mod ops;
 pub mod poisson;

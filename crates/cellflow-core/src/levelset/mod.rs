@@ -1,0 +1,303 @@
+//! Level sets of triangulated membranes: the signed distance on a narrow band of a
+//! Cartesian grid (SPEC §2, "How the paper computes the bending force", step 1).
+//!
+//! The membrane `Σ` is a closed, outward-oriented [`TriMesh`]. Its signed distance
+//!
+//! ```text
+//! d(x) = ± min_t dist(x, T_t),     d < 0 inside Σ, d > 0 outside, d = 0 on Σ
+//! ```
+//!
+//! is evaluated exactly (no approximation beyond floating point) at the nodes of a
+//! Cartesian level-set grid that lie within `band` cells of `Σ`:
+//!
+//! * the closest point of each triangle by Ericson's Voronoi-region test (*Real-Time
+//!   Collision Detection*, 2005, §5.1.5), [`distance::closest_point_triangle`];
+//! * the nearest triangle through a bounding-volume hierarchy with pruning,
+//!   [`distance::TriangleBvh`], O(log Nt) per query — never the paper's
+//!   "all grid points × all triangles" loop;
+//! * the sign from the angle-weighted pseudonormal of the closest feature (Bærentzen &
+//!   Aanæs, IEEE TVCG 11 (2005) 243–253), [`distance::SignedDistance`]: face normal,
+//!   the sum of the two face normals for an edge, `Σ α_t n_t` for a vertex.
+//!
+//! # The grid ([`NarrowBand`])
+//!
+//! Nodes `x_ijk = origin + h (i, j, k)`, `0 ≤ i < nx`, … — a node-centred grid independent
+//! of the fluid grid. The box covers the mesh's bounding box enlarged by
+//! `(band + extra_margin)·h` on every side; the default spacing `h` is the mesh's mean
+//! edge length ([`mean_edge_length`]). A node belongs to the band when `|d(x_ijk)| ≤
+//! band·h` (Euclidean distance, in units of `h`); only those nodes are stored, as a sorted
+//! list of linear indices `i + nx (j + ny k)` with their values: memory O(band nodes) ≈
+//! O(2·band·area/h²), independent of the box volume.
+//!
+//! # Construction, O(band nodes · log Nt)
+//!
+//! 1. Each triangle's bounding box inflated by `band·h` seeds the 4×4×4 bricks of grid
+//!    nodes it overlaps (parallel over triangles; sorted, duplicates removed).
+//! 2. Every node of a seeded brick is queried with the hierarchy, pruned to the radius
+//!    `band·h` (parallel over bricks with rayon); nodes with a triangle that close keep
+//!    their exact signed distance. Every band node lies in a seeded brick, since its
+//!    nearest triangle's inflated box contains it.
+//!
+//! The nodes evaluated outnumber the band nodes by about `(4 + 2·band)/(2·band)`.
+//! Transient memory: the seeded brick ids (a few dozen per triangle at `h` ≈ edge length, before deduplication) and
+//! the `(index, value)` pairs of the band — O(Nt + band nodes); nothing scales with the
+//! box volume or with grid × triangles.
+
+pub mod distance;
+
+pub use distance::{
+    closest_point_triangle, MeshClosest, MeshFeature, SignedDistance, TriangleBvh, TriangleClosest,
+    TriangleFeature,
+};
+
+use rayon::prelude::*;
+
+use crate::error::BuildError;
+use crate::membrane::TriMesh;
+use crate::real::{Real, Vec3};
+
+/// Nodes per brick edge in the seeding of [`NarrowBand::build`].
+const BRICK: usize = 4;
+/// Largest number of nodes along one axis of the level-set grid.
+const MAX_AXIS_NODES: usize = 1 << 20;
+
+/// The mean edge length of `mesh` at its own positions: the default level-set spacing.
+pub fn mean_edge_length(mesh: &TriMesh) -> Real {
+    let x = mesh.vertices();
+    let sum: Real = mesh
+        .edges()
+        .iter()
+        .map(|&[a, b]| (x[a as usize] - x[b as usize]).length())
+        .sum();
+    sum / mesh.edge_count() as Real
+}
+
+/// Parameters of a [`NarrowBand`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NarrowBandParams {
+    /// Grid spacing `h`; `None` (the default) takes the mesh's mean edge length.
+    pub spacing: Option<Real>,
+    /// Half-width of the band in cells: nodes with `|d| ≤ band·h` are stored. Default 3.
+    pub band: usize,
+    /// Cells of the box beyond the band on each side of the mesh's bounding box (room for
+    /// stencils reaching past the band). Default 2.
+    pub extra_margin: usize,
+}
+
+impl Default for NarrowBandParams {
+    fn default() -> Self {
+        NarrowBandParams {
+            spacing: None,
+            band: 3,
+            extra_margin: 2,
+        }
+    }
+}
+
+/// The signed distance to a closed mesh (negative inside) stored at the nodes of a
+/// Cartesian grid within `band` cells of the surface; see the [module
+/// documentation](self) for the grid, the band and the construction.
+#[derive(Debug, Clone)]
+pub struct NarrowBand {
+    origin: Vec3,
+    h: Real,
+    dims: [usize; 3],
+    band: usize,
+    /// Sorted linear indices `i + nx (j + ny k)` of the band nodes.
+    indices: Vec<u64>,
+    /// Signed distance at `indices[n]`.
+    values: Vec<Real>,
+}
+
+impl NarrowBand {
+    /// Builds the band of `mesh` at its own positions.
+    ///
+    /// # Errors
+    /// [`BuildError::Invalid`] for a spacing that is not finite and positive, `band = 0`,
+    /// or a grid with more than 2²⁰ nodes along an axis.
+    pub fn build(mesh: &TriMesh, params: &NarrowBandParams) -> Result<NarrowBand, BuildError> {
+        let h = params.spacing.unwrap_or_else(|| mean_edge_length(mesh));
+        if !(h > 0.0) || !h.is_finite() {
+            return Err(BuildError::invalid(
+                "levelset.spacing",
+                format!("must be finite and positive, got {h}"),
+            ));
+        }
+        if params.band == 0 {
+            return Err(BuildError::invalid(
+                "levelset.band",
+                "must be at least 1 cell",
+            ));
+        }
+        let x = mesh.vertices();
+        let (lo, hi) = x.iter().fold(
+            (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY)),
+            |(lo, hi), &p| (lo.min(p), hi.max(p)),
+        );
+        let margin = (params.band + params.extra_margin) as Real * h;
+        let origin = lo - Vec3::splat(margin);
+        let mut dims = [0usize; 3];
+        for a in 0..3 {
+            let n = ((hi[a] - lo[a] + 2.0 * margin) / h).ceil() + 1.0;
+            if !(n <= MAX_AXIS_NODES as Real) {
+                return Err(BuildError::invalid(
+                    "levelset.spacing",
+                    format!(
+                        "h = {h:.3e} gives {n} nodes along axis {a} (at most {MAX_AXIS_NODES}); \
+                         increase the spacing"
+                    ),
+                ));
+            }
+            dims[a] = n as usize;
+        }
+        let radius = params.band as Real * h;
+        let sd = SignedDistance::new(mesh);
+
+        // 1. Seed the bricks overlapped by each triangle's inflated bounding box.
+        let bdims = dims.map(|n| n.div_ceil(BRICK));
+        let node_range = |lo: Real, hi: Real, a: usize| -> (usize, usize) {
+            let i0 = ((lo - origin[a]) / h).ceil().max(0.0) as usize;
+            let i1 = (((hi - origin[a]) / h).floor().max(0.0) as usize).min(dims[a] - 1);
+            (i0.min(dims[a] - 1), i1)
+        };
+        let mut bricks: Vec<u64> = mesh
+            .triangles()
+            .par_iter()
+            .flat_map_iter(|t| {
+                let [a, b, c] = t.map(|v| x[v as usize]);
+                let tlo = a.min(b).min(c) - Vec3::splat(radius);
+                let thi = a.max(b).max(c) + Vec3::splat(radius);
+                let r: [(usize, usize); 3] =
+                    std::array::from_fn(|ax| node_range(tlo[ax], thi[ax], ax));
+                let (bx, by, bz) = (
+                    r[0].0 / BRICK..=r[0].1 / BRICK,
+                    r[1].0 / BRICK..=r[1].1 / BRICK,
+                    r[2].0 / BRICK..=r[2].1 / BRICK,
+                );
+                bz.flat_map(move |k| {
+                    let by = by.clone();
+                    let bx = bx.clone();
+                    by.flat_map(move |j| {
+                        bx.clone()
+                            .map(move |i| (i + bdims[0] * (j + bdims[1] * k)) as u64)
+                    })
+                })
+            })
+            .collect();
+        bricks.par_sort_unstable();
+        bricks.dedup();
+
+        // 2. Evaluate every node of the seeded bricks, keep those within the band.
+        let mut band_nodes: Vec<(u64, Real)> = bricks
+            .par_iter()
+            .flat_map_iter(|&bid| {
+                let bid = bid as usize;
+                let bi = bid % bdims[0];
+                let bj = (bid / bdims[0]) % bdims[1];
+                let bk = bid / (bdims[0] * bdims[1]);
+                let mut out = Vec::new();
+                for k in bk * BRICK..((bk + 1) * BRICK).min(dims[2]) {
+                    for j in bj * BRICK..((bj + 1) * BRICK).min(dims[1]) {
+                        for i in bi * BRICK..((bi + 1) * BRICK).min(dims[0]) {
+                            let p = origin + h * Vec3::new(i as Real, j as Real, k as Real);
+                            if let Some(c) = sd.closest_within(p, radius) {
+                                out.push((
+                                    (i + dims[0] * (j + dims[1] * k)) as u64,
+                                    c.signed_distance,
+                                ));
+                            }
+                        }
+                    }
+                }
+                out
+            })
+            .collect();
+        band_nodes.par_sort_unstable_by_key(|&(i, _)| i);
+        let (indices, values) = band_nodes.into_iter().unzip();
+        Ok(NarrowBand {
+            origin,
+            h,
+            dims,
+            band: params.band,
+            indices,
+            values,
+        })
+    }
+
+    /// Position of node `(0, 0, 0)`.
+    pub fn origin(&self) -> Vec3 {
+        self.origin
+    }
+    /// Grid spacing `h` (the same along every axis).
+    pub fn spacing(&self) -> Real {
+        self.h
+    }
+    /// Nodes along each axis of the box, `[nx, ny, nz]`.
+    pub fn dims(&self) -> [usize; 3] {
+        self.dims
+    }
+    /// Half-width of the band in cells.
+    pub fn band(&self) -> usize {
+        self.band
+    }
+    /// Half-width of the band in length, `band·h`: stored nodes have `|d| ≤ band·h`.
+    pub fn half_width(&self) -> Real {
+        self.band as Real * self.h
+    }
+    /// Number of nodes of the whole box, `nx·ny·nz` (not stored).
+    pub fn box_node_count(&self) -> u64 {
+        self.dims.iter().map(|&n| n as u64).product()
+    }
+    /// Number of band nodes stored.
+    pub fn len(&self) -> usize {
+        self.indices.len()
+    }
+    /// Whether no node is within the band (never for a mesh inside the box).
+    pub fn is_empty(&self) -> bool {
+        self.indices.is_empty()
+    }
+    /// Position of node `[i, j, k]`: `origin + h (i, j, k)`.
+    pub fn node_position(&self, ijk: [usize; 3]) -> Vec3 {
+        self.origin + self.h * Vec3::new(ijk[0] as Real, ijk[1] as Real, ijk[2] as Real)
+    }
+    /// Linear index `i + nx (j + ny k)` of node `[i, j, k]`.
+    pub fn linear_index(&self, ijk: [usize; 3]) -> u64 {
+        (ijk[0] + self.dims[0] * (ijk[1] + self.dims[1] * ijk[2])) as u64
+    }
+    /// Node `[i, j, k]` of a linear index.
+    pub fn node_of(&self, index: u64) -> [usize; 3] {
+        let n = index as usize;
+        [
+            n % self.dims[0],
+            (n / self.dims[0]) % self.dims[1],
+            n / (self.dims[0] * self.dims[1]),
+        ]
+    }
+    /// The signed distance at node `[i, j, k]`, or `None` when the node is outside the box
+    /// or not in the band. Cost O(log band nodes).
+    pub fn get(&self, ijk: [usize; 3]) -> Option<Real> {
+        if (0..3).any(|a| ijk[a] >= self.dims[a]) {
+            return None;
+        }
+        let idx = self.linear_index(ijk);
+        self.indices
+            .binary_search(&idx)
+            .ok()
+            .map(|n| self.values[n])
+    }
+    /// Sorted linear indices of the band nodes.
+    pub fn indices(&self) -> &[u64] {
+        &self.indices
+    }
+    /// Signed distances at [`NarrowBand::indices`], in the same order.
+    pub fn values(&self) -> &[Real] {
+        &self.values
+    }
+    /// Band nodes `([i, j, k], d)` in increasing linear index.
+    pub fn iter(&self) -> impl Iterator<Item = ([usize; 3], Real)> + '_ {
+        self.indices
+            .iter()
+            .zip(&self.values)
+            .map(|(&i, &d)| (self.node_of(i), d))
+    }
+}
