@@ -1,5 +1,7 @@
 //! Level sets of triangulated membranes: the signed distance on a narrow band of a
-//! Cartesian grid (SPEC §2, "How the paper computes the bending force", step 1).
+//! Cartesian grid (SPEC §2, "How the paper computes the bending force", step 1), ENO
+//! derivatives on node grids ([`eno`]) and the curvatures and surface Laplacian of the mean
+//! curvature from them ([`curvature`], steps 2–3).
 //!
 //! The membrane `Σ` is a closed, outward-oriented [`TriMesh`]. Its signed distance
 //!
@@ -43,8 +45,14 @@
 //! the `(index, value)` pairs of the band — O(Nt + band nodes); nothing scales with the
 //! box volume or with grid × triangles.
 
+pub mod curvature;
 pub mod distance;
+pub mod eno;
 
+pub use curvature::{
+    geometry_from_derivatives, surface_laplacian, CurvatureParams, Curvatures, Interpolation,
+    SurfaceCurvature,
+};
 pub use distance::{
     closest_point_triangle, MeshClosest, MeshFeature, SignedDistance, TriangleBvh, TriangleClosest,
     TriangleFeature,

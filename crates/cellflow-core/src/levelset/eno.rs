@@ -1,0 +1,249 @@
+//! ENO (essentially non-oscillatory) finite-difference derivatives on a node grid
+//! (Harten, Engquist, Osher & Chakravarthy, JCP 71 (1987) 231; Shu & Osher, JCP 77 (1988)
+//! 439), as used by the paper for the curvatures of the level set (SPEC §2, step 2).
+//!
+//! # Values
+//!
+//! Node values come from any accessor `f(i, j, k) -> Option<Real>` ([`NodeValues`], with a
+//! blanket implementation for closures): `None` marks a node that is not available (outside
+//! the box, or outside a narrow band), so the same code runs on a [`NarrowBand`](super::NarrowBand)
+//! (`|i, j, k| band.get(..)`), on a dense array ([`DenseNodes`]) or on an analytic function
+//! sampled at the nodes. Indices are signed so that stencils may run off the box.
+//!
+//! # One axis ([`eno_axis`])
+//!
+//! Along an axis, with `g(m) = f(node + m e_axis)` and unit spacing, the adaptive Newton
+//! interpolant is built from the stencil `{0}`: at level `k = 1, 2, …` the stencil
+//! `[l, r]` grows to `[l − 1, r]` or `[l, r + 1]`, whichever has the **smaller k-th divided
+//! difference in magnitude** (`Δᵏ g / k!`); a candidate whose new node is unavailable is not
+//! taken, ties go to the shorter side. With the nodes `x₀ = 0, x₁, …` in the order they were
+//! added and `c_k` the divided difference of the level-`k` stencil,
+//!
+//! ```text
+//! P(x) = Σ_k c_k ω_k(x),   ω_k(x) = Π_{j<k} (x − x_j)
+//! f'  ≈ Σ_{k=1}^{p}   c_k ω_k'(0)  / h          (levels 1..p,   p = order)
+//! f'' ≈ Σ_{k=2}^{p+1} c_k ω_k''(0) / h²         (levels 2..p+1: one level more)
+//! ```
+//!
+//! i.e. **the first derivative is the derivative of the degree-`p` ENO interpolant and the
+//! second derivative is the second derivative of the degree-`p + 1` ENO interpolant** (the
+//! same adaptive stencil, grown by one more level), so that both are `O(hᵖ)` on smooth data
+//! and exact for polynomials of degree ≤ `p` (first) and ≤ `p + 1` (second). The stencil
+//! reaches at most `p` nodes (first) or `p + 1` nodes (second) to one side. Where a side
+//! runs out of available nodes the growth continues on the other side; where both do, the
+//! interpolant stops at the degree reached (accuracy degrades gracefully at the edge of a
+//! band); at least degree 1 (first) and 2 (second) is required, else `None`.
+//!
+//! # Mixed derivatives ([`eno_gradient_hessian`])
+//!
+//! `∂²f/∂x_a∂x_b` (a ≠ b) is the **ENO first derivative along `a` of the ENO first
+//! derivatives along `b`, symmetrised**:
+//!
+//! ```text
+//! f_ab = ½ ( D_a[D_b f] + D_b[D_a f] ),
+//! ```
+//!
+//! both `D` of the same order `p`, the inner ones evaluated lazily at the nodes the outer
+//! adaptive stencil asks for (O(hᵖ) on smooth data, exact for polynomials of degree ≤ `p`
+//! in each variable).
+
+use crate::real::{Real, Vec3};
+
+/// The largest ENO order accepted by the functions of this module.
+pub const MAX_ENO_ORDER: usize = 8;
+
+/// Node values of a grid, `None` where a node is not available.
+pub trait NodeValues {
+    /// The value at node `(i, j, k)`, or `None`.
+    fn value(&self, i: isize, j: isize, k: isize) -> Option<Real>;
+}
+
+impl<F: Fn(isize, isize, isize) -> Option<Real>> NodeValues for F {
+    fn value(&self, i: isize, j: isize, k: isize) -> Option<Real> {
+        self(i, j, k)
+    }
+}
+
+/// A dense node array `values[i + nx (j + ny k)]` as [`NodeValues`] (`None` off the box and
+/// for non-finite values).
+#[derive(Debug, Clone, Copy)]
+pub struct DenseNodes<'a> {
+    /// The values, `nx·ny·nz` of them, `i` fastest.
+    pub values: &'a [Real],
+    /// `[nx, ny, nz]`.
+    pub dims: [usize; 3],
+}
+
+impl NodeValues for DenseNodes<'_> {
+    fn value(&self, i: isize, j: isize, k: isize) -> Option<Real> {
+        let [nx, ny, nz] = self.dims;
+        if i < 0 || j < 0 || k < 0 || i as usize >= nx || j as usize >= ny || k as usize >= nz {
+            return None;
+        }
+        let v = *self
+            .values
+            .get(i as usize + nx * (j as usize + ny * k as usize))?;
+        v.is_finite().then_some(v)
+    }
+}
+
+/// Checks an ENO order: `1 ≤ order ≤ MAX_ENO_ORDER`.
+pub fn check_order(order: usize) -> bool {
+    (1..=MAX_ENO_ORDER).contains(&order)
+}
+
+/// ENO derivatives along one axis at offset 0 of the samples `g(m) = f(node + m e)`, unit
+/// spacing: returns `[g', g'']` scaled by `1/h` and `1/h²` (see the module documentation;
+/// `second = false` skips the extra level and returns `g'' = NaN`).
+///
+/// `None` when `g(0)` is unavailable, when fewer than 2 (first) or 3 (`second`) nodes can be
+/// reached, or for an order outside `1..=MAX_ENO_ORDER`.
+pub fn eno_axis(
+    g: impl Fn(isize) -> Option<Real>,
+    h: Real,
+    order: usize,
+    second: bool,
+) -> Option<[Real; 2]> {
+    if !check_order(order) {
+        return None;
+    }
+    let levels = order + usize::from(second);
+    let reach = levels as isize;
+    // Lazily fetched samples at offsets -reach..=reach.
+    let mut cache: [Option<Option<Real>>; 2 * MAX_ENO_ORDER + 3] = [None; 2 * MAX_ENO_ORDER + 3];
+    let mut sample = |m: isize| -> Option<Real> {
+        let slot = &mut cache[(m + reach) as usize];
+        *slot.get_or_insert_with(|| g(m).filter(|v| v.is_finite()))
+    };
+    sample(0)?;
+    // k-th divided difference (unit spacing) on the contiguous nodes a..=a+k: Δᵏg(a)/k!.
+    let divided = |sample: &mut dyn FnMut(isize) -> Option<Real>, a: isize, k: usize| {
+        let mut acc = 0.0;
+        let mut binom = 1.0;
+        for j in 0..=k {
+            let v = sample(a + j as isize)?;
+            let sign = if (k - j) % 2 == 0 { 1.0 } else { -1.0 };
+            acc += sign * binom * v;
+            binom = binom * (k - j) as Real / (j + 1) as Real;
+        }
+        let kf: Real = (1..=k).map(|i| i as Real).product();
+        Some(acc / kf)
+    };
+    let (mut l, mut r) = (0isize, 0isize);
+    // Coefficients of x⁰, x¹, x² of ω_k, starting from ω_1 = x − x_0 = x.
+    let mut w = [0.0, 1.0, 0.0];
+    let (mut d1, mut d2) = (0.0, 0.0);
+    let mut degree = 0;
+    for k in 1..=levels {
+        let left = divided(&mut sample, l - 1, k);
+        let right = divided(&mut sample, l, k);
+        let (ck, xnew) = match (left, right) {
+            (Some(a), Some(b)) => {
+                if a.abs() < b.abs() || (a.abs() == b.abs() && -l < r) {
+                    (a, l - 1)
+                } else {
+                    (b, r + 1)
+                }
+            }
+            (Some(a), None) => (a, l - 1),
+            (None, Some(b)) => (b, r + 1),
+            (None, None) => break,
+        };
+        // Here `w` holds ω_k = Π_{j<k} (x − x_j) (updated at the end of each level).
+        if k <= order {
+            d1 += ck * w[1];
+        }
+        d2 += ck * 2.0 * w[2];
+        degree = k;
+        if xnew < l {
+            l = xnew;
+        } else {
+            r = xnew;
+        }
+        // Prepare ω_{k+1} = ω_k · (x − xnew).
+        let x = xnew as Real;
+        w = [-x * w[0], w[0] - x * w[1], w[1] - x * w[2]];
+    }
+    if degree < 1 || (second && degree < 2) {
+        return None;
+    }
+    Some([d1 / h, if second { d2 / (h * h) } else { Real::NAN }])
+}
+
+/// The sample of `f` at `node + m e_axis`.
+#[inline]
+fn along<F: NodeValues + ?Sized>(f: &F, node: [isize; 3], axis: usize, m: isize) -> Option<Real> {
+    let mut p = node;
+    p[axis] += m;
+    f.value(p[0], p[1], p[2])
+}
+
+/// ENO first derivative of `f` along `axis` at `node`, order `order`, spacing `h`.
+pub fn eno_first<F: NodeValues + ?Sized>(
+    f: &F,
+    node: [isize; 3],
+    axis: usize,
+    h: Real,
+    order: usize,
+) -> Option<Real> {
+    eno_axis(|m| along(f, node, axis, m), h, order, false).map(|d| d[0])
+}
+
+/// ENO first and second derivatives `[∂f/∂x_a, ∂²f/∂x_a²]` of `f` along `axis` at `node`.
+pub fn eno_first_second<F: NodeValues + ?Sized>(
+    f: &F,
+    node: [isize; 3],
+    axis: usize,
+    h: Real,
+    order: usize,
+) -> Option<[Real; 2]> {
+    eno_axis(|m| along(f, node, axis, m), h, order, true)
+}
+
+/// ENO mixed derivative `∂²f/∂x_a∂x_b` (`a ≠ b`) at `node`: `½(D_a[D_b f] + D_b[D_a f])`.
+pub fn eno_mixed<F: NodeValues + ?Sized>(
+    f: &F,
+    node: [isize; 3],
+    a: usize,
+    b: usize,
+    h: Real,
+    order: usize,
+) -> Option<Real> {
+    let nested = |outer: usize, inner: usize| {
+        eno_axis(
+            |m| {
+                let mut p = node;
+                p[outer] += m;
+                eno_first(f, p, inner, h, order)
+            },
+            h,
+            order,
+            false,
+        )
+        .map(|d| d[0])
+    };
+    Some(0.5 * (nested(a, b)? + nested(b, a)?))
+}
+
+/// Gradient and Hessian of `f` at `node` by ENO of order `order`: the diagonal from
+/// [`eno_first_second`], the off-diagonal from [`eno_mixed`]. `None` where any is unavailable.
+pub fn eno_gradient_hessian<F: NodeValues + ?Sized>(
+    f: &F,
+    node: [isize; 3],
+    h: Real,
+    order: usize,
+) -> Option<(Vec3, [[Real; 3]; 3])> {
+    let mut g = [0.0; 3];
+    let mut hess = [[0.0; 3]; 3];
+    for a in 0..3 {
+        let [d1, d2] = eno_first_second(f, node, a, h, order)?;
+        g[a] = d1;
+        hess[a][a] = d2;
+    }
+    for (a, b) in [(0, 1), (0, 2), (1, 2)] {
+        let m = eno_mixed(f, node, a, b, h, order)?;
+        hess[a][b] = m;
+        hess[b][a] = m;
+    }
+    Some((Vec3::from_array(g), hess))
+}
