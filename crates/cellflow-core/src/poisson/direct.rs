@@ -372,7 +372,7 @@ impl DirectSolver {
                 let mut w = w.lock().unwrap_or_else(|e| e.into_inner());
                 if w.slab.len() < BLOCK * my * mz {
                     w.slab = vec![0.0; BLOCK * my * mz];
-                    w.zline = vec![0.0; mz];
+                    w.zline = vec![0.0; BLOCK * mz];
                 }
             }
         }
@@ -422,19 +422,27 @@ impl DirectSolver {
                     }
                 }
             }
+            // z-lines of all lanes of one j are gathered together (one cache line per k),
+            // transformed one after another, and written back.
             let zpass = |slab: &mut [Real], zl: &mut [Real], w: &mut Worker, fwd: bool| {
                 for j in 0..my {
-                    for l in 0..nb {
-                        for k in 0..mz {
-                            zl[k] = slab[(k * my + j) * BLOCK + l];
+                    for k in 0..mz {
+                        let src = (k * my + j) * BLOCK;
+                        for l in 0..nb {
+                            zl[l * mz + k] = slab[src + l];
                         }
+                    }
+                    for line in zl[..nb * mz].chunks_mut(mz) {
                         if fwd {
-                            forward(zplan, mz, &mut zl[..mz], w);
+                            forward(zplan, mz, line, w);
                         } else {
-                            inverse(zplan, mz, &mut zl[..mz], w);
+                            inverse(zplan, mz, line, w);
                         }
-                        for k in 0..mz {
-                            slab[(k * my + j) * BLOCK + l] = zl[k];
+                    }
+                    for k in 0..mz {
+                        let dst = (k * my + j) * BLOCK;
+                        for l in 0..nb {
+                            slab[dst + l] = zl[l * mz + k];
                         }
                     }
                 }
