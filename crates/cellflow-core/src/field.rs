@@ -153,13 +153,6 @@ impl<L: Location> Field<L> {
             )
     }
 
-    /// Sum of squares of the interior values.
-    pub fn interior_sum_sq(&self) -> Real {
-        self.interior_rows()
-            .map(|row| row.iter().map(|v| v * v).sum::<Real>())
-            .sum()
-    }
-
     /// `(Σ v², max |v|, all finite)` over the interior, in one parallel pass.
     pub fn interior_stats(&self) -> (Real, Real, bool) {
         self.interior_rows()
@@ -176,11 +169,6 @@ impl<L: Location> Field<L> {
                 || (0.0, 0.0, true),
                 |a, b| (a.0 + b.0, a.1.max(b.1), a.2 && b.2),
             )
-    }
-
-    /// Whether every stored value (ghosts included) is finite.
-    pub fn all_finite(&self) -> bool {
-        self.data.par_iter().all(|v| v.is_finite())
     }
 
     /// The interior rows (x-lines without ghosts), as a parallel iterator.

@@ -84,6 +84,11 @@ impl FluidBoundaries {
         self.wall[axis.index()][side as usize]
     }
 
+    /// The axis topologies of the grid these boundaries were built for.
+    pub fn topology(&self) -> [Topology; 3] {
+        self.topology
+    }
+
     /// Largest wall speed.
     pub fn max_wall_speed(&self) -> Real {
         self.wall
@@ -131,13 +136,6 @@ pub fn fill_component<L: Location>(grid: &Grid, bc: &FluidBoundaries, c: usize, 
             );
         }
     }
-}
-
-/// Fills the ghosts of a face vector that is not a velocity (e.g. a force): periodic copies,
-/// zero beyond walls.
-pub fn fill_ghosts_zero_walls(grid: &Grid, u: &mut MacVector) {
-    let bc = FluidBoundaries::no_slip(grid);
-    fill_ghosts_velocity(grid, &bc, u);
 }
 
 #[derive(Clone, Copy)]

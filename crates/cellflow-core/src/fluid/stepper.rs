@@ -25,7 +25,7 @@
 
 use crate::error::{BuildError, SolveError};
 use crate::field::{Field, MacVector};
-use crate::fluid::bc::{fill_component, fill_ghosts_center, fill_ghosts_velocity, FluidBoundaries};
+use crate::fluid::bc::{fill_ghosts_center, fill_ghosts_velocity, FluidBoundaries};
 use crate::grid::{Axis, Center, Grid, Location, Side, Topology};
 use crate::ops::axis::{OperatorSpec, DIRICHLET_CELL_WALL_WEIGHT};
 use crate::ops::stencil::{add_gradient, advection, divergence, par_rows};
@@ -203,19 +203,15 @@ impl FluidSolver {
         if !params.body_force.is_finite() {
             return Err(BuildError::invalid("body_force", "must be finite"));
         }
-        if bc != FluidBoundaries::no_slip(&grid) {
-            // Same topology check: a wall velocity on an axis the grid does not bound.
-            for a in Axis::ALL {
-                if grid.topology()[a.index()] != Topology::Bounded
-                    && (bc.wall_velocity(a, Side::Low) != Vec3::ZERO
-                        || bc.wall_velocity(a, Side::High) != Vec3::ZERO)
-                {
-                    return Err(BuildError::invalid(
-                        "boundaries",
-                        format!("axis {} is not bounded", a.name()),
-                    ));
-                }
-            }
+        if bc.topology() != grid.topology() {
+            return Err(BuildError::invalid(
+                "boundaries",
+                format!(
+                    "built for a grid with topology {:?}, but this grid has {:?}",
+                    bc.topology(),
+                    grid.topology()
+                ),
+            ));
         }
         let specs = [
             OperatorSpec::for_location::<crate::grid::FaceX>(&grid),
@@ -560,7 +556,7 @@ fn solve_into<L: Location>(
 
 /// Kinetic energy `½ Σ_faces u_c² h³` (per unit density; wall faces carry 0).
 pub fn kinetic_energy(grid: &Grid, u: &MacVector) -> Real {
-    0.5 * (u.x.interior_sum_sq() + u.y.interior_sum_sq() + u.z.interior_sum_sq())
+    0.5 * (u.x.interior_stats().0 + u.y.interior_stats().0 + u.z.interior_stats().0)
         * grid.cell_volume()
 }
 
@@ -589,16 +585,6 @@ pub fn check_finite(grid: &Grid, u: &MacVector) -> Result<(), SolveError> {
     scan(grid, "x", &u.x)?;
     scan(grid, "y", &u.y)?;
     scan(grid, "z", &u.z)
-}
-
-/// Fills the ghosts of one velocity component (re-exported for initial conditions).
-pub fn fill_velocity_component<L: Location>(
-    grid: &Grid,
-    bc: &FluidBoundaries,
-    c: usize,
-    f: &mut Field<L>,
-) {
-    fill_component(grid, bc, c, f);
 }
 
 /// Where `|u|` is largest: `(component name, face index, position, value)`.
@@ -647,4 +633,33 @@ pub fn locate_max_velocity(grid: &Grid, u: &MacVector) -> (&'static str, [usize;
         );
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Regression: the solver only checked wall *velocities* against the grid, so no-slip
+    /// boundaries built for a walled grid were accepted on a periodic one (and the ghost
+    /// filling then applied wall closures to a periodic axis). The topology must match.
+    #[test]
+    fn boundaries_built_for_another_grid_are_rejected() {
+        use Topology::*;
+        let walled = Grid::new([8, 8, 1], [1.0; 3], [0.0; 3], [Periodic, Bounded, Flat]).unwrap();
+        let periodic =
+            Grid::new([8, 8, 1], [1.0; 3], [0.0; 3], [Periodic, Periodic, Flat]).unwrap();
+        let e = FluidSolver::new(
+            periodic.clone(),
+            FluidBoundaries::no_slip(&walled),
+            FluidParams::default(),
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("boundaries"), "{e}");
+        assert!(FluidSolver::new(
+            periodic.clone(),
+            FluidBoundaries::no_slip(&periodic),
+            FluidParams::default()
+        )
+        .is_ok());
+    }
 }

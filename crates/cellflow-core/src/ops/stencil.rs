@@ -8,7 +8,8 @@
 //!   that are unknowns (wall faces are never touched, so `D G` is exactly the Neumann
 //!   Laplacian of the pressure Poisson problem);
 //! * Laplacian: `Σ_a (f[p + e_a] − 2 f[p] + f[p − e_a]) / h_a²` using the ghosts, which
-//!   equals the [`crate::ops::axis`] operator plus the wall-value lift;
+//!   equals the [`crate::ops::axis`] operator plus the wall-value lift (applied inside the
+//!   fused predictor pass of [`crate::fluid::stepper`]);
 //! * advection in divergence (flux) form, Harlow & Welch (1965) / Morinishi et al. (1998):
 //!   for component `c` at face `p`,
 //!   `N_c = Σ_a [F_{ca}(p + e_a) − F_{ca}(p)] / h_a` with, for `a = c`, the centre flux
@@ -106,32 +107,6 @@ pub fn add_gradient(grid: &Grid, phi: &Field<Center>, scale: Real, out: &mut Mac
             _ => par_rows(grid, &mut out.z, kernel),
         }
     }
-}
-
-/// `out = a·f + b·L f` on the unknown points of `f`'s location (overwrites). Needs the
-/// ghosts of `f`.
-pub fn axpy_laplacian<L: Location>(
-    grid: &Grid,
-    a: Real,
-    b: Real,
-    f: &Field<L>,
-    out: &mut Field<L>,
-) {
-    let h = grid.h();
-    let w = [b / (h[0] * h[0]), b / (h[1] * h[1]), b / (h[2] * h[2])];
-    let st = f.stride();
-    let d = f.data();
-    let diag = a - 2.0 * (w[0] + w[1] + w[2]);
-    par_rows(grid, out, |j, k, i0, row| {
-        let base = f.idx(i0, j, k);
-        for (q, v) in row.iter_mut().enumerate() {
-            let n = base + q;
-            *v = diag * d[n]
-                + w[0] * (d[n - 1] + d[n + 1])
-                + w[1] * (d[n - st[1]] + d[n + st[1]])
-                + w[2] * (d[n - st[2]] + d[n + st[2]]);
-        }
-    });
 }
 
 /// `out = N(u)`, the advection term `∇·(u u)` in flux form (overwrites). Needs the ghosts
