@@ -1,5 +1,6 @@
-//! Criterion benchmark of the membrane nodal forces (each term and the total) on an
-//! Evans–Fung RBC, N = 1000 and 5000. Run: `cargo bench -p cellflow-core --bench membrane_forces`.
+//! Criterion benchmark of the membrane nodal forces (each term alone, and the total through
+//! the fused kernel, serial and — on the current rayon pool — parallel) on an Evans–Fung RBC,
+//! N = 1000, 5000 and 20 000. Run: `cargo bench -p cellflow-core --bench membrane_forces`.
 #![allow(missing_docs)]
 
 use cellflow_core::membrane::generate::{self, EvansFung};
@@ -9,9 +10,14 @@ use cellflow_core::Vec3;
 use criterion::{criterion_group, criterion_main, Criterion};
 
 fn bench(c: &mut Criterion) {
-    for n in [1000usize, 5000] {
+    for n in [1000usize, 5000, 20_000] {
         let mesh = generate::evans_fung_rbc(n, EvansFung::default()).expect("mesh");
-        let model = MembraneModel::from_mesh(&mesh, &MembraneParameters::default()).expect("model");
+        let model = MembraneModel::from_mesh(&mesh, &MembraneParameters::default())
+            .expect("model")
+            .with_parallel_min_vertices(usize::MAX);
+        let parallel = MembraneModel::from_mesh(&mesh, &MembraneParameters::default())
+            .expect("model")
+            .with_parallel_min_vertices(0);
         // A slightly deformed state (all terms active).
         let x: Vec<Vec3> = mesh
             .vertices()
@@ -30,6 +36,15 @@ fn bench(c: &mut Criterion) {
         }
         group.bench_function("total", |b| {
             b.iter(|| model.forces(std::hint::black_box(&x), &mut f))
+        });
+        group.bench_function("total_and_energy", |b| {
+            b.iter(|| {
+                f.iter_mut().for_each(|v| *v = Vec3::ZERO);
+                model.add_forces_and_energy(std::hint::black_box(&x), &mut f)
+            })
+        });
+        group.bench_function("total_parallel", |b| {
+            b.iter(|| parallel.forces(std::hint::black_box(&x), &mut f))
         });
         group.finish();
     }

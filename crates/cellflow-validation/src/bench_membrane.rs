@@ -2,12 +2,16 @@
 //! total, for an Evans–Fung RBC with N = 1000, 5000, 20 000, 50 000 vertices, on one thread
 //! (a dedicated 1-thread rayon pool) and on the current rayon pool.
 //!
-//! Each measurement repeats the evaluation until at least 0.2 s (and 5 evaluations) have
-//! passed and reports the mean wall time per evaluation and the throughput in vertices per
-//! second. The state is the reference mesh stretched by 2 % / 1 % / −1 % along x / z / y, so
-//! that every term is active. The force loops are serial (precomputed edge and triangle
-//! lists, no allocation), so both pools give the same times up to noise; the second column
-//! exists so that a parallel force path can be compared against it.
+//! Each measurement runs batches of evaluations (each batch ≥ 2 ms and ≥ 2 evaluations)
+//! until at least 0.3 s have passed and reports the **minimum** over the batches of the wall
+//! time per evaluation (best-of-batches: robust against interruptions by other processes on
+//! a shared machine; on a loaded machine the numbers can still be too high — record the
+//! load with them), and the throughput in vertices per second. The state is the reference mesh stretched by 2 % / 1 % / −1 %
+//! along x / z / y, so that every term is active. A term row times that term alone
+//! ([`MembraneModel::add_term_forces`]); `total` is all forces through the fused kernel
+//! ([`cellflow_core::membrane::forces`]). On the 1-thread pool the kernel runs serially; on
+//! the current pool it runs rayon-parallel from
+//! [`MembraneModel::parallel_min_vertices`] vertices on (bitwise-identical forces).
 
 use std::time::Instant;
 
@@ -21,12 +25,17 @@ use crate::report::Table;
 fn time_per_eval(mut f: impl FnMut()) -> f64 {
     f(); // warm-up
     let start = Instant::now();
-    let mut reps = 0usize;
-    while reps < 5 || start.elapsed().as_secs_f64() < 0.2 {
-        f();
-        reps += 1;
+    let mut batches = vec![];
+    while batches.len() < 5 || start.elapsed().as_secs_f64() < 0.3 {
+        let t0 = Instant::now();
+        let mut reps = 0usize;
+        while reps < 2 || t0.elapsed().as_secs_f64() < 0.002 {
+            f();
+            reps += 1;
+        }
+        batches.push(t0.elapsed().as_secs_f64() / reps as f64);
     }
-    start.elapsed().as_secs_f64() / reps as f64
+    batches.into_iter().fold(f64::INFINITY, f64::min)
 }
 
 /// Runs the benchmark and returns the table (N, term, time per evaluation on 1 thread and on
@@ -82,7 +91,7 @@ pub fn bench_membrane() -> Table {
     }
     Table {
         title: format!(
-            "Membrane nodal forces (Evans–Fung RBC, all terms, Jülicher bending): time per evaluation; current pool = {threads} threads"
+            "Membrane nodal forces (Evans–Fung RBC, all terms, Jülicher bending): time per evaluation (best of ≥ 2 ms batches); current pool = {threads} threads"
         ),
         header: [
             "N",

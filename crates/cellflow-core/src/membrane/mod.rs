@@ -23,11 +23,14 @@
 //!   ([`energy::BendingModel`]);
 //! * [`params`]: physical parameters → spring parameters (Fedosov relations);
 //! * [`model`]: [`MembraneModel`], the switchable composition of the terms;
+//! * [`forces`]: the fused (serial or rayon-parallel, bitwise-identical) kernel that
+//!   evaluates all terms' forces and energies in five passes over precomputed topology;
 //! * [`equilibrium`]: static equilibrium under external loads (L-BFGS) and the damped
 //!   dynamics it replaces.
 
 pub mod energy;
 pub mod equilibrium;
+pub mod forces;
 pub mod generate;
 pub mod geometry;
 pub mod mesh;

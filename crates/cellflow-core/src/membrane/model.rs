@@ -6,12 +6,23 @@
 //! by the Fedosov relations ([`super::params`]); every spring gets its own `l₀,j`,
 //! `l_max,j = l₀,j/x₀` and `k_p,j` (zero force at `l₀,j`). The nodal force is the sum of the
 //! terms' exact negative gradients (pN; positions µm, energies pN·µm).
+//!
+//! Evaluation: all built-in terms (springs, area, volume and the built-in Jülicher bending)
+//! run together in the fused kernel [`super::forces`] — one pass over the triangles, one over
+//! the edges, one over the vertices, then one over the edges and one over the triangles for
+//! the forces — serial, or rayon-parallel from
+//! [`MembraneModel::parallel_min_vertices`] vertices on (bitwise-identical results either
+//! way). A replaced bending model ([`MembraneModel::with_bending_model`]) is evaluated after
+//! it on its own.
 
 use super::energy::area::AreaConstraint;
 use super::energy::bending::{BendingModel, JulicherBending};
 use super::energy::volume::VolumeConstraint;
 use super::energy::wlc_pow::WlcPowSprings;
+use std::sync::Arc;
+
 use super::energy::EnergyTerm;
+use super::forces::{BendingData, ForceKernel, Terms, Topology};
 use super::mesh::TriMesh;
 use super::params::{MembraneParameters, ParameterError, SpringParameters};
 use super::reference::ReferenceState;
@@ -75,6 +86,10 @@ pub struct MembraneModel {
     area: Option<AreaConstraint>,
     volume: Option<VolumeConstraint>,
     bending: Option<Box<dyn BendingModel>>,
+    /// The built-in Jülicher bending, evaluated in the fused kernel (`None` when the bending
+    /// is off or replaced).
+    fused_bending: Option<BendingData>,
+    kernel: ForceKernel,
     parameters: MembraneParameters,
     spring_parameters: SpringParameters,
     reference: ReferenceState,
@@ -143,20 +158,25 @@ impl MembraneModel {
         } else {
             None
         };
-        let bending: Option<Box<dyn BendingModel>> = if t.bending {
-            Some(Box::new(JulicherBending::new(
-                mesh,
+        let topology = Arc::new(Topology::new(mesh));
+        let (bending, fused_bending): (Option<Box<dyn BendingModel>>, _) = if t.bending {
+            let b = JulicherBending::with_topology(
+                topology.clone(),
                 parameters.bending_modulus,
                 parameters.spontaneous_curvature,
-            )))
+            );
+            let data = b.kernel_data();
+            (Some(Box::new(b)), Some(data))
         } else {
-            None
+            (None, None)
         };
         Ok(MembraneModel {
             springs,
             area,
             volume,
             bending,
+            fused_bending,
+            kernel: ForceKernel::new(topology),
             parameters: parameters.clone(),
             spring_parameters,
             reference,
@@ -167,7 +187,59 @@ impl MembraneModel {
     /// Replaces the bending model (e.g. by the level-set/ENO force); `None` switches it off.
     pub fn with_bending_model(mut self, bending: Option<Box<dyn BendingModel>>) -> Self {
         self.bending = bending;
+        self.fused_bending = None;
         self
+    }
+
+    /// Sets the vertex count from which the force evaluation runs rayon-parallel (on the
+    /// current pool, when it has ≥ 2 threads; default
+    /// [`super::forces::DEFAULT_PARALLEL_MIN_VERTICES`]). The results do not depend on it:
+    /// serial and parallel evaluations agree to the last bit. `usize::MAX` keeps it serial.
+    pub fn with_parallel_min_vertices(mut self, n: usize) -> Self {
+        self.kernel.set_parallel_min_vertices(n);
+        self
+    }
+
+    /// The vertex count from which the force evaluation runs in parallel.
+    pub fn parallel_min_vertices(&self) -> usize {
+        self.kernel.parallel_min_vertices()
+    }
+
+    /// The fused kernel's terms: all built-in ones that are on, or only `only`.
+    fn kernel_terms(&self, only: Option<Term>) -> Terms<'_> {
+        let on = |t: Term| only.is_none_or(|o| o == t);
+        Terms {
+            springs: self
+                .springs
+                .as_ref()
+                .filter(|_| on(Term::Springs))
+                .map(|s| s.kernel_data()),
+            area: self
+                .area
+                .as_ref()
+                .filter(|_| on(Term::Area))
+                .map(|a| a.kernel_data()),
+            volume: self
+                .volume
+                .as_ref()
+                .filter(|_| on(Term::Volume))
+                .map(|v| v.kernel_data()),
+            bending: self.fused_bending.filter(|_| on(Term::Bending)),
+        }
+    }
+
+    /// The bending model evaluated outside the kernel (a replaced one).
+    fn separate_bending(&self) -> Option<&dyn BendingModel> {
+        if self.fused_bending.is_some() {
+            None
+        } else {
+            self.bending.as_deref()
+        }
+    }
+
+    /// The spring network, if switched on (spring `j` lies on edge `j` of the mesh).
+    pub fn springs(&self) -> Option<&WlcPowSprings> {
+        self.springs.as_ref()
     }
 
     /// Number of vertices.
@@ -194,11 +266,16 @@ impl MembraneModel {
 
     /// Energy of every term.
     pub fn energy_breakdown(&self, x: &[Vec3]) -> EnergyBreakdown {
+        let terms = self.kernel_terms(None);
+        let e = self.kernel.evaluate(&terms, x, None, true);
         EnergyBreakdown {
-            springs: self.springs.as_ref().map(|t| t.energy(x)),
-            area: self.area.as_ref().map(|t| t.energy(x)),
-            volume: self.volume.as_ref().map(|t| t.energy(x)),
-            bending: self.bending.as_ref().and_then(|t| t.energy(x)),
+            springs: terms.springs.map(|_| e.springs),
+            area: terms.area.map(|_| e.area),
+            volume: terms.volume.map(|_| e.volume),
+            bending: match terms.bending {
+                Some(_) => Some(e.bending),
+                None => self.bending.as_ref().and_then(|t| t.energy(x)),
+            },
         }
     }
 
@@ -217,11 +294,26 @@ impl MembraneModel {
     /// # Panics
     /// If `x` or `f` is shorter than the number of vertices.
     pub fn add_term_forces(&self, term: Term, x: &[Vec3], f: &mut [Vec3]) -> bool {
+        // One term alone: the term's own single-pass loop (faster than the five-pass kernel
+        // for springs, area or volume alone); the built-in bending runs on the kernel.
         match term {
             Term::Springs => self.springs.as_ref().map(|t| t.add_forces(x, f)).is_some(),
             Term::Area => self.area.as_ref().map(|t| t.add_forces(x, f)).is_some(),
             Term::Volume => self.volume.as_ref().map(|t| t.add_forces(x, f)).is_some(),
-            Term::Bending => self.bending.as_ref().map(|t| t.add_forces(x, f)).is_some(),
+            Term::Bending => match self.separate_bending() {
+                Some(b) => {
+                    b.add_forces(x, f);
+                    true
+                }
+                None => {
+                    let terms = self.kernel_terms(Some(Term::Bending));
+                    let on = terms.bending.is_some();
+                    if on {
+                        self.kernel.evaluate(&terms, x, Some(f), false);
+                    }
+                    on
+                }
+            },
         }
     }
 
@@ -230,8 +322,10 @@ impl MembraneModel {
     /// # Panics
     /// If `x` or `f` is shorter than the number of vertices.
     pub fn add_forces(&self, x: &[Vec3], f: &mut [Vec3]) {
-        for term in Term::ALL {
-            self.add_term_forces(term, x, f);
+        self.kernel
+            .evaluate(&self.kernel_terms(None), x, Some(&mut *f), false);
+        if let Some(b) = self.separate_bending() {
+            b.add_forces(x, f);
         }
     }
 
@@ -241,20 +335,19 @@ impl MembraneModel {
     /// # Panics
     /// If `x` or `f` is shorter than the number of vertices.
     pub fn add_forces_and_energy(&self, x: &[Vec3], f: &mut [Vec3]) -> Real {
-        let mut e = 0.0;
-        if let Some(t) = &self.springs {
-            e += t.add_forces_and_energy(x, f);
+        let terms = self.kernel_terms(None);
+        let e = self.kernel.evaluate(&terms, x, Some(&mut *f), true);
+        let b = match self.separate_bending() {
+            Some(b) => b.add_forces_and_energy(x, f),
+            None => terms.bending.map(|_| e.bending),
+        };
+        EnergyBreakdown {
+            springs: terms.springs.map(|_| e.springs),
+            area: terms.area.map(|_| e.area),
+            volume: terms.volume.map(|_| e.volume),
+            bending: b,
         }
-        if let Some(t) = &self.area {
-            e += t.add_forces_and_energy(x, f);
-        }
-        if let Some(t) = &self.volume {
-            e += t.add_forces_and_energy(x, f);
-        }
-        if let Some(t) = &self.bending {
-            e += t.add_forces_and_energy(x, f).unwrap_or(0.0);
-        }
-        e
+        .total()
     }
 
     /// Overwrites `f` with all nodal forces (pN).

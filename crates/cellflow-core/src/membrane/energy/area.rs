@@ -9,11 +9,16 @@
 //!
 //! `F = −∂E/∂x` exactly. Units: `k_t`, `k_s` in pN/µm (area moduli), areas µm², energy
 //! pN·µm. Paper values `k_s = k_t = 6000 k_B T/l₀²`. Two passes over the triangles (the
-//! global term needs `S` first); the per-triangle areas go to a preallocated scratch.
+//! global term needs `S` first); the per-triangle areas go to a preallocated scratch. `S` is
+//! summed in the fixed blocked order of [`crate::membrane::forces::blocked_sum`] (the fused
+//! kernel's order). [`crate::membrane::MembraneModel`] evaluates this term inside the fused
+//! kernel ([`crate::membrane::forces`]); this standalone implementation serves other
+//! triangle lists.
 
 use std::sync::Mutex;
 
 use super::EnergyTerm;
+use crate::membrane::forces::{blocked_sum, AreaData};
 use crate::membrane::geometry::triangle_area;
 use crate::real::{Real, Vec3};
 
@@ -52,12 +57,24 @@ impl AreaConstraint {
         }
     }
 
-    /// Total area at `x`.
+    /// Total area at `x` (summed in the fixed blocked order of
+    /// [`crate::membrane::forces::blocked_sum`]).
     pub fn area(&self, x: &[Vec3]) -> Real {
-        self.triangles
-            .iter()
-            .map(|&[a, b, c]| triangle_area(x[a as usize], x[b as usize], x[c as usize]))
-            .sum()
+        blocked_sum(
+            self.triangles
+                .iter()
+                .map(|&[a, b, c]| triangle_area(x[a as usize], x[b as usize], x[c as usize])),
+        )
+    }
+
+    /// The data the fused kernel reads (triangle `j` of the triangle list given).
+    pub(crate) fn kernel_data(&self) -> AreaData<'_> {
+        AreaData {
+            local_stiffness: &self.local_stiffness,
+            rest_areas: &self.rest_areas,
+            global_modulus: self.global_modulus,
+            target: self.target,
+        }
     }
 
     /// The local modulus `k_t` (pN/µm).
@@ -77,14 +94,12 @@ impl EnergyTerm for AreaConstraint {
     }
 
     fn energy(&self, x: &[Vec3]) -> Real {
-        let mut total = 0.0;
-        let mut local = 0.0;
-        for (j, &[a, b, c]) in self.triangles.iter().enumerate() {
-            let s = triangle_area(x[a as usize], x[b as usize], x[c as usize]);
-            total += s;
-            let ds = s - self.rest_areas[j];
-            local += 0.5 * self.local_stiffness[j] * ds * ds;
-        }
+        let total = self.area(x);
+        let local = blocked_sum(self.triangles.iter().enumerate().map(|(j, &[a, b, c])| {
+            let ds =
+                triangle_area(x[a as usize], x[b as usize], x[c as usize]) - self.rest_areas[j];
+            0.5 * self.local_stiffness[j] * ds * ds
+        }));
         let dg = total - self.target;
         local + self.global_modulus * dg * dg / (2.0 * self.target)
     }
@@ -99,20 +114,24 @@ impl EnergyTerm for AreaConstraint {
             Err(poisoned) => poisoned.into_inner(),
         };
         let cache = &mut *guard;
-        let mut total = 0.0;
-        for (s, &[a, b, c]) in cache.iter_mut().zip(&self.triangles) {
-            let pa = x[a as usize];
-            let n = (x[b as usize] - pa).cross(x[c as usize] - pa);
-            let area = 0.5 * n.length();
-            *s = (n, area);
-            total += area;
-        }
+        let total = blocked_sum(
+            cache
+                .iter_mut()
+                .zip(&self.triangles)
+                .map(|(s, &[a, b, c])| {
+                    let pa = x[a as usize];
+                    let n = (x[b as usize] - pa).cross(x[c as usize] - pa);
+                    let area = 0.5 * n.length();
+                    *s = (n, area);
+                    area
+                }),
+        );
         let global = self.global_modulus * (total - self.target) / self.target;
-        let mut energy = 0.5 * global * (total - self.target);
+        let mut local = 0.0;
         for (j, &[a, b, c]) in self.triangles.iter().enumerate() {
             let (n, area) = cache[j];
             let ds = area - self.rest_areas[j];
-            energy += 0.5 * self.local_stiffness[j] * ds * ds;
+            local += 0.5 * self.local_stiffness[j] * ds * ds;
             let coef = self.local_stiffness[j] * ds + global;
             // −coef ∂S/∂a = −coef ½ n̂ × (c − b), n̂ = n/(2S)
             let m = n * (-0.25 * coef / area);
@@ -121,6 +140,7 @@ impl EnergyTerm for AreaConstraint {
             f[b as usize] += m.cross(pa - pc);
             f[c as usize] += m.cross(pb - pa);
         }
-        energy
+        let dg = total - self.target;
+        local + self.global_modulus * dg * dg / (2.0 * self.target)
     }
 }

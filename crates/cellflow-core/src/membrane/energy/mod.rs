@@ -5,6 +5,9 @@
 //! force densities — computed analytically (checked against central finite differences of
 //! `energy` in `tests/membrane_forces.rs`). The force loops allocate nothing: they run over
 //! precomputed edge/triangle lists, with per-term scratch buffers held behind a mutex.
+//! [`crate::membrane::MembraneModel`] evaluates all of them together in the fused kernel
+//! [`crate::membrane::forces`] (same energies and gradients, five passes, optionally
+//! rayon-parallel); the Jülicher term always runs on that kernel.
 //!
 //! Terms (SPEC §2):
 //! * [`wlc_pow::WlcPowSprings`]: in-plane shear elasticity, eq. 2.2–2.3;

@@ -7,9 +7,12 @@
 //! ```
 //!
 //! `F = −∂E/∂x` exactly: a volume below `V₀` pushes every vertex outward. Units: `k_v` in
-//! pN/µm² (= N/m²), volumes µm³, energy pN·µm. Paper value `k_v = 6000 k_B T/l₀³`.
+//! pN/µm² (= N/m²), volumes µm³, energy pN·µm. Paper value `k_v = 6000 k_B T/l₀³`. `V` is
+//! summed in the fixed blocked order of [`crate::membrane::forces::blocked_sum`] (the fused
+//! kernel's order, so both give the same `V` to the last bit).
 
 use super::EnergyTerm;
+use crate::membrane::forces::{blocked_sum, VolumeData};
 use crate::real::{Real, Vec3};
 
 /// `k_v (V − V₀)²/(2V₀)` over a fixed triangle list.
@@ -30,13 +33,22 @@ impl VolumeConstraint {
         }
     }
 
-    /// Enclosed volume at `x`.
+    /// Enclosed volume at `x` (summed in the fixed blocked order of
+    /// [`crate::membrane::forces::blocked_sum`]).
     pub fn volume(&self, x: &[Vec3]) -> Real {
-        self.triangles
-            .iter()
-            .map(|&[a, b, c]| x[a as usize].dot(x[b as usize].cross(x[c as usize])))
-            .sum::<Real>()
-            / 6.0
+        blocked_sum(
+            self.triangles
+                .iter()
+                .map(|&[a, b, c]| x[a as usize].dot(x[b as usize].cross(x[c as usize]))),
+        ) / 6.0
+    }
+
+    /// The data the fused kernel reads.
+    pub(crate) fn kernel_data(&self) -> VolumeData {
+        VolumeData {
+            modulus: self.modulus,
+            target: self.target,
+        }
     }
 }
 

@@ -27,17 +27,19 @@
 //! search backs off from it).
 
 use super::EnergyTerm;
+use crate::membrane::forces::{blocked_sum, SpringData};
 use crate::membrane::params::{ParameterError, SpringParameters};
 use crate::real::{Real, Vec3};
 
+/// One spring's constants (also read by the fused kernel, [`crate::membrane::forces`]).
 #[derive(Debug, Clone, Copy)]
-struct Spring {
+pub(crate) struct Spring {
     a: u32,
     b: u32,
-    inv_lmax: Real,
+    pub(crate) inv_lmax: Real,
     /// `k_B T l_max / (4p)`.
     wlc_energy_scale: Real,
-    k_p: Real,
+    pub(crate) k_p: Real,
     rest_energy: Real,
 }
 
@@ -117,6 +119,15 @@ impl WlcPowSprings {
         self.springs.is_empty()
     }
 
+    /// The data the fused kernel reads (spring `j` on edge `j` of the edge list given).
+    pub(crate) fn kernel_data(&self) -> SpringData<'_> {
+        SpringData {
+            springs: &self.springs,
+            force_scale: self.force_scale,
+            exponent: self.exponent,
+        }
+    }
+
     /// Tension `f(l)` of spring `j` at length `l` (pN, positive = contractile).
     pub fn tension(&self, j: usize, l: Real) -> Real {
         spring_tension(&self.springs[j], l, self.force_scale, self.exponent)
@@ -124,7 +135,7 @@ impl WlcPowSprings {
 }
 
 #[inline(always)]
-fn spring_energy(s: &Spring, l: Real, m: Real) -> Real {
+pub(crate) fn spring_energy(s: &Spring, l: Real, m: Real) -> Real {
     let x = l * s.inv_lmax;
     if x >= 1.0 {
         return Real::INFINITY;
@@ -161,24 +172,23 @@ impl EnergyTerm for WlcPowSprings {
 
     fn energy(&self, x: &[Vec3]) -> Real {
         let m = self.exponent;
-        self.springs
-            .iter()
-            .map(|s| spring_energy(s, (x[s.b as usize] - x[s.a as usize]).length(), m))
-            .sum()
+        blocked_sum(
+            self.springs
+                .iter()
+                .map(|s| spring_energy(s, (x[s.b as usize] - x[s.a as usize]).length(), m)),
+        )
     }
 
     fn add_forces_and_energy(&self, x: &[Vec3], f: &mut [Vec3]) -> Real {
         let (fs, m) = (self.force_scale, self.exponent);
-        let mut energy = 0.0;
-        for s in &self.springs {
+        blocked_sum(self.springs.iter().map(|s| {
             let d = x[s.b as usize] - x[s.a as usize];
             let l = d.length();
             let fv = d * (spring_tension(s, l, fs, m) / l);
-            energy += spring_energy(s, l, m);
             f[s.a as usize] += fv;
             f[s.b as usize] -= fv;
-        }
-        energy
+            spring_energy(s, l, m)
+        }))
     }
 
     fn add_forces(&self, x: &[Vec3], f: &mut [Vec3]) {
