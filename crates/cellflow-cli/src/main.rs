@@ -124,8 +124,12 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                 print_table(&cellflow_validation::bench_membrane::bench_membrane());
                 Ok(ExitCode::SUCCESS)
             }
+            "levelset" => {
+                print_table(&cellflow_validation::bench_levelset::bench_levelset());
+                Ok(ExitCode::SUCCESS)
+            }
             other => Err(format!(
-                "unknown benchmark '{other}' (known: fluid, membrane)"
+                "unknown benchmark '{other}' (known: fluid, membrane, levelset)"
             )),
         },
         Command::Validate {

@@ -6,8 +6,10 @@
 //! pass/fail verdict per criterion, plus the series to plot.
 
 pub mod bench_fluid;
+pub mod bench_levelset;
 pub mod bench_membrane;
 pub mod channel;
+pub mod ellipsoid_curvature;
 pub mod report;
 pub mod stretching;
 pub mod taylor_green;
@@ -36,6 +38,11 @@ pub fn registry() -> Vec<Validation> {
             "abc-flow",
             "3D ABC flow decays as exp(-t/Re), second-order convergence",
             channel::abc_flow,
+        ),
+        (
+            "ellipsoid-curvature",
+            "level-set curvatures and surface Laplacian of the 1,2,3 ellipsoid vs paper Table 2 (§4.2)",
+            ellipsoid_curvature::ellipsoid_curvature,
         ),
         (
             "stretching",

@@ -55,6 +55,13 @@ pub struct CurvatureParams {
     pub laplacian_order: usize,
     /// Interpolation from the nodes to points. Default [`Interpolation::Trilinear`].
     pub interpolation: Interpolation,
+    /// For a signed **distance** `d` only: replace `H`, `K` at each node by those of the
+    /// surface point it is closest to (the closest-point extension, constant along the
+    /// normals), from the parallel-surface relation `κᵢ = κᵢ(d)/(1 − d κᵢ(d))` with
+    /// `κᵢ(d) = H_d ± (H_d² − K_d)^{1/2}` the principal curvatures of the level set through
+    /// the node. Nodes with `1 − d κᵢ(d) ≤ 0.05` (near a focal point or the medial axis,
+    /// where `H_d` is singular) keep `H_d`, `K_d`. Default `false`.
+    pub extend_along_normals: bool,
 }
 
 /// Interpolation of the nodal `n`, `H`, `K`, `Δ_Σ H` to arbitrary points.
@@ -74,6 +81,7 @@ impl Default for CurvatureParams {
             order: 5,
             laplacian_order: 3,
             interpolation: Interpolation::Trilinear,
+            extend_along_normals: false,
         }
     }
 }
@@ -229,7 +237,21 @@ impl SurfaceCurvature {
             .par_iter()
             .filter_map(|&p| {
                 let (g, m) = eno_gradient_hessian(d, p, h, params.order)?;
-                geometry_from_derivatives(g, &m).map(|geo| (p, geo))
+                let (n, hd, kd) = geometry_from_derivatives(g, &m)?;
+                if !params.extend_along_normals {
+                    return Some((p, (n, hd, kd)));
+                }
+                let dist = d.value(p[0], p[1], p[2])?;
+                let disc = (hd * hd - kd).max(0.0).sqrt();
+                let mut kappa = [hd + disc, hd - disc];
+                for k in &mut kappa {
+                    let den = 1.0 - dist * *k;
+                    if !(den > 0.05) {
+                        return Some((p, (n, hd, kd)));
+                    }
+                    *k /= den;
+                }
+                Some((p, (n, 0.5 * (kappa[0] + kappa[1]), kappa[0] * kappa[1])))
             })
             .collect();
         let hfield = |i: isize, j: isize, k: isize| geometry.get(&[i, j, k]).map(|g| g.1);

@@ -45,9 +45,15 @@
 //! the `(index, value)` pairs of the band — O(Nt + band nodes); nothing scales with the
 //! box volume or with grid × triangles.
 
+pub mod bending;
 pub mod curvature;
 pub mod distance;
 pub mod eno;
+pub mod patch;
+
+pub use bending::{
+    force_density, LevelSetBending, LevelSetBendingParams, LevelSetEvaluation, LevelSetSurface,
+};
 
 pub use curvature::{
     geometry_from_derivatives, surface_laplacian, CurvatureParams, Curvatures, Interpolation,
@@ -71,7 +77,14 @@ const MAX_AXIS_NODES: usize = 1 << 20;
 
 /// The mean edge length of `mesh` at its own positions: the default level-set spacing.
 pub fn mean_edge_length(mesh: &TriMesh) -> Real {
-    let x = mesh.vertices();
+    mean_edge_length_at(mesh, mesh.vertices())
+}
+
+/// The mean edge length of `mesh`'s topology at the positions `x`.
+///
+/// # Panics
+/// If an edge refers to a vertex outside `x`.
+pub fn mean_edge_length_at(mesh: &TriMesh, x: &[Vec3]) -> Real {
     let sum: Real = mesh
         .edges()
         .iter()
@@ -124,7 +137,73 @@ impl NarrowBand {
     /// [`BuildError::Invalid`] for a spacing that is not finite and positive, `band = 0`,
     /// or a grid with more than 2²⁰ nodes along an axis.
     pub fn build(mesh: &TriMesh, params: &NarrowBandParams) -> Result<NarrowBand, BuildError> {
-        let h = params.spacing.unwrap_or_else(|| mean_edge_length(mesh));
+        NarrowBand::build_at(mesh, mesh.vertices(), params)
+    }
+
+    /// As [`NarrowBand::build`], with the vertex positions `x` on `mesh`'s topology (a
+    /// moving membrane); the default spacing is the mean edge length at `x`.
+    ///
+    /// # Errors
+    /// As [`NarrowBand::build`], and [`BuildError::Invalid`] when `x.len()` differs from the
+    /// vertex count.
+    pub fn build_at(
+        mesh: &TriMesh,
+        x: &[Vec3],
+        params: &NarrowBandParams,
+    ) -> Result<NarrowBand, BuildError> {
+        if x.len() != mesh.vertex_count() {
+            return Err(BuildError::invalid(
+                "levelset.positions",
+                format!(
+                    "{} positions for a mesh of {} vertices",
+                    x.len(),
+                    mesh.vertex_count()
+                ),
+            ));
+        }
+        let sd = SignedDistance::with_positions(mesh, x);
+        Self::build_with(mesh, x, params, |p, r| {
+            sd.closest_within(p, r).map(|c| c.signed_distance)
+        })
+    }
+
+    /// As [`NarrowBand::build_at`], with the signed distance to the smooth surface of
+    /// quartic vertex patches through the vertices ([`patch::SmoothSurface`]) instead of the
+    /// distance to the flat triangles: the level set whose derivatives converge when the
+    /// spacing is comparable to the edge length.
+    ///
+    /// # Errors
+    /// As [`NarrowBand::build_at`].
+    pub fn build_smooth_at(
+        mesh: &TriMesh,
+        x: &[Vec3],
+        params: &NarrowBandParams,
+    ) -> Result<NarrowBand, BuildError> {
+        if x.len() != mesh.vertex_count() {
+            return Err(BuildError::invalid(
+                "levelset.positions",
+                format!(
+                    "{} positions for a mesh of {} vertices",
+                    x.len(),
+                    mesh.vertex_count()
+                ),
+            ));
+        }
+        let surface = patch::SmoothSurface::new(mesh, x);
+        Self::build_with(mesh, x, params, |p, r| surface.signed_distance_within(p, r))
+    }
+
+    /// The band of the signed distance `dist(p, radius)` (`None` when the surface is
+    /// farther than `radius`), seeded from `mesh`'s triangles at `x`.
+    fn build_with(
+        mesh: &TriMesh,
+        x: &[Vec3],
+        params: &NarrowBandParams,
+        dist: impl Fn(Vec3, Real) -> Option<Real> + Sync,
+    ) -> Result<NarrowBand, BuildError> {
+        let h = params
+            .spacing
+            .unwrap_or_else(|| mean_edge_length_at(mesh, x));
         if !(h > 0.0) || !h.is_finite() {
             return Err(BuildError::invalid(
                 "levelset.spacing",
@@ -137,7 +216,6 @@ impl NarrowBand {
                 "must be at least 1 cell",
             ));
         }
-        let x = mesh.vertices();
         let (lo, hi) = x.iter().fold(
             (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY)),
             |(lo, hi), &p| (lo.min(p), hi.max(p)),
@@ -159,7 +237,6 @@ impl NarrowBand {
             dims[a] = n as usize;
         }
         let radius = params.band as Real * h;
-        let sd = SignedDistance::new(mesh);
 
         // 1. Seed the bricks overlapped by each triangle's inflated bounding box.
         let bdims = dims.map(|n| n.div_ceil(BRICK));
@@ -208,11 +285,8 @@ impl NarrowBand {
                     for j in bj * BRICK..((bj + 1) * BRICK).min(dims[1]) {
                         for i in bi * BRICK..((bi + 1) * BRICK).min(dims[0]) {
                             let p = origin + h * Vec3::new(i as Real, j as Real, k as Real);
-                            if let Some(c) = sd.closest_within(p, radius) {
-                                out.push((
-                                    (i + dims[0] * (j + dims[1] * k)) as u64,
-                                    c.signed_distance,
-                                ));
+                            if let Some(d) = dist(p, radius).filter(|d| d.abs() <= radius) {
+                                out.push(((i + dims[0] * (j + dims[1] * k)) as u64, d));
                             }
                         }
                     }
@@ -307,5 +381,70 @@ impl NarrowBand {
             .iter()
             .zip(&self.values)
             .map(|(&i, &d)| (self.node_of(i), d))
+    }
+}
+
+/// O(1) random access to the values of a [`NarrowBand`]: the box is split into bricks of
+/// 4×4×4 nodes; a dense table over the bricks holds, for each brick with a band node, the
+/// index of a dense 64-value block (`NaN` for the brick's nodes outside the band). Memory:
+/// 4 bytes per brick of the box plus 512 bytes per occupied brick (O(band nodes)).
+#[derive(Debug, Clone)]
+pub struct BandLookup {
+    dims: [usize; 3],
+    bdims: [usize; 3],
+    table: Vec<u32>,
+    blocks: Vec<[Real; BRICK * BRICK * BRICK]>,
+}
+
+impl BandLookup {
+    /// Builds the lookup of `band`. Cost O(band nodes + box nodes / 64).
+    pub fn new(band: &NarrowBand) -> BandLookup {
+        let dims = band.dims();
+        let bdims = dims.map(|n| n.div_ceil(BRICK));
+        let mut table = vec![u32::MAX; bdims[0] * bdims[1] * bdims[2]];
+        let mut blocks: Vec<[Real; BRICK * BRICK * BRICK]> = Vec::new();
+        for (ijk, d) in band.iter() {
+            let b = ijk[0] / BRICK + bdims[0] * (ijk[1] / BRICK + bdims[1] * (ijk[2] / BRICK));
+            if table[b] == u32::MAX {
+                table[b] = blocks.len() as u32;
+                blocks.push([Real::NAN; BRICK * BRICK * BRICK]);
+            }
+            let l = ijk[0] % BRICK + BRICK * (ijk[1] % BRICK + BRICK * (ijk[2] % BRICK));
+            blocks[table[b] as usize][l] = d;
+        }
+        BandLookup {
+            dims,
+            bdims,
+            table,
+            blocks,
+        }
+    }
+
+    /// The value at node `(i, j, k)`, `None` off the box or outside the band.
+    #[inline]
+    pub fn get(&self, i: isize, j: isize, k: isize) -> Option<Real> {
+        if i < 0
+            || j < 0
+            || k < 0
+            || i as usize >= self.dims[0]
+            || j as usize >= self.dims[1]
+            || k as usize >= self.dims[2]
+        {
+            return None;
+        }
+        let (i, j, k) = (i as usize, j as usize, k as usize);
+        let b = self.table[i / BRICK + self.bdims[0] * (j / BRICK + self.bdims[1] * (k / BRICK))];
+        if b == u32::MAX {
+            return None;
+        }
+        let v = self.blocks[b as usize][i % BRICK + BRICK * (j % BRICK + BRICK * (k % BRICK))];
+        v.is_finite().then_some(v)
+    }
+}
+
+impl eno::NodeValues for BandLookup {
+    #[inline]
+    fn value(&self, i: isize, j: isize, k: isize) -> Option<Real> {
+        self.get(i, j, k)
     }
 }

@@ -1,0 +1,383 @@
+//! The paper's Helfrich bending force from a level set of the membrane (SPEC §2, "How the
+//! paper computes the bending force", Algorithm 1 of Hao, Xu, Liu & Lin, J. Comput. Phys.
+//! 2014, §3.3 and eq. 2.7), as a [`BendingModel`].
+//!
+//! # Equation
+//!
+//! Helfrich energy `E = 2k_c ∮ (H − H₀)² dA` (the Gaussian term is constant on a closed
+//! genus-0 surface), `H = (κ₁ + κ₂)/2 > 0` on a sphere with the outward normal `n`,
+//! `K = κ₁κ₂`. Its force density (the negative first variation, per unit area, along `n`):
+//!
+//! ```text
+//! f = 2k_c [ Δ_Σ H + 2 (H − H₀)(H² − K + H H₀) ] n          (paper eq. 2.7, k_bend = 2k_c)
+//! ```
+//!
+//! Sign check (the same convention as [`JulicherBending`](crate::membrane::energy::bending::JulicherBending),
+//! whose forces are `−∂E/∂x`): on a sphere of radius `R`, `E(R) = 8πk_c (1 − H₀R)²`, so
+//! `−dE/dR = 16πk_c H₀ (1 − H₀R)`, and `∮ f·n dA = 4πR² · 4k_c (1/R − H₀) H₀/R` is the same
+//! number; `f` vanishes on a sphere when `H₀ = 0`.
+//!
+//! # Discretisation
+//!
+//! At every evaluation, from the current vertex positions `x`:
+//!
+//! 1. the signed distance on a narrow band of a Cartesian grid of spacing `h`, with O(1)
+//!    access through a [`BandLookup`]: by default to the smooth surface of quartic vertex
+//!    patches through the vertices ([`NarrowBand::build_smooth_at`],
+//!    [`LevelSetSurface::Smooth`]); optionally, as the paper, the exact distance to the flat
+//!    triangles ([`NarrowBand::build_at`], [`LevelSetSurface::Mesh`]), whose `Δ_Σ H` does
+//!    not converge when `h` is comparable to the edge length ([`super::patch`]);
+//! 2. `n`, `H`, `K` at the grid nodes around the vertices from ENO derivatives of the distance
+//!    (order [`CurvatureParams::order`], the paper: 5), the mean-curvature field `H` on the
+//!    nodes reached by the stencils, and `Δ_Σ H = ΔH − 2H ∂H/∂n − nᵀ(∇²H)n` by ENO of order
+//!    [`CurvatureParams::laplacian_order`] (the paper: 3) — [`SurfaceCurvature`];
+//! 3. `n`, `H`, `K`, `Δ_Σ H` interpolated to every vertex (trilinear or tricubic,
+//!    [`CurvatureParams::interpolation`]);
+//! 4. nodal force `Fᵢ = f(xᵢ) Aᵢ`, with `Aᵢ` the barycentric vertex area (one third of the
+//!    areas of the triangles around `i`, as in the Jülicher model).
+//!
+//! The reported energy is `E ≈ Σᵢ 2k_c (Hᵢ − H₀)² Aᵢ` with the level-set `Hᵢ`. The forces are
+//! **not** the exact gradient of this number (they are a pointwise discretisation of the
+//! continuum first variation), so energy-based line searches should not rely on it.
+//!
+//! Band: the stencils reach `order + 1` nodes (for `d`) beyond the `laplacian_order + 1`
+//! nodes (for `H`) beyond the interpolation nodes (up to `√3 h`, tricubic `2√3 h`, from the
+//! surface); the default band, [`LevelSetBending::required_band`], is
+//! `order + laplacian_order + 3` cells (+1 for tricubic), and a thinner one is rejected.
+//! Default spacing: the mean edge length of the mesh given to [`LevelSetBending::new`].
+//!
+//! Units: positions µm, `k_c` pN·µm, `H₀` 1/µm, force density pN/µm², nodal forces pN,
+//! energy pN·µm.
+//!
+//! Reference: W. Hao, Z. Xu, C. Liu, G. Lin, *A fictitious domain method with a hybrid cell
+//! model for simulating motion of cells in fluid flow*, J. Comput. Phys. (2014), §2.1.4 and
+//! §3.3.
+
+use super::curvature::{CurvatureParams, Curvatures, Interpolation, SurfaceCurvature};
+use super::eno::{check_order, MAX_ENO_ORDER};
+use super::{mean_edge_length, BandLookup, NarrowBand, NarrowBandParams};
+use crate::error::{BuildError, SolveError};
+use crate::membrane::energy::bending::BendingModel;
+use crate::membrane::geometry::vertex_areas_barycentric;
+use crate::membrane::TriMesh;
+use crate::real::{Real, Vec3};
+
+/// Fewest grid cells across the thinnest extent of the cell's bounding box.
+const MIN_CELLS_ACROSS: Real = 4.0;
+
+/// Parameters of a [`LevelSetBending`]; the default is the mean-edge-length spacing, the
+/// full-order band, ENO 5/3 with trilinear interpolation and the smooth-patch surface.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LevelSetBendingParams {
+    /// Level-set grid spacing `h` (µm); `None` takes the mean edge length of the mesh.
+    pub spacing: Option<Real>,
+    /// Half-width of the band in cells; `None` takes [`LevelSetBending::required_band`].
+    pub band: Option<usize>,
+    /// ENO orders and interpolation (default: 5 / 3, trilinear, as the paper).
+    pub curvature: CurvatureParams,
+    /// Which surface the level set is the distance to. Default [`LevelSetSurface::Smooth`].
+    pub surface: LevelSetSurface,
+}
+
+/// The surface whose signed distance is the level set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LevelSetSurface {
+    /// The flat triangles of the mesh (the paper's construction). Its derivatives do not
+    /// converge when `h` is comparable to the edge length (see [`super::patch`]).
+    Mesh,
+    /// The smooth surface of quartic vertex patches through the vertices
+    /// ([`super::patch::SmoothSurface`]).
+    #[default]
+    Smooth,
+}
+
+/// The scalar normal force density `2k_c [Δ_Σ H + 2(H − H₀)(H² − K + H H₀)]` (pN/µm² for
+/// `k_c` in pN·µm and lengths in µm) of the curvatures `c`; the force density is this times
+/// `c.normal`.
+pub fn force_density(c: &Curvatures, modulus: Real, spontaneous_curvature: Real) -> Real {
+    let (h, k, h0) = (c.mean, c.gauss, spontaneous_curvature);
+    2.0 * modulus * (c.lap_mean + 2.0 * (h - h0) * (h * h - k + h * h0))
+}
+
+/// The level-set/ENO Helfrich bending force of the paper; see the [module
+/// documentation](self).
+#[derive(Debug, Clone)]
+pub struct LevelSetBending {
+    mesh: TriMesh,
+    modulus: Real,
+    spontaneous_curvature: Real,
+    spacing: Real,
+    band: usize,
+    curvature: CurvatureParams,
+    surface: LevelSetSurface,
+}
+
+/// Everything one evaluation computes, per vertex.
+#[derive(Debug, Clone)]
+pub struct LevelSetEvaluation {
+    /// `n`, `H`, `K`, `Δ_Σ H` interpolated to each vertex.
+    pub curvatures: Vec<Curvatures>,
+    /// Barycentric vertex areas `Aᵢ` (µm²).
+    pub areas: Vec<Real>,
+    /// Scalar normal force density at each vertex (pN/µm²), [`force_density`].
+    pub density: Vec<Real>,
+    /// Nodes stored in the band.
+    pub band_nodes: usize,
+    /// Nodes of the level-set box (not stored).
+    pub box_nodes: u64,
+}
+
+impl LevelSetEvaluation {
+    /// Nodal force of vertex `i` (pN): `density · Aᵢ · nᵢ`.
+    pub fn force(&self, i: usize) -> Vec3 {
+        self.density[i] * self.areas[i] * self.curvatures[i].normal
+    }
+
+    /// `Σᵢ 2k_c (Hᵢ − H₀)² Aᵢ` (pN·µm).
+    pub fn energy(&self, modulus: Real, spontaneous_curvature: Real) -> Real {
+        2.0 * modulus
+            * self
+                .curvatures
+                .iter()
+                .zip(&self.areas)
+                .map(|(c, a)| (c.mean - spontaneous_curvature).powi(2) * a)
+                .sum::<Real>()
+    }
+}
+
+impl LevelSetBending {
+    /// The band (cells) the ENO stencils of `curvature` need at full order:
+    /// `order + laplacian_order + 3`, plus one for tricubic interpolation.
+    pub fn required_band(curvature: &CurvatureParams) -> usize {
+        curvature.order
+            + curvature.laplacian_order
+            + 3
+            + usize::from(curvature.interpolation == Interpolation::Tricubic)
+    }
+
+    /// The level-set bending of modulus `k_c` (pN·µm) and spontaneous curvature `H₀` (1/µm)
+    /// on `mesh`'s topology; `mesh`'s own positions set the default spacing and are checked
+    /// against it.
+    ///
+    /// # Errors
+    /// [`BuildError::Invalid`], with what to change, for a modulus that is negative or not
+    /// finite, a non-finite `H₀`, a spacing that is not finite and positive, a spacing with
+    /// fewer than 4 cells across the cell's thinnest bounding-box extent, an ENO order
+    /// outside `1..=8`, or a band thinner than [`LevelSetBending::required_band`].
+    pub fn new(
+        mesh: &TriMesh,
+        modulus: Real,
+        spontaneous_curvature: Real,
+        params: &LevelSetBendingParams,
+    ) -> Result<LevelSetBending, BuildError> {
+        if !(modulus >= 0.0) || !modulus.is_finite() {
+            return Err(BuildError::invalid(
+                "bending.modulus",
+                format!("must be finite and non-negative, got {modulus}"),
+            ));
+        }
+        if !spontaneous_curvature.is_finite() {
+            return Err(BuildError::invalid(
+                "bending.spontaneous_curvature",
+                format!("must be finite, got {spontaneous_curvature}"),
+            ));
+        }
+        let c = params.curvature;
+        for (what, o) in [
+            ("levelset.eno_order", c.order),
+            ("levelset.laplacian_eno_order", c.laplacian_order),
+        ] {
+            if !check_order(o) {
+                return Err(BuildError::invalid(
+                    what,
+                    format!("must be in 1..={MAX_ENO_ORDER}, got {o}"),
+                ));
+            }
+        }
+        let h = params.spacing.unwrap_or_else(|| mean_edge_length(mesh));
+        if !(h > 0.0) || !h.is_finite() {
+            return Err(BuildError::invalid(
+                "levelset.spacing",
+                format!("must be finite and positive, got {h}"),
+            ));
+        }
+        let (lo, hi) = mesh.vertices().iter().fold(
+            (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY)),
+            |(lo, hi), &p| (lo.min(p), hi.max(p)),
+        );
+        let thinnest = (hi - lo).min_element();
+        if h * MIN_CELLS_ACROSS > thinnest {
+            return Err(BuildError::invalid(
+                "levelset.spacing",
+                format!(
+                    "h = {h:.4} gives only {:.1} cells across the cell's thinnest extent \
+                     {thinnest:.4}: the level set cannot resolve the cell; use h ≤ {:.4}",
+                    thinnest / h,
+                    thinnest / MIN_CELLS_ACROSS
+                ),
+            ));
+        }
+        let need = Self::required_band(&c);
+        let band = params.band.unwrap_or(need);
+        if band < need {
+            return Err(BuildError::invalid(
+                "levelset.band",
+                format!(
+                    "{band} cells is too thin for the ENO stencils (order {} + laplacian order \
+                     {} + 3{} = {need} cells); increase the band to at least {need} or lower \
+                     the ENO orders",
+                    c.order,
+                    c.laplacian_order,
+                    if c.interpolation == Interpolation::Tricubic {
+                        " + 1 for tricubic"
+                    } else {
+                        ""
+                    }
+                ),
+            ));
+        }
+        Ok(LevelSetBending {
+            mesh: mesh.clone(),
+            modulus,
+            spontaneous_curvature,
+            spacing: h,
+            band,
+            curvature: c,
+            surface: params.surface,
+        })
+    }
+
+    /// The level-set grid spacing `h` (µm).
+    pub fn spacing(&self) -> Real {
+        self.spacing
+    }
+    /// The band half-width in cells.
+    pub fn band(&self) -> usize {
+        self.band
+    }
+    /// The bending modulus `k_c` (pN·µm).
+    pub fn modulus(&self) -> Real {
+        self.modulus
+    }
+    /// The ENO orders and interpolation.
+    pub fn curvature_params(&self) -> &CurvatureParams {
+        &self.curvature
+    }
+
+    /// The narrow band of the membrane at positions `x`.
+    ///
+    /// # Errors
+    /// [`SolveError::Size`] for a wrong number of positions, [`SolveError::NonFinite`] when
+    /// the band cannot be built (non-finite positions, a box too large for the spacing).
+    pub fn band_at(&self, x: &[Vec3]) -> Result<NarrowBand, SolveError> {
+        if x.len() != self.mesh.vertex_count() {
+            return Err(SolveError::Size(format!(
+                "{} positions for a mesh of {} vertices",
+                x.len(),
+                self.mesh.vertex_count()
+            )));
+        }
+        let extra = 2 + usize::from(self.curvature.interpolation == Interpolation::Tricubic);
+        let params = NarrowBandParams {
+            spacing: Some(self.spacing),
+            band: self.band,
+            extra_margin: extra,
+        };
+        match self.surface {
+            LevelSetSurface::Mesh => NarrowBand::build_at(&self.mesh, x, &params),
+            LevelSetSurface::Smooth => NarrowBand::build_smooth_at(&self.mesh, x, &params),
+        }
+        .map_err(|e| SolveError::NonFinite {
+            quantity: "level-set band".into(),
+            location: e.to_string(),
+            value: Real::NAN,
+        })
+    }
+
+    /// Curvatures, areas and force densities at the vertices for positions `x`.
+    ///
+    /// # Errors
+    /// As [`LevelSetBending::band_at`], and [`SolveError::NonFinite`] naming the first
+    /// vertex whose curvatures could not be interpolated (too few band nodes around it) or
+    /// are not finite.
+    pub fn evaluate(&self, x: &[Vec3]) -> Result<LevelSetEvaluation, SolveError> {
+        let band = self.band_at(x)?;
+        let lookup = BandLookup::new(&band);
+        let sc =
+            SurfaceCurvature::compute(&lookup, band.origin(), band.spacing(), x, &self.curvature)
+                .map_err(|e| SolveError::NonFinite {
+                quantity: "level-set curvature".into(),
+                location: e.to_string(),
+                value: Real::NAN,
+            })?;
+        let mut curvatures = Vec::with_capacity(x.len());
+        for (i, &p) in x.iter().enumerate() {
+            match sc.interpolate(p) {
+                Some(c) if c.mean.is_finite() && c.gauss.is_finite() && c.lap_mean.is_finite() => {
+                    curvatures.push(c)
+                }
+                other => {
+                    return Err(SolveError::NonFinite {
+                        quantity: "level-set curvature".into(),
+                        location: format!(
+                            "vertex {i} at {p} ({})",
+                            if other.is_none() {
+                                "too few band nodes around it"
+                            } else {
+                                "non-finite value"
+                            }
+                        ),
+                        value: other.map_or(Real::NAN, |c| c.lap_mean),
+                    })
+                }
+            }
+        }
+        let areas = vertex_areas_barycentric(&self.mesh, x);
+        let density = curvatures
+            .iter()
+            .map(|c| force_density(c, self.modulus, self.spontaneous_curvature))
+            .collect();
+        Ok(LevelSetEvaluation {
+            curvatures,
+            areas,
+            density,
+            band_nodes: band.len(),
+            box_nodes: band.box_node_count(),
+        })
+    }
+
+    /// Adds the nodal forces to `f` and returns the energy; on a failed evaluation adds `NaN`
+    /// to every force (so that the caller's finiteness check stops the run) and returns
+    /// `NaN`.
+    fn forces(&self, x: &[Vec3], f: &mut [Vec3]) -> Real {
+        match self.evaluate(x) {
+            Ok(e) => {
+                for (i, fi) in f.iter_mut().enumerate().take(x.len()) {
+                    *fi += e.force(i);
+                }
+                e.energy(self.modulus, self.spontaneous_curvature)
+            }
+            Err(_) => {
+                f.iter_mut().for_each(|fi| *fi += Vec3::splat(Real::NAN));
+                Real::NAN
+            }
+        }
+    }
+}
+
+impl BendingModel for LevelSetBending {
+    fn name(&self) -> &'static str {
+        "level-set"
+    }
+    fn energy(&self, x: &[Vec3]) -> Option<Real> {
+        self.evaluate(x)
+            .ok()
+            .map(|e| e.energy(self.modulus, self.spontaneous_curvature))
+    }
+    fn add_forces(&self, x: &[Vec3], f: &mut [Vec3]) {
+        self.forces(x, f);
+    }
+    fn add_forces_and_energy(&self, x: &[Vec3], f: &mut [Vec3]) -> Option<Real> {
+        Some(self.forces(x, f)).filter(|e| e.is_finite())
+    }
+}

@@ -1,0 +1,268 @@
+//! The level-set/ENO Helfrich bending force (`levelset::bending`).
+//!
+//! Norm: RMS over the mesh vertices (plain mean of the squared errors) unless stated.
+
+use cellflow_core::levelset::{
+    force_density, CurvatureParams, Interpolation, LevelSetBending, LevelSetBendingParams,
+    LevelSetSurface, SurfaceCurvature,
+};
+use cellflow_core::membrane::energy::{BendingModel, JulicherBending};
+use cellflow_core::membrane::generate::{ellipsoid, evans_fung_rbc, sphere};
+use cellflow_core::membrane::{EvansFung, TriMesh};
+use cellflow_core::{Real, Vec3};
+
+fn rms(e: impl Iterator<Item = Real>) -> Real {
+    let (s, n) = e.fold((0.0, 0usize), |(s, n), v| (s + v * v, n + 1));
+    (s / n as Real).sqrt()
+}
+
+fn orders(e: &[Real], h: &[Real]) -> Vec<Real> {
+    (1..e.len())
+        .map(|i| (e[i - 1] / e[i]).ln() / (h[i - 1] / h[i]).ln())
+        .collect()
+}
+
+fn model(mesh: &TriMesh, h: Real, h0: Real, surface: LevelSetSurface) -> LevelSetBending {
+    LevelSetBending::new(
+        mesh,
+        1.0,
+        h0,
+        &LevelSetBendingParams {
+            spacing: Some(h),
+            surface,
+            ..LevelSetBendingParams::default()
+        },
+    )
+    .unwrap()
+}
+
+/// Unit sphere, mean edge ≈ h (N ≈ 14.5/h²): H → 1, K → 1, force density → 0 at second
+/// order with the smooth-patch surface; with the flat triangles Δ_Σ H grows as h → 0.
+#[test]
+fn sphere_curvatures_and_force_converge() {
+    let cases = [(363usize, 0.2), (1450, 0.1), (5800, 0.05)];
+    let hs: Vec<Real> = cases.iter().map(|c| c.1).collect();
+    let (mut eh, mut ek, mut ef, mut flat) = (vec![], vec![], vec![], vec![]);
+    for &(n, h) in &cases {
+        let mesh = sphere(n, 1.0).unwrap();
+        let e = model(&mesh, h, 0.0, LevelSetSurface::Smooth)
+            .evaluate(mesh.vertices())
+            .unwrap();
+        eh.push(rms(e.curvatures.iter().map(|c| c.mean - 1.0)));
+        ek.push(rms(e.curvatures.iter().map(|c| c.gauss - 1.0)));
+        // Force density per unit k_c (pN/µm² for k_c = 1 pN·µm); exact 0.
+        ef.push(rms(e.density.iter().copied()));
+        if n <= 1450 {
+            let e = model(&mesh, h, 0.0, LevelSetSurface::Mesh)
+                .evaluate(mesh.vertices())
+                .unwrap();
+            flat.push(rms(e.density.iter().copied()));
+        }
+    }
+    println!("sphere R = 1, smooth patches, ENO 5/3 trilinear, RMS over vertices");
+    println!("h: {hs:?}\nH err {eh:.3?}\nK err {ek:.3?}\nforce density {ef:.3?}");
+    println!("flat triangles, force density at h = 0.2, 0.1: {flat:.3?}");
+    for (name, e) in [("H", &eh), ("K", &ek), ("force density", &ef)] {
+        let p = orders(e, &hs);
+        println!("observed order {name}: {p:.2?}");
+        for q in p {
+            assert!(q >= 1.5, "{name}: order {q}");
+        }
+    }
+    assert!(eh[2] < 1e-3 && ek[2] < 2e-3 && ef[2] < 0.05);
+    // The paper's flat-triangle distance does not converge at e ≈ h.
+    assert!(flat[1] > 2.0 * flat[0], "flat triangles: {flat:?}");
+}
+
+/// Sign and magnitude with spontaneous curvature: on a sphere `E(R) = 8πk_c(1 − H₀R)²`, so
+/// the total outward force is `−dE/dR = 16πk_c H₀(1 − H₀R)`, for both bending models.
+#[test]
+fn spontaneous_curvature_force_matches_energy_derivative() {
+    let (r, h0) = (1.0, 0.5);
+    let mesh = sphere(1450, r).unwrap();
+    let x = mesh.vertices();
+    let expected = 16.0 * std::f64::consts::PI * h0 * (1.0 - h0 * r);
+    let radial = |f: &[Vec3]| -> Real { f.iter().zip(x).map(|(f, p)| f.dot(*p) / r).sum() };
+    let mut fl = vec![Vec3::ZERO; x.len()];
+    let ls = model(&mesh, 0.1, h0, LevelSetSurface::Smooth);
+    let energy = ls.add_forces_and_energy(x, &mut fl).unwrap();
+    let mut fj = vec![Vec3::ZERO; x.len()];
+    JulicherBending::new(&mesh, 1.0, h0).add_forces(x, &mut fj);
+    let (rl, rj) = (radial(&fl), radial(&fj));
+    let e_exact = 8.0 * std::f64::consts::PI * (1.0 - h0 * r).powi(2);
+    println!(
+        "total radial force: level set {rl:.4}, Jülicher {rj:.4}, exact {expected:.4}; \
+         level-set energy {energy:.4} vs {e_exact:.4}"
+    );
+    assert!((rl - expected).abs() < 0.03 * expected, "level set {rl}");
+    assert!((rj - expected).abs() < 0.02 * expected, "Jülicher {rj}");
+    assert!((energy - e_exact).abs() < 0.01 * e_exact);
+}
+
+/// Level-set vs Jülicher nodal forces on the 1,2,3 ellipsoid and the Evans–Fung RBC, with
+/// `h` = mean edge length: the relative difference `‖F_ls − F_J‖/‖F_J‖` is reported; it is
+/// large (the two are pointwise different discretisations of a fourth-derivative force and
+/// Jülicher's is not pointwise convergent on irregular meshes), so only the agreement of
+/// the net force (≈ 0) and a loose bound are asserted.
+#[test]
+fn level_set_and_julicher_forces_compared() {
+    let cases = [
+        (
+            "ellipsoid 1,2,3 N = 2000",
+            ellipsoid(2000, 1.0, 2.0, 3.0).unwrap(),
+        ),
+        (
+            "Evans–Fung RBC N = 1000",
+            evans_fung_rbc(1000, EvansFung::default()).unwrap(),
+        ),
+    ];
+    for (name, mesh) in cases {
+        let x = mesh.vertices();
+        let h = cellflow_core::levelset::mean_edge_length(&mesh);
+        let mut fj = vec![Vec3::ZERO; x.len()];
+        JulicherBending::new(&mesh, 1.0, 0.0).add_forces(x, &mut fj);
+        let mut fl = vec![Vec3::ZERO; x.len()];
+        let ls = model(&mesh, h, 0.0, LevelSetSurface::Smooth);
+        ls.add_forces(x, &mut fl);
+        // Normal components (along the level-set normal): the continuum force is normal,
+        // Jülicher's nodal forces also have mesh-dependent tangential parts.
+        let normals: Vec<Vec3> = ls
+            .evaluate(x)
+            .unwrap()
+            .curvatures
+            .iter()
+            .map(|c| c.normal)
+            .collect();
+        let nl: Vec<Real> = fl.iter().zip(&normals).map(|(f, n)| f.dot(*n)).collect();
+        let nj: Vec<Real> = fj.iter().zip(&normals).map(|(f, n)| f.dot(*n)).collect();
+        let l2 = |v: &[Real]| v.iter().map(|a| a * a).sum::<Real>().sqrt();
+        let ncos = nl.iter().zip(&nj).map(|(a, b)| a * b).sum::<Real>() / (l2(&nl) * l2(&nj));
+        let nrel = nl
+            .iter()
+            .zip(&nj)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<Real>()
+            .sqrt()
+            / l2(&nj);
+        let tang = fj
+            .iter()
+            .zip(&normals)
+            .map(|(f, n)| (*f - f.dot(*n) * *n).length_squared())
+            .sum::<Real>()
+            .sqrt();
+        let norm = |f: &[Vec3]| f.iter().map(|v| v.length_squared()).sum::<Real>().sqrt();
+        let diff: Vec<Vec3> = fl.iter().zip(&fj).map(|(a, b)| *a - *b).collect();
+        let rel = norm(&diff) / norm(&fj);
+        let cos =
+            fl.iter().zip(&fj).map(|(a, b)| a.dot(*b)).sum::<Real>() / (norm(&fl) * norm(&fj));
+        let net =
+            fl.iter().copied().sum::<Vec3>().length() / fl.iter().map(|f| f.length()).sum::<Real>();
+        println!(
+            "{name}, h = {h:.3}: ‖F_ls − F_J‖/‖F_J‖ = {rel:.3}, cosine {cos:.3}, \
+             ‖F_ls‖/‖F_J‖ = {:.3}, |ΣF_ls|/Σ|F_ls| = {net:.2e}; normal parts: relative \
+             difference {nrel:.3}, cosine {ncos:.3}; Jülicher tangential/total {:.3}",
+            norm(&fl) / norm(&fj),
+            tang / norm(&fj)
+        );
+        assert!(fl.iter().all(|f| f.is_finite()));
+        assert!(net < 0.1, "{name}: net force {net}");
+    }
+}
+
+/// Pointwise force density `2k_c(Δ_Σ H + 2H(H² − K))` at the 8 tabulated ellipsoid points
+/// (implicit level set, ENO 5/3, tricubic) converges to the exact values.
+#[test]
+fn ellipsoid_force_density_at_tabulated_points_converges() {
+    let csv = include_str!("../../../validation/data/ellipsoid_a1_b2_c3_curvatures.csv");
+    let rows: Vec<Vec<Real>> = csv
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.starts_with('u'))
+        .map(|l| l.split(',').map(|s| s.trim().parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 8);
+    let pts: Vec<Vec3> = rows.iter().map(|f| Vec3::new(f[2], f[3], f[4])).collect();
+    let exact: Vec<Real> = rows
+        .iter()
+        .map(|f| 2.0 * (f[7] + 2.0 * f[5] * (f[5] * f[5] - f[6])))
+        .collect();
+    let scale = rms(exact.iter().copied());
+    let params = CurvatureParams {
+        interpolation: Interpolation::Tricubic,
+        ..CurvatureParams::default()
+    };
+    let hs = [0.2, 0.1, 0.05, 0.025];
+    let mut err = vec![];
+    for &h in &hs {
+        let origin = Vec3::new(-2.0, -3.0, -4.0) - h * Vec3::new(0.37, 0.23, 0.11);
+        let phi = move |i: isize, j: isize, k: isize| {
+            let x = origin + h * Vec3::new(i as Real, j as Real, k as Real);
+            Some((x.x.powi(2) + (x.y / 2.0).powi(2) + (x.z / 3.0).powi(2)).sqrt() - 1.0)
+        };
+        let sc = SurfaceCurvature::compute(&phi, origin, h, &pts, &params).unwrap();
+        let got: Vec<Real> = pts
+            .iter()
+            .map(|&p| force_density(&sc.interpolate(p).unwrap(), 1.0, 0.0))
+            .collect();
+        err.push(rms(got.iter().zip(&exact).map(|(g, e)| g - e)) / scale);
+    }
+    let p = orders(&err, &hs);
+    println!("force density at the 8 points, relative RMS error {err:.3?}, orders {p:.2?}");
+    for q in p {
+        assert!(q >= 1.0, "order {q}");
+    }
+    assert!(err[3] < 1e-2, "{err:?}");
+}
+
+#[test]
+fn bad_input_is_rejected_with_what_to_change() {
+    let mesh = sphere(500, 1.0).unwrap();
+    let thin = LevelSetBending::new(
+        &mesh,
+        1.0,
+        0.0,
+        &LevelSetBendingParams {
+            spacing: Some(0.1),
+            band: Some(4),
+            ..LevelSetBendingParams::default()
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        thin.contains("levelset.band") && thin.contains("at least 11"),
+        "{thin}"
+    );
+    let coarse = LevelSetBending::new(
+        &mesh,
+        1.0,
+        0.0,
+        &LevelSetBendingParams {
+            spacing: Some(0.8),
+            ..LevelSetBendingParams::default()
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        coarse.contains("levelset.spacing") && coarse.contains("use h ≤ 0.49"),
+        "{coarse}"
+    );
+    let neg = LevelSetBending::new(&mesh, -1.0, 0.0, &LevelSetBendingParams::default());
+    assert!(neg.is_err());
+    let order = LevelSetBending::new(
+        &mesh,
+        1.0,
+        0.0,
+        &LevelSetBendingParams {
+            curvature: CurvatureParams {
+                order: 0,
+                ..CurvatureParams::default()
+            },
+            ..LevelSetBendingParams::default()
+        },
+    );
+    assert!(order.is_err());
+    // Wrong number of positions at evaluation: an error, and NaN forces through the trait.
+    let m = LevelSetBending::new(&mesh, 1.0, 0.0, &LevelSetBendingParams::default()).unwrap();
+    assert!(m.evaluate(&mesh.vertices()[..10]).is_err());
+}
