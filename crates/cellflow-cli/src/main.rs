@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod coupled_run;
 mod mesh_cmd;
 
 #[derive(Parser)]
@@ -49,9 +50,10 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
-    /// Timing runs: `fluid` (projection step and solvers), `membrane` (membrane forces).
+    /// Timing runs: `fluid` (projection step and solvers), `membrane` (membrane forces),
+    /// `levelset` (level-set bending), `coupling` (spreading/interpolation, coupled step).
     Bench {
-        /// What to time: fluid or membrane.
+        /// What to time: fluid, membrane, levelset or coupling.
         name: String,
         /// Grid sizes (cells per side) for `fluid`.
         #[arg(long, value_delimiter = ',', default_value = "64,128")]
@@ -112,6 +114,11 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             let rc = cellflow_io::config::load_case(&case, &set).map_err(|e| e.to_string())?;
             print!("{}", cellflow_io::config::resolved_toml(&rc));
             print_derived(&rc);
+            coupled_run::print_cells(&rc);
+            if !rc.cells.is_empty() {
+                // Build the coupled solver too: refuses impossible set-ups before a run.
+                coupled_run::build_solver(&rc, &case)?;
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench { name, sizes, reps } => match name.as_str() {
@@ -128,8 +135,13 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                 print_table(&cellflow_validation::bench_levelset::bench_levelset());
                 Ok(ExitCode::SUCCESS)
             }
+            "coupling" => {
+                print_table(&cellflow_validation::bench_coupling::bench_transfer(reps)?);
+                print_table(&cellflow_validation::bench_coupling::bench_coupled(reps)?);
+                Ok(ExitCode::SUCCESS)
+            }
             other => Err(format!(
-                "unknown benchmark '{other}' (known: fluid, membrane, levelset)"
+                "unknown benchmark '{other}' (known: fluid, membrane, levelset, coupling)"
             )),
         },
         Command::Validate {
@@ -216,26 +228,19 @@ fn run_case(
     force: bool,
 ) -> Result<ExitCode, String> {
     use cellflow_core::fluid::FluidSolver;
-    use cellflow_io::run_output::{OutputScales, RunDir};
+    use cellflow_io::run_output::RunDir;
     let rc = cellflow_io::config::load_case(path, set).map_err(|e| e.to_string())?;
     for w in &rc.warnings {
         eprintln!("warning: {w}");
+    }
+    if !rc.cells.is_empty() {
+        return coupled_run::run(&rc, path, out, force);
     }
     let mut solver = FluidSolver::new(rc.grid.clone(), rc.boundaries.clone(), rc.params.clone())
         .map_err(|e| format!("{}: {e}", path.display()))?;
     let mut state = rc.initial_state().map_err(|e| e.to_string())?;
     solver.prepare(&mut state);
-    let dimless = rc.file.case.units == cellflow_io::config::UnitSystem::Dimensionless;
-    let scales = if dimless {
-        OutputScales::identity()
-    } else {
-        OutputScales {
-            length: rc.length_scale * 1e6,
-            velocity: rc.velocity_scale * 1e6,
-            pressure: rc.density * rc.velocity_scale * rc.velocity_scale,
-            time: rc.derived.time_scale,
-        }
-    };
+    let scales = coupled_run::output_scales(&rc);
     let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(&rc.file.case.name));
     let mut run = RunDir::create(
         &dir,
@@ -253,22 +258,9 @@ fn run_case(
         dir.display()
     );
     run.fields(&solver, &state)?;
-    let bar = indicatif::ProgressBar::new(rc.steps);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{bar:40} {pos}/{len} steps  {per_sec}  ETA {eta}  {msg}",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
+    let bar = coupled_run::progress_bar(rc.steps);
     let start = std::time::Instant::now();
-    let hmin = rc
-        .grid
-        .h()
-        .iter()
-        .zip(rc.grid.topology())
-        .filter(|(_, t)| *t != cellflow_core::grid::Topology::Flat)
-        .map(|(h, _)| *h)
-        .fold(f64::INFINITY, f64::min);
+    let hmin = coupled_run::min_spacing(&rc.grid);
     let every_f = rc.file.output.fields_every;
     let every_d = rc.file.output.diagnostics_every.max(1);
     for n in 1..=rc.steps {
@@ -298,11 +290,6 @@ fn run_case(
         bar.inc(1);
     }
     bar.finish_and_clear();
-    println!(
-        "done: {} steps in {:.2} s ({:.1} steps/s)",
-        rc.steps,
-        start.elapsed().as_secs_f64(),
-        rc.steps as f64 / start.elapsed().as_secs_f64()
-    );
+    coupled_run::print_done(rc.steps, start);
     Ok(ExitCode::SUCCESS)
 }

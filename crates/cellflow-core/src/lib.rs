@@ -17,11 +17,13 @@
 //! * [`poisson`]: `(aI + bL)x = r` by direct transforms or multigrid;
 //! * [`fluid`]: boundary conditions and the projection time step;
 //! * [`levelset`]: narrow-band signed distance to a membrane mesh (BVH, pseudonormal sign);
-//! * [`membrane`]: triangle meshes, membrane energies and nodal forces.
+//! * [`membrane`]: triangle meshes, membrane energies and nodal forces;
+//! * [`coupling`]: delta kernels, spreading/interpolation, and the coupled DLM / IB step.
 //!
 //! The core does no file I/O and prints nothing; writers and the command line live in
 //! `cellflow-io` and `cellflow-cli`.
 
+pub mod coupling;
 pub mod error;
 pub mod field;
 pub mod fluid;

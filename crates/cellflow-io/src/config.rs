@@ -39,7 +39,7 @@ pub struct ConfigError {
     pub msg: String,
 }
 
-fn cerr(file: &str, key: &str, msg: impl Into<String>) -> ConfigError {
+pub(crate) fn cerr(file: &str, key: &str, msg: impl Into<String>) -> ConfigError {
     ConfigError {
         file: file.into(),
         key: if key.is_empty() {
@@ -62,7 +62,13 @@ pub enum Quantity {
 }
 
 impl Quantity {
-    fn si(&self, file: &str, key: &str, dim: Dim, dimensionless: bool) -> Result<f64, ConfigError> {
+    pub(crate) fn si(
+        &self,
+        file: &str,
+        key: &str,
+        dim: Dim,
+        dimensionless: bool,
+    ) -> Result<f64, ConfigError> {
         match self {
             Quantity::Number(v) => {
                 if !v.is_finite() {
@@ -313,6 +319,12 @@ pub struct CaseFile {
     /// `[output]`.
     #[serde(default)]
     pub output: OutputSection,
+    /// `[coupling]` (used when there are cells).
+    #[serde(default)]
+    pub coupling: crate::cells::CouplingSection,
+    /// `[[cells]]`.
+    #[serde(default)]
+    pub cells: Vec<crate::cells::CellSpec>,
 }
 
 /// The resolved, dimensionless set-up of a case, ready to build a solver.
@@ -342,6 +354,10 @@ pub struct ResolvedCase {
     pub derived: Derived,
     /// Warnings for the user.
     pub warnings: Vec<String>,
+    /// Coupling parameters (meaningful when `cells` is not empty).
+    pub coupling: cellflow_core::coupling::CouplingParams,
+    /// The cells, built and placed.
+    pub cells: Vec<crate::cells::ResolvedCell>,
 }
 
 /// Dimensionless numbers of a case.
@@ -364,7 +380,7 @@ pub fn load_case(path: &Path, overrides: &[String]) -> Result<ResolvedCase, Conf
     let name = path.display().to_string();
     let text =
         std::fs::read_to_string(path).map_err(|e| cerr(&name, "", format!("cannot read: {e}")))?;
-    parse_case(&text, &name, overrides)
+    parse_case_in(&text, &name, overrides, path.parent())
 }
 
 /// Parses case-file text (`file` names it in errors), applies overrides, resolves.
@@ -372,6 +388,16 @@ pub fn parse_case(
     text: &str,
     file: &str,
     overrides: &[String],
+) -> Result<ResolvedCase, ConfigError> {
+    parse_case_in(text, file, overrides, None)
+}
+
+/// As [`parse_case`], with mesh files of `[[cells]]` relative to `case_dir`.
+pub fn parse_case_in(
+    text: &str,
+    file: &str,
+    overrides: &[String],
+    case_dir: Option<&Path>,
 ) -> Result<ResolvedCase, ConfigError> {
     let mut value: toml::Table = text
         .parse()
@@ -381,7 +407,7 @@ pub fn parse_case(
     }
     let case: CaseFile = CaseFile::deserialize(toml::Value::Table(value))
         .map_err(|e: toml::de::Error| cerr(file, "", e.to_string()))?;
-    resolve(case, file)
+    resolve(case, file, case_dir)
 }
 
 /// Applies one `dotted.key=value` override to a TOML tree. The value is read as TOML
@@ -401,19 +427,51 @@ pub fn apply_override(root: &mut toml::Table, spec: &str) -> Result<(), String> 
     if parts.iter().any(|p| p.is_empty()) {
         return Err(format!("'{key}' is not a dotted key"));
     }
-    let mut table = root;
-    for p in &parts[..parts.len() - 1] {
-        let entry = table
-            .entry(p.to_string())
-            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        table = entry
-            .as_table_mut()
-            .ok_or_else(|| format!("'{p}' in '{key}' is not a table"))?;
+    // Walk tables by name and arrays (e.g. `cells.0.vertices`) by index.
+    let mut whole = toml::Value::Table(std::mem::take(root));
+    let result = (|| {
+        let mut node = &mut whole;
+        for p in &parts[..parts.len() - 1] {
+            node = match node {
+                toml::Value::Table(t) => t
+                    .entry(p.to_string())
+                    .or_insert_with(|| toml::Value::Table(toml::Table::new())),
+                toml::Value::Array(a) => {
+                    let n = a.len();
+                    let i: usize = p
+                        .parse()
+                        .map_err(|_| format!("'{p}' in '{key}' must be an index into an array"))?;
+                    a.get_mut(i).ok_or_else(|| {
+                        format!("'{key}': index {i} is out of range (the array has {n} entries)")
+                    })?
+                }
+                _ => return Err(format!("'{p}' in '{key}' is not a table")),
+            };
+        }
+        let last = parts[parts.len() - 1];
+        match node {
+            toml::Value::Table(t) => {
+                t.insert(last.to_string(), parsed);
+                Ok(())
+            }
+            toml::Value::Array(a) => {
+                let n = a.len();
+                let i: usize = last
+                    .parse()
+                    .map_err(|_| format!("'{last}' in '{key}' must be an index into an array"))?;
+                let slot = a.get_mut(i).ok_or_else(|| {
+                    format!("'{key}': index {i} is out of range (the array has {n} entries)")
+                })?;
+                *slot = parsed;
+                Ok(())
+            }
+            _ => Err(format!("the parent of '{last}' in '{key}' is not a table")),
+        }
+    })();
+    if let toml::Value::Table(t) = whole {
+        *root = t;
     }
-    let last = parts[parts.len() - 1];
-    // Array element: key like `cells.1` is not supported; replace whole arrays.
-    table.insert(last.to_string(), parsed);
-    Ok(())
+    result
 }
 
 fn vec3(
@@ -435,7 +493,11 @@ fn vec3(
     }
 }
 
-fn resolve(case: CaseFile, file: &str) -> Result<ResolvedCase, ConfigError> {
+fn resolve(
+    case: CaseFile,
+    file: &str,
+    case_dir: Option<&Path>,
+) -> Result<ResolvedCase, ConfigError> {
     let dimless = case.case.units == UnitSystem::Dimensionless;
     let mut warnings = vec![];
     if case.case.name.trim().is_empty() || case.case.name.contains(['/', '\\']) {
@@ -767,7 +829,23 @@ fn resolve(case: CaseFile, file: &str) -> Result<ResolvedCase, ConfigError> {
         end_time,
         time_scale: ts,
     };
+    let coupling = crate::cells::resolve_coupling(&case.coupling, file)?;
+    let cells = crate::cells::resolve_cells(
+        &case.cells,
+        file,
+        case_dir,
+        dimless,
+        lc,
+        density * uc * uc * lc * lc,
+        &grid,
+        &coupling,
+    )?;
+    if !cells.is_empty() && grid.topology().contains(&Topology::Flat) {
+        return Err(cerr(file, "cells", "cells need a 3D domain (no flat axis)"));
+    }
     Ok(ResolvedCase {
+        coupling,
+        cells,
         grid,
         boundaries: bc,
         params,
@@ -917,6 +995,142 @@ pub fn reference() -> Vec<(&'static str, &'static str, &'static str, &'static st
             "int",
             "1",
             "steps between diagnostics.csv rows",
+        ),
+        (
+            "coupling.scheme",
+            "dlm | dlm-paper | ib",
+            "dlm",
+            "cell–fluid coupling: consistent DLM (implicit multiplier), the paper's literal scheme, explicit immersed boundary",
+        ),
+        (
+            "coupling.kernel",
+            "cosine4 | peskin4 | roma3",
+            "cosine4",
+            "regularised delta kernel (cosine4 is the paper's)",
+        ),
+        (
+            "coupling.density_ratio",
+            "number ≥ 1",
+            "1.18 (ib: 1)",
+            "membrane/fluid density ratio ρr (enters only the excess nodal mass)",
+        ),
+        (
+            "coupling.volume_factor",
+            "number",
+            "8/3 (dlm-paper: 1)",
+            "c of the effective nodal volume ΔV = c h a0",
+        ),
+        (
+            "coupling.extrapolate",
+            "bool",
+            "true (dlm)",
+            "predictor multiplier Λ* = 2Λⁿ − Λⁿ⁻¹ instead of Λⁿ",
+        ),
+        (
+            "coupling.newton_tolerance",
+            "number",
+            "1e-7",
+            "solid-step Newton tolerance, in grid spacings",
+        ),
+        (
+            "coupling.max_newton",
+            "int",
+            "30",
+            "Newton iterations allowed per step",
+        ),
+        (
+            "coupling.max_displacement",
+            "number",
+            "1.5",
+            "largest vertex displacement per step (grid spacings); beyond it the run stops",
+        ),
+        (
+            "cells[].shape",
+            "rbc | sphere | ellipsoid | oblate-spheroid | mesh",
+            "required",
+            "cell shape",
+        ),
+        (
+            "cells[].vertices",
+            "int",
+            "1000",
+            "vertex count of a generated shape (any count ≥ 12)",
+        ),
+        (
+            "cells[].diameter",
+            "length",
+            "7.82 um (rbc)",
+            "diameter of rbc, sphere, oblate-spheroid",
+        ),
+        ("cells[].semi_axes", "[length; 3]", "—", "ellipsoid semi-axes"),
+        (
+            "cells[].aspect",
+            "number in (0, 1]",
+            "—",
+            "oblate-spheroid minor/major axis ratio",
+        ),
+        (
+            "cells[].mesh",
+            "path",
+            "—",
+            "OFF/PLY/OBJ file for shape = mesh, relative to the case file (µm)",
+        ),
+        ("cells[].center", "[length; 3]", "required", "cell centroid"),
+        (
+            "cells[].rotation",
+            "[degrees; 3]",
+            "[0, 0, 0]",
+            "rotation about x, then y, then z",
+        ),
+        (
+            "cells[].membrane.shear_modulus",
+            "tension (N/m)",
+            "6.3 uN/m",
+            "linear shear modulus µ0; WLC–POW spring parameters follow by the Fedosov relations",
+        ),
+        (
+            "cells[].membrane.bending_modulus",
+            "energy",
+            "2.4e-19 J",
+            "bending modulus k_c",
+        ),
+        (
+            "cells[].membrane.spontaneous_curvature",
+            "1/length",
+            "0",
+            "spontaneous curvature H0",
+        ),
+        (
+            "cells[].membrane.temperature",
+            "temperature",
+            "296 K",
+            "temperature of the WLC springs",
+        ),
+        ("cells[].membrane.x0", "number", "1/2.2", "l0 / l_max"),
+        ("cells[].membrane.pow_exponent", "number", "2", "POW exponent m"),
+        (
+            "cells[].membrane.local_area_modulus",
+            "tension",
+            "4.36e-3 N/m",
+            "local area modulus k_t",
+        ),
+        (
+            "cells[].membrane.global_area_modulus",
+            "tension",
+            "4.36e-3 N/m",
+            "global area modulus k_s",
+        ),
+        (
+            "cells[].membrane.volume_modulus",
+            "pressure",
+            "5.81e4 Pa",
+            "volume modulus k_v",
+        ),
+        (
+            "cells[].membrane.bending",
+            "julicher | off",
+            "julicher",
+            "bending model",
         ),
     ]
 }

@@ -3,6 +3,8 @@
 //! Everything that touches files or text formats: case files (TOML, physical units),
 //! VTK and CSV writers, mesh readers and writers. Built on [`cellflow_core`], which does no I/O.
 
+pub mod cell_output;
+pub mod cells;
 pub mod config;
 pub mod mesh_format;
 pub mod run_output;

@@ -5,10 +5,12 @@
 //! [`report::Report`]: the case it ran, every measured number, the reference values and a
 //! pass/fail verdict per criterion, plus the series to plot.
 
+pub mod bench_coupling;
 pub mod bench_fluid;
 pub mod bench_levelset;
 pub mod bench_membrane;
 pub mod channel;
+pub mod coupling;
 pub mod ellipsoid_curvature;
 pub mod report;
 pub mod stretching;
@@ -38,6 +40,11 @@ pub fn registry() -> Vec<Validation> {
             "abc-flow",
             "3D ABC flow decays as exp(-t/Re), second-order convergence",
             channel::abc_flow,
+        ),
+        (
+            "coupling",
+            "transfer operators, DLM-IE vs IB capsule, Laplace law, shear, literal scheme, stability (§3)",
+            coupling::coupling,
         ),
         (
             "ellipsoid-curvature",

@@ -1,0 +1,213 @@
+//! `cellflow run` for cases with `[[cells]]`: the coupled fluid–membrane loop, and the cell
+//! part of `cellflow check`.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use cellflow_core::coupling::{CellMechanics, CoupledSolver, ScaledMembrane};
+use cellflow_core::fluid::FluidSolver;
+use cellflow_core::membrane::MembraneModel;
+use cellflow_io::cell_output::CellOutput;
+use cellflow_io::config::{ResolvedCase, UnitSystem};
+use cellflow_io::run_output::{OutputScales, RunDir};
+
+/// Output scales of a case (solver units → µm, µm/s, Pa, s; identity if dimensionless).
+pub fn output_scales(rc: &ResolvedCase) -> OutputScales {
+    if rc.file.case.units == UnitSystem::Dimensionless {
+        OutputScales::identity()
+    } else {
+        OutputScales {
+            length: rc.length_scale * 1e6,
+            velocity: rc.velocity_scale * 1e6,
+            pressure: rc.density * rc.velocity_scale * rc.velocity_scale,
+            time: rc.derived.time_scale,
+        }
+    }
+}
+
+/// The progress bar of a run.
+pub fn progress_bar(steps: u64) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(steps);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} steps  {per_sec}  ETA {eta}  {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar
+}
+
+/// Prints the closing line of a run.
+pub fn print_done(steps: u64, start: std::time::Instant) {
+    let s = start.elapsed().as_secs_f64();
+    println!(
+        "done: {steps} steps in {s:.2} s ({:.1} steps/s)",
+        steps as f64 / s
+    );
+}
+
+/// Smallest grid spacing over the non-flat axes.
+pub fn min_spacing(grid: &cellflow_core::grid::Grid) -> f64 {
+    grid.h()
+        .iter()
+        .zip(grid.topology())
+        .filter(|(_, t)| *t != cellflow_core::grid::Topology::Flat)
+        .map(|(h, _)| *h)
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Builds the coupled solver of a resolved case with cells.
+pub fn build_solver(rc: &ResolvedCase, case: &Path) -> Result<CoupledSolver, String> {
+    let fluid = FluidSolver::new(rc.grid.clone(), rc.boundaries.clone(), rc.params.clone())
+        .map_err(|e| format!("{}: {e}", case.display()))?;
+    let mut cells: Vec<Box<dyn CellMechanics>> = Vec::with_capacity(rc.cells.len());
+    for (i, c) in rc.cells.iter().enumerate() {
+        let model = MembraneModel::from_mesh(&c.mesh, &c.parameters)
+            .map_err(|e| format!("{}: cells[{i}].membrane: {e}", case.display()))?;
+        let m = ScaledMembrane::new(model, &c.mesh, c.length_unit, c.force_unit)
+            .map_err(|e| format!("{}: cells[{i}]: {e}", case.display()))?;
+        cells.push(Box::new(m));
+    }
+    CoupledSolver::new(fluid, cells, rc.coupling).map_err(|e| format!("{}: {e}", case.display()))
+}
+
+/// Prints the cells and the coupling of a case (`cellflow check`).
+pub fn print_cells(rc: &ResolvedCase) {
+    if rc.cells.is_empty() {
+        return;
+    }
+    let c = &rc.coupling;
+    println!(
+        "# coupling         {} (kernel {}, density ratio {}, ΔV = {:.4} h a0, extrapolated predictor {}, Newton tolerance {:.1e} h)",
+        c.scheme.name(),
+        c.kernel.name(),
+        c.density_ratio,
+        c.volume_factor,
+        c.extrapolate,
+        c.newton.tolerance
+    );
+    let dimless = rc.file.case.units == UnitSystem::Dimensionless;
+    let [lu, au, vu, tu, eu, fu] = if dimless {
+        [""; 6]
+    } else {
+        [" um", " um^2", " um^3", " pN/um", " pN*um", " pN"]
+    };
+    for (i, cell) in rc.cells.iter().enumerate() {
+        match MembraneModel::from_mesh(&cell.mesh, &cell.parameters) {
+            Ok(m) => {
+                let s = m.summary();
+                let p = &s.parameters;
+                let sp = &s.springs;
+                println!(
+                    "# cell {i}           {} vertices, area {:.4}{au}, volume {:.4}{vu}, mean edge {:.4}{lu}",
+                    s.vertices, s.reference_area, s.reference_volume, s.mean_rest_length
+                );
+                println!(
+                    "#   moduli         mu0 = {:.4e}{tu}, k_c = {:.4e}{eu}, k_t = {:.4e}{tu}, k_s = {:.4e}{tu}, k_v = {:.4e}{}, bending {}",
+                    p.shear_modulus,
+                    p.bending_modulus,
+                    p.local_area_modulus,
+                    p.global_area_modulus,
+                    p.volume_modulus,
+                    if dimless { "" } else { " pN/um^2" },
+                    s.bending_model.unwrap_or("off")
+                );
+                println!(
+                    "#   springs        l0 = {:.4e}{lu}, l_max = {:.4e}{lu} (x0 = {:.4}), p = {:.4e}{lu}, k_p = {:.4e}, m = {}, T = {} K",
+                    sp.rest_length,
+                    sp.max_length,
+                    sp.x0,
+                    sp.persistence_length,
+                    sp.pow_coefficient,
+                    sp.exponent,
+                    sp.temperature
+                );
+                println!(
+                    "#   solver units   length unit = {:.4e}{lu}, force unit = {:.4e}{fu}",
+                    cell.length_unit, cell.force_unit
+                );
+            }
+            Err(e) => println!("# cell {i}: cannot build the membrane model: {e}"),
+        }
+    }
+}
+
+/// Runs a case with cells.
+pub fn run(
+    rc: &ResolvedCase,
+    path: &Path,
+    out: Option<PathBuf>,
+    force: bool,
+) -> Result<ExitCode, String> {
+    let mut solver = build_solver(rc, path)?;
+    let mut fluid = rc.initial_state().map_err(|e| e.to_string())?;
+    solver.fluid().prepare(&mut fluid);
+    let positions = rc.cells.iter().map(|c| c.positions.clone()).collect();
+    let mut state = solver
+        .initial_state(fluid, positions)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let scales = output_scales(rc);
+    let force_unit_pn = rc.cells.first().map(|c| c.force_unit).unwrap_or(1.0);
+    let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(&rc.file.case.name));
+    let mut run = RunDir::create(&dir, force, &cellflow_io::config::resolved_toml(rc), scales)?;
+    let mut cells_out = CellOutput::create(&dir, scales, force_unit_pn)?;
+    let nv: usize = rc.cells.iter().map(|c| c.positions.len()).sum();
+    println!(
+        "cellflow run {}: {} cells ({nv} vertices), coupling {}, {} steps of dt = {:.4e}, Re = {:.4e}, CFL = {:.3}, output in {}",
+        path.display(),
+        rc.cells.len(),
+        rc.coupling.scheme.name(),
+        rc.steps,
+        rc.dt,
+        rc.derived.reynolds,
+        rc.derived.cfl,
+        dir.display()
+    );
+    run.fields(solver.fluid(), &state.fluid)?;
+    cells_out.write(&solver, &state)?;
+    cells_out.diagnostics(&solver, &state, None)?;
+    let bar = progress_bar(rc.steps);
+    let start = std::time::Instant::now();
+    let every_f = rc.file.output.fields_every;
+    let every_d = rc.file.output.diagnostics_every.max(1);
+    let hmin = min_spacing(&rc.grid);
+    for n in 1..=rc.steps {
+        let stats = match solver.step(&mut state, rc.dt) {
+            Ok(s) => s,
+            Err(e) => {
+                bar.abandon();
+                return Err(format!(
+                    "step {n} (t = {:.6e}): {e}; the run stopped, outputs up to the previous output step are in {}",
+                    state.fluid.time,
+                    dir.display()
+                ));
+            }
+        };
+        let cfl = stats.fluid.max_velocity * rc.dt / hmin;
+        if cfl > 2.0 * rc.file.time.max_cfl {
+            bar.abandon();
+            let (c, idx, pos, v) =
+                cellflow_core::fluid::stepper::locate_max_velocity(&rc.grid, &state.fluid.u);
+            return Err(format!(
+                "step {n} (t = {:.6e}): unstable, CFL {cfl:.3} > 2 x time.max_cfl; largest velocity {c} = {v:.4e} at face {idx:?}, position ({:.4}, {:.4}, {:.4}); outputs up to the previous output step are in {}",
+                state.fluid.time, pos.x, pos.y, pos.z, dir.display()
+            ));
+        }
+        bar.set_message(format!(
+            "slip {:.1e}  Newton {}  evals {}",
+            stats.slip, stats.newton_iterations, stats.residual_evaluations
+        ));
+        if n % every_d == 0 || n == rc.steps {
+            run.diagnostics(&state.fluid, &stats.fluid, start.elapsed().as_secs_f64())?;
+            cells_out.diagnostics(&solver, &state, Some(&stats))?;
+        }
+        if (every_f > 0 && n % every_f == 0) || n == rc.steps {
+            run.fields(solver.fluid(), &state.fluid)?;
+            cells_out.write(&solver, &state)?;
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    print_done(rc.steps, start);
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,118 @@
+//! Runs with cells end to end: the shipped capsule case runs and writes cell outputs; bad
+//! cell set-ups are refused naming the key (and the vertex), writing nothing.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_cellflow"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("cellflow-cells-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn case_path() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../cases/capsule-shear.toml")
+}
+
+#[test]
+fn capsule_case_runs_with_each_scheme_and_writes_cell_outputs() {
+    for scheme in ["dlm", "ib"] {
+        let d = tmp(scheme);
+        let out = d.join("out");
+        let o = bin()
+            .arg("run")
+            .arg(case_path())
+            .arg("--out")
+            .arg(&out)
+            .args(["--set", "time.end=0.05", "--set", "cells.0.vertices=300"])
+            .args(["--set", &format!("coupling.scheme=\"{scheme}\"")])
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{scheme}: {}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        for f in [
+            "cells.pvd",
+            "cells.csv",
+            "coupling.csv",
+            "cells/cell0_00000000.vtp",
+            "cells/cell0_00000005.vtp",
+        ] {
+            assert!(out.join(f).is_file(), "{scheme}: missing {f}");
+        }
+        let csv = std::fs::read_to_string(out.join("cells.csv")).unwrap();
+        let last = csv.lines().last().unwrap();
+        let cols: Vec<&str> = last.split(',').collect();
+        let dv: f64 = cols[9].parse().unwrap();
+        assert!(dv.abs() < 1e-3, "{scheme}: volume change {dv}");
+        let _ = std::fs::remove_dir_all(&d);
+    }
+}
+
+#[test]
+fn bad_cell_setups_are_refused_by_key() {
+    let cases = [
+        (
+            vec!["cells.0.center=[0.0, 3.8, 0.0]"],
+            "cells[0].center",
+            "kernel half-width",
+        ),
+        (
+            vec![
+                "coupling.scheme=\"dlm-paper\"",
+                "coupling.density_ratio=1.0",
+            ],
+            "coupling.density_ratio",
+            "singular",
+        ),
+        (vec!["coupling.schem=\"ib\""], "unknown field", "schem"),
+        (
+            vec!["cells.0.shape=\"ellipsoid\""],
+            "cells[0].semi_axes",
+            "required",
+        ),
+        (
+            vec!["cells.0.membrane.shear_modulus=-1.0"],
+            "cells[0].membrane.shear_modulus",
+            "positive",
+        ),
+    ];
+    for (sets, key, what) in cases {
+        let d = tmp("bad");
+        let out = d.join("out");
+        let mut cmd = bin();
+        cmd.arg("run").arg(case_path()).arg("--out").arg(&out);
+        for s in &sets {
+            cmd.args(["--set", s]);
+        }
+        let o = cmd.output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{sets:?} was accepted");
+        assert!(err.contains(key) && err.contains(what), "{sets:?}: {err}");
+        assert!(!out.exists(), "{sets:?}: wrote {}", out.display());
+        let _ = std::fs::remove_dir_all(&d);
+    }
+}
+
+#[test]
+fn case_file_reference_doc_matches_the_code() {
+    let o = bin().arg("keys").output().unwrap();
+    assert!(o.status.success());
+    let doc = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../docs/case-files.md"),
+    )
+    .unwrap();
+    assert_eq!(
+        String::from_utf8_lossy(&o.stdout),
+        doc,
+        "docs/case-files.md is stale: regenerate it with `cellflow keys > docs/case-files.md`"
+    );
+}

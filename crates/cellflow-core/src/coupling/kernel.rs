@@ -1,0 +1,167 @@
+//! Regularised delta kernels of the immersed-boundary transfer.
+//!
+//! The 3D kernel is a tensor product of a 1D kernel in grid units,
+//!
+//! ```text
+//! δ_h(x) = φ(x/h_x) φ(y/h_y) φ(z/h_z) / (h_x h_y h_z)        [1/length³]
+//! ```
+//!
+//! Kernels provided (r in grid spacings):
+//!
+//! | kernel | φ(r) | support | Σⱼφ(r−j) | Σⱼ(r−j)φ(r−j) | Σⱼφ²(r−j) |
+//! |---|---|---|---|---|---|
+//! | [`Kernel::Cosine4`] (the paper, eq. 3.31) | `(1 + cos(πr/2))/4`, `|r| < 2` | 4h | 1 | **not 0**: up to 0.0215 | 3/8 |
+//! | [`Kernel::Peskin4`] (Peskin 2002) | `(3 − 2|r| + √(1 + 4|r| − 4r²))/8` for `|r| ≤ 1`, `(5 − 2|r| − √(−7 + 12|r| − 4r²))/8` for `1 ≤ |r| ≤ 2` | 4h | 1 | 0 | 3/8 |
+//! | [`Kernel::Roma3`] (Roma, Peskin & Berger 1999) | `(1 + √(1 − 3r²))/3` for `|r| ≤ ½`, `(5 − 3|r| − √(1 − 3(1 − |r|)²))/6` for `½ ≤ |r| ≤ 3/2` | 3h | 1 | 0 | 1/2 |
+//!
+//! The cosine kernel sums to one for every offset (four samples of a cosine a quarter
+//! period apart cancel) and has Σφ² = 3/8, but its first moment vanishes only at offsets
+//! 0 and ½: the interpolated value of a linear field is off by at most `0.0215 h |∇u|`, and
+//! spreading shifts the point of application by the same amount (a torque error of
+//! `0.0215 h |F|` per node). The two Peskin kernels satisfy the first-moment condition
+//! exactly, so they interpolate linear fields exactly and conserve torque exactly. The tests
+//! in `tests/coupling_transfer.rs` measure all of these on random offsets.
+
+use crate::real::Real;
+
+/// A 1D regularised delta kernel (see the module table).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum Kernel {
+    /// The paper's cosine kernel, support 4h.
+    #[default]
+    Cosine4,
+    /// Peskin's 4-point kernel, support 4h.
+    Peskin4,
+    /// The 3-point kernel of Roma, Peskin & Berger, support 3h.
+    Roma3,
+}
+
+impl Kernel {
+    /// All kernels.
+    pub const ALL: [Kernel; 3] = [Kernel::Cosine4, Kernel::Peskin4, Kernel::Roma3];
+
+    /// Name used in case files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Kernel::Cosine4 => "cosine4",
+            Kernel::Peskin4 => "peskin4",
+            Kernel::Roma3 => "roma3",
+        }
+    }
+
+    /// The kernel of a case-file name.
+    pub fn from_name(name: &str) -> Option<Kernel> {
+        Kernel::ALL.into_iter().find(|k| k.name() == name)
+    }
+
+    /// Half-width of the support in grid spacings (φ(r) = 0 for |r| ≥ this).
+    pub fn half_width(self) -> Real {
+        match self {
+            Kernel::Cosine4 | Kernel::Peskin4 => 2.0,
+            Kernel::Roma3 => 1.5,
+        }
+    }
+
+    /// Number of grid points that can carry a non-zero weight along one axis.
+    pub fn points(self) -> usize {
+        match self {
+            Kernel::Cosine4 | Kernel::Peskin4 => 4,
+            Kernel::Roma3 => 3,
+        }
+    }
+
+    /// φ(r), `r` in grid spacings.
+    #[inline]
+    pub fn phi(self, r: Real) -> Real {
+        let a = r.abs();
+        match self {
+            Kernel::Cosine4 => {
+                if a < 2.0 {
+                    0.25 * (1.0 + (std::f64::consts::FRAC_PI_2 * a).cos())
+                } else {
+                    0.0
+                }
+            }
+            Kernel::Peskin4 => {
+                if a <= 1.0 {
+                    (3.0 - 2.0 * a + (1.0 + 4.0 * a - 4.0 * a * a).max(0.0).sqrt()) / 8.0
+                } else if a < 2.0 {
+                    (5.0 - 2.0 * a - (-7.0 + 12.0 * a - 4.0 * a * a).max(0.0).sqrt()) / 8.0
+                } else {
+                    0.0
+                }
+            }
+            Kernel::Roma3 => {
+                if a <= 0.5 {
+                    (1.0 + (1.0 - 3.0 * a * a).max(0.0).sqrt()) / 3.0
+                } else if a < 1.5 {
+                    let b = 1.0 - a;
+                    (5.0 - 3.0 * a - (1.0 - 3.0 * b * b).max(0.0).sqrt()) / 6.0
+                } else {
+                    0.0
+                }
+            }
+        }
+    }
+
+    /// The first grid index with a possibly non-zero weight, and the weights of the
+    /// [`Kernel::points`] consecutive indices from it, for a point at `s` grid spacings from
+    /// index 0 (`s` = (x − x₀)/h, `x₀` the coordinate of index 0 of the location).
+    ///
+    /// Overwrites `w[..points]`; `w[points..]` is set to 0.
+    #[inline]
+    pub fn weights(self, s: Real, w: &mut [Real; 4]) -> i64 {
+        let p = self.points();
+        // Lowest index j with |s − j| < half width.
+        let first = (s - self.half_width()).floor() as i64 + 1;
+        if self == Kernel::Cosine4 {
+            // Four samples a quarter period apart: one sin/cos pair gives all weights,
+            // cos(θ − π/2) = sin θ, cos(θ − π) = −cos θ, cos(θ − 3π/2) = −sin θ.
+            let (sn, cs) = (std::f64::consts::FRAC_PI_2 * (s - first as Real)).sin_cos();
+            *w = [
+                0.25 * (1.0 + cs),
+                0.25 * (1.0 + sn),
+                0.25 * (1.0 - cs),
+                0.25 * (1.0 - sn),
+            ];
+            return first;
+        }
+        for (m, wm) in w.iter_mut().enumerate() {
+            *wm = if m < p {
+                self.phi(s - (first + m as i64) as Real)
+            } else {
+                0.0
+            };
+        }
+        first
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn weights_cover_the_support() {
+        for k in Kernel::ALL {
+            for t in 0..200 {
+                let s = 3.0 + t as Real / 200.0;
+                let mut w = [0.0; 4];
+                let first = k.weights(s, &mut w);
+                // Every index outside the window has zero weight.
+                for j in (first - 3)..first {
+                    assert_eq!(k.phi(s - j as Real), 0.0, "{k:?} s={s} j={j}");
+                }
+                for j in (first + k.points() as i64)..(first + 6) {
+                    assert_eq!(k.phi(s - j as Real), 0.0, "{k:?} s={s} j={j}");
+                }
+                for (m, wm) in w.iter().enumerate().take(k.points()) {
+                    let direct = k.phi(s - (first + m as i64) as Real);
+                    assert!((wm - direct).abs() < 1e-15, "{k:?} s={s} m={m}");
+                }
+                let sum: Real = w.iter().sum();
+                assert!((sum - 1.0).abs() < 1e-14, "{k:?} s={s} sum={sum}");
+            }
+        }
+    }
+}

@@ -1,0 +1,28 @@
+//! Coupling immersed cells to the fluid (SPEC §3).
+//!
+//! * [`kernel`]: regularised delta kernels (the paper's cosine 4h kernel, Peskin's 4-point,
+//!   the 3-point kernel) with their moment properties;
+//! * [`transfer`]: interpolation `I` and spreading `S` on the MAC grid, an adjoint pair,
+//!   parallel without data races;
+//! * [`newton`]: Jacobian-free Newton–Krylov (flexible GMRES, Eisenstat–Walker forcing,
+//!   backtracking) for the implicit solid step;
+//! * [`precond`]: the membrane-stiffness preconditioner of the solid step;
+//! * [`cell`]: the [`cell::CellMechanics`] interface (forces in solver units) and the
+//!   adapter of a physical [`crate::membrane::model::MembraneModel`];
+//! * [`stepper`]: the coupled step — DLM-IE (default), the paper's literal scheme, explicit IB.
+
+pub mod cell;
+pub mod kernel;
+pub mod newton;
+pub mod precond;
+pub mod stepper;
+pub mod transfer;
+
+pub use cell::{CellMechanics, ScaledMembrane};
+pub use kernel::Kernel;
+pub use newton::{NewtonKrylov, NewtonOptions, NewtonStats};
+pub use stepper::{
+    CellState, CoupledSolver, CoupledState, CoupledStepStats, CouplingError, CouplingParams,
+    CouplingScheme,
+};
+pub use transfer::{PlacementError, Stencils, Transfer};

@@ -1,0 +1,737 @@
+//! The coupled fluid–membrane time step: the consistent DLM/fictitious-domain scheme
+//! ("DLM-IE", default), the paper's literal scheme, and explicit immersed boundary.
+//!
+//! Solver units throughout (ρ_f = 1, see [`crate::fluid`]). Per vertex `k` of a cell:
+//! position `X_k` (vertices), nodal elastic force `F_k = −∂E/∂X_k` ([`super::cell`]), nodal
+//! multiplier force `Λ_k` (the force the membrane hands to the fluid), reference nodal area
+//! `a₀,k`, material effective volume `ΔV_k = c h a₀,k` (`h` = geometric mean grid spacing,
+//! `c` = [`CouplingParams::volume_factor`], 8/3 by default), fictitious-fluid mass
+//! `M_k = ΔV_k` and excess mass `m_k = (ρ_r − 1) ΔV_k`. `S` and `I` are the spreading and
+//! interpolation of [`super::transfer`].
+//!
+//! **DLM-IE** ([`CouplingScheme::DlmIe`], SPEC §3, `reference/coupling.md` §2), step n → n+1:
+//!
+//! 1. `Λ* = 2Λⁿ − Λⁿ⁻¹` (or `Λⁿ` without extrapolation); the fluid step of
+//!    [`crate::fluid::stepper`] with body force `S(Xⁿ)Λ*` gives `u*`, `pⁿ⁺¹`.
+//! 2. Solid step with the multiplier substituted, no fluid-stress term:
+//!
+//!    ```text
+//!    Λ(X) = Λ* + M [ (X − Xⁿ)/Δt − I(X)u* ] / Δt
+//!    G(X) = m (X − 2Xⁿ + Xⁿ⁻¹)/Δt² − F(X) + Λ(X) = 0
+//!    ```
+//!
+//!    solved by Jacobian-free Newton–Krylov ([`super::newton`]) for the displacement in grid
+//!    units `y = (X − Xⁿ)/h`, residual scaled `G Δt²/((m + M) h)` (so the tolerance is a
+//!    position error in grid spacings), from the fluid-following guess `Xⁿ + Δt I(Xⁿ)u*`.
+//! 3. `Λⁿ⁺¹ = Λ(Xⁿ⁺¹)`, correction `uⁿ⁺¹ = u* + Δt S(Xⁿ⁺¹)(Λⁿ⁺¹ − Λ*)`, no re-projection.
+//!
+//! Start: `Λ⁰ = Λ⁻¹ = F(X⁰)`, `X⁻¹ = X⁰`. Momentum: the fluid receives `Δt ΣΛⁿ⁺¹`, the
+//! membrane `Δt Σ(F − Λⁿ⁺¹) = −Δt ΣΛⁿ⁺¹` (ΣF = 0), so fluid + membrane momentum is conserved
+//! to the Newton tolerance in a periodic box.
+//!
+//! **Literal** ([`CouplingScheme::DlmPaper`], the paper's eqs. 3.33–3.36 as printed): the
+//! same predictor with `Λ* = Λⁿ`, but the solid equation uses the lagged multiplier,
+//! `m (X − 2Xⁿ + Xⁿ⁻¹)/Δt² = F(X) − Λⁿ`, then `Λⁿ⁺¹ = Λ(Xⁿ⁺¹)` as above. This is an explicit
+//! partitioned coupling of a light shell; it is unstable below `ρ_r ≈ 1.35` (c = 1) and
+//! singular at `ρ_r = 1` (kept to demonstrate this, `reference/coupling.md` §3).
+//!
+//! **Explicit IB** ([`CouplingScheme::Ib`], Peskin 2002): spread `F(Xⁿ)`, fluid step to
+//! `uⁿ⁺¹`, move `Xⁿ⁺¹ = Xⁿ + Δt I(Xⁿ)uⁿ⁺¹`. Massless membrane.
+//!
+//! **Slip monitor** (every scheme): `‖Uⁿ⁺¹ − I(Xⁿ⁺¹)uⁿ⁺¹‖ / ‖Uⁿ⁺¹‖` (RMS over the vertices
+//! of all cells), `U = (Xⁿ⁺¹ − Xⁿ)/Δt`; choose Δt so it stays ≤ 1 %.
+
+use std::time::Instant;
+
+use super::cell::CellMechanics;
+use super::kernel::Kernel;
+use super::newton::{Identity, NewtonFailure, NewtonKrylov, NewtonOptions, Preconditioner};
+use super::precond::StiffnessPreconditioner;
+use super::transfer::{PlacementError, Stencils, Transfer};
+use crate::error::{BuildError, SolveError};
+use crate::field::MacVector;
+use crate::fluid::stepper::{FluidSolver, FluidState, StepStats};
+use crate::grid::Topology;
+use crate::real::{Real, Vec3};
+
+/// Which coupling scheme.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum CouplingScheme {
+    /// Consistent DLM with implicit multiplier (default).
+    #[default]
+    DlmIe,
+    /// The paper's scheme as printed (lagged multiplier in the solid step).
+    DlmPaper,
+    /// Explicit immersed boundary (Peskin).
+    Ib,
+}
+
+impl CouplingScheme {
+    /// All schemes.
+    pub const ALL: [CouplingScheme; 3] = [
+        CouplingScheme::DlmIe,
+        CouplingScheme::DlmPaper,
+        CouplingScheme::Ib,
+    ];
+    /// Case-file name.
+    pub fn name(self) -> &'static str {
+        match self {
+            CouplingScheme::DlmIe => "dlm",
+            CouplingScheme::DlmPaper => "dlm-paper",
+            CouplingScheme::Ib => "ib",
+        }
+    }
+    /// The scheme of a case-file name.
+    pub fn from_name(s: &str) -> Option<CouplingScheme> {
+        CouplingScheme::ALL.into_iter().find(|c| c.name() == s)
+    }
+}
+
+/// Parameters of the coupling.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CouplingParams {
+    /// The scheme.
+    pub scheme: CouplingScheme,
+    /// The delta kernel.
+    pub kernel: Kernel,
+    /// Membrane-to-fluid density ratio `ρ_r ≥ 1` (the paper: 1.18); enters only through
+    /// the excess nodal mass `m = (ρ_r − 1)ΔV`.
+    pub density_ratio: Real,
+    /// `c` in `ΔV = c h a₀` (8/3 makes the smooth-mode correction dead-beat; the paper
+    /// implies 1).
+    pub volume_factor: Real,
+    /// Extrapolated predictor multiplier `Λ* = 2Λⁿ − Λⁿ⁻¹` (DLM-IE); otherwise `Λⁿ`.
+    pub extrapolate: bool,
+    /// Newton–Krylov options of the solid step.
+    pub newton: NewtonOptions,
+    /// Largest vertex displacement per step, in grid spacings, before the step is refused.
+    pub max_displacement: Real,
+}
+
+impl Default for CouplingParams {
+    fn default() -> Self {
+        CouplingParams::dlm()
+    }
+}
+
+impl CouplingParams {
+    /// DLM-IE with the recommended settings.
+    pub fn dlm() -> Self {
+        CouplingParams {
+            scheme: CouplingScheme::DlmIe,
+            kernel: Kernel::Cosine4,
+            density_ratio: 1.18,
+            volume_factor: 8.0 / 3.0,
+            extrapolate: true,
+            newton: NewtonOptions::default(),
+            max_displacement: 1.5,
+        }
+    }
+    /// The paper's literal scheme (`c = 1`, `Λ* = Λⁿ`, `ρ_r = 1.18`).
+    pub fn dlm_paper() -> Self {
+        CouplingParams {
+            scheme: CouplingScheme::DlmPaper,
+            volume_factor: 1.0,
+            extrapolate: false,
+            ..CouplingParams::dlm()
+        }
+    }
+    /// Explicit immersed boundary.
+    pub fn ib() -> Self {
+        CouplingParams {
+            scheme: CouplingScheme::Ib,
+            density_ratio: 1.0,
+            extrapolate: false,
+            ..CouplingParams::dlm()
+        }
+    }
+
+    fn validate(&self) -> Result<(), BuildError> {
+        if !(self.density_ratio.is_finite() && self.density_ratio >= 1.0) {
+            return Err(BuildError::invalid(
+                "coupling.density_ratio",
+                format!("must be ≥ 1, got {}", self.density_ratio),
+            ));
+        }
+        if self.scheme == CouplingScheme::DlmPaper && self.density_ratio <= 1.0 {
+            return Err(BuildError::invalid(
+                "coupling.density_ratio",
+                "the literal scheme (dlm-paper) is singular at density ratio 1 (no mass, rigid \
+                 motions in the null space of F); use a ratio > 1 or coupling = \"dlm\"",
+            ));
+        }
+        if !(self.volume_factor.is_finite() && self.volume_factor > 0.0) {
+            return Err(BuildError::invalid(
+                "coupling.volume_factor",
+                format!("must be positive, got {}", self.volume_factor),
+            ));
+        }
+        if !(self.newton.tolerance.is_finite() && self.newton.tolerance > 0.0) {
+            return Err(BuildError::invalid(
+                "coupling.newton_tolerance",
+                "must be positive",
+            ));
+        }
+        if !(self.max_displacement.is_finite() && self.max_displacement > 0.0) {
+            return Err(BuildError::invalid(
+                "coupling.max_displacement",
+                "must be positive",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The Lagrangian state of one cell.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CellState {
+    /// Positions `Xⁿ`.
+    pub x: Vec<Vec3>,
+    /// Positions `Xⁿ⁻¹`.
+    pub x_prev: Vec<Vec3>,
+    /// Multiplier forces `Λⁿ` (for IB: the spread elastic force of the last step).
+    pub lambda: Vec<Vec3>,
+    /// Multiplier forces `Λⁿ⁻¹`.
+    pub lambda_prev: Vec<Vec3>,
+}
+
+/// Fluid plus cells.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CoupledState {
+    /// The fluid.
+    pub fluid: FluidState,
+    /// The cells, in the solver's cell order.
+    pub cells: Vec<CellState>,
+    /// The time step of the last step (the membrane velocity is `(Xⁿ − Xⁿ⁻¹)/dt_prev`).
+    pub dt_prev: Real,
+}
+
+/// What one coupled step did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CoupledStepStats {
+    /// The fluid step.
+    pub fluid: StepStats,
+    /// Newton iterations (largest over the cells).
+    pub newton_iterations: usize,
+    /// Krylov iterations (summed over cells).
+    pub krylov_iterations: usize,
+    /// Residual evaluations of the solid solves (summed over cells).
+    pub residual_evaluations: usize,
+    /// `max |G|` (grid units) before each Newton iteration of the cell that needed most.
+    pub newton_history: Vec<Real>,
+    /// Relative slip `‖U − I u‖/‖U‖` after the step (0 if no vertex moved).
+    pub slip: Real,
+    /// RMS slip velocity `‖U − I u‖` (solver units).
+    pub slip_rms: Real,
+    /// RMS vertex velocity `‖U‖` (solver units).
+    pub speed_rms: Real,
+    /// Largest vertex displacement in grid spacings.
+    pub max_displacement: Real,
+    /// Wall-clock seconds: fluid step, solid solve (incl. its interpolations), transfer.
+    pub seconds: [Real; 3],
+}
+
+/// Why a coupled step failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CouplingError {
+    /// A vertex left the admissible region (outside the box or too near a wall).
+    #[error("cell {cell}: {error}")]
+    Placement {
+        /// Cell index.
+        cell: usize,
+        /// The vertex and why.
+        error: PlacementError,
+    },
+    /// The solid solve did not converge.
+    #[error("cell {cell}: solid step: {failure}")]
+    Newton {
+        /// Cell index.
+        cell: usize,
+        /// Iteration history.
+        failure: NewtonFailure,
+    },
+    /// A vertex moved too far in one step.
+    #[error(
+        "cell {cell}, vertex {vertex}: moved {moved:.3} grid spacings in one step (limit {limit}); \
+         the time step is too large for this membrane"
+    )]
+    Displacement {
+        /// Cell index.
+        cell: usize,
+        /// Vertex index.
+        vertex: usize,
+        /// Displacement in grid spacings.
+        moved: Real,
+        /// The limit.
+        limit: Real,
+    },
+    /// A non-finite membrane force or position.
+    #[error("cell {cell}, vertex {vertex}: non-finite {quantity}")]
+    NonFinite {
+        /// Cell index.
+        cell: usize,
+        /// Vertex index.
+        vertex: usize,
+        /// What.
+        quantity: &'static str,
+    },
+    /// The fluid step failed.
+    #[error("fluid step: {0}")]
+    Fluid(#[from] SolveError),
+    /// The state does not match the solver.
+    #[error("state: {0}")]
+    State(String),
+}
+
+/// Per-cell scratch of the solid solve (reused every step).
+#[derive(Debug, Default)]
+struct Work {
+    st_old: Stencils,
+    st_trial: Stencils,
+    trial_x: Vec<Vec3>,
+    ju: Vec<Vec3>,
+    force: Vec<Vec3>,
+    lambda_star: Vec<Vec3>,
+    lambda_new: Vec<Vec3>,
+    x_new: Vec<Vec3>,
+    y: Vec<Real>,
+    precond: Option<StiffnessPreconditioner>,
+}
+
+/// The coupled solver: a fluid solver, the transfer operators and the cells' mechanics.
+#[derive(Debug)]
+pub struct CoupledSolver {
+    fluid: FluidSolver,
+    transfer: Transfer,
+    params: CouplingParams,
+    cells: Vec<Box<dyn CellMechanics>>,
+    dv: Vec<Vec<Real>>,
+    h: Real,
+    newton: NewtonKrylov,
+    forcing: MacVector,
+    /// Whether `forcing` may hold non-zero values (after a failed step).
+    forcing_dirty: bool,
+    work: Vec<Work>,
+}
+
+fn max_disp(a: &[Vec3], b: &[Vec3], h: Real) -> (usize, Real) {
+    let mut best = (0, 0.0);
+    for (k, (p, q)) in a.iter().zip(b).enumerate() {
+        let d = (*p - *q).length() / h;
+        if d > best.1 || !d.is_finite() {
+            best = (k, d);
+            if !d.is_finite() {
+                break;
+            }
+        }
+    }
+    best
+}
+
+impl CoupledSolver {
+    /// Couples `cells` to `fluid`. Errors: invalid parameters, a flat (2D) grid axis.
+    pub fn new(
+        fluid: FluidSolver,
+        cells: Vec<Box<dyn CellMechanics>>,
+        params: CouplingParams,
+    ) -> Result<CoupledSolver, BuildError> {
+        params.validate()?;
+        let grid = fluid.grid().clone();
+        if grid.topology().contains(&Topology::Flat) {
+            return Err(BuildError::invalid(
+                "domain.topology",
+                "cells need a 3D grid (no flat axis)",
+            ));
+        }
+        let hs = grid.h();
+        let h = (hs[0] * hs[1] * hs[2]).cbrt();
+        let dv = cells
+            .iter()
+            .map(|c| {
+                c.reference_vertex_areas()
+                    .iter()
+                    .map(|a| params.volume_factor * h * a)
+                    .collect()
+            })
+            .collect();
+        let work = cells
+            .iter()
+            .map(|c| Work {
+                precond: c
+                    .stiffness_edges()
+                    .map(|e| StiffnessPreconditioner::new(c.vertex_count(), e)),
+                ..Default::default()
+            })
+            .collect();
+        Ok(CoupledSolver {
+            transfer: Transfer::new(&grid, params.kernel),
+            forcing: MacVector::zeros(&grid),
+            forcing_dirty: false,
+            fluid,
+            params,
+            cells,
+            dv,
+            h,
+            newton: NewtonKrylov::new(params.newton),
+            work,
+        })
+    }
+
+    /// The fluid solver.
+    pub fn fluid(&self) -> &FluidSolver {
+        &self.fluid
+    }
+    /// The transfer operators.
+    pub fn transfer(&self) -> &Transfer {
+        &self.transfer
+    }
+    /// The parameters.
+    pub fn params(&self) -> &CouplingParams {
+        &self.params
+    }
+    /// The cells' mechanics.
+    pub fn cells(&self) -> &[Box<dyn CellMechanics>] {
+        &self.cells
+    }
+    /// Effective nodal volumes `ΔV_k` of cell `c`.
+    pub fn effective_volumes(&self, c: usize) -> &[Real] {
+        &self.dv[c]
+    }
+    /// The grid spacing `h` used in `ΔV` and in the residual scaling.
+    pub fn h(&self) -> Real {
+        self.h
+    }
+
+    /// The initial coupled state: fluid `fluid`, cells at `positions` at rest, with
+    /// `Λ⁰ = Λ⁻¹ = F(X⁰)` (DLM) — not zero, which would give a start-up shock.
+    pub fn initial_state(
+        &self,
+        fluid: FluidState,
+        positions: Vec<Vec<Vec3>>,
+    ) -> Result<CoupledState, CouplingError> {
+        if positions.len() != self.cells.len() {
+            return Err(CouplingError::State(format!(
+                "{} position sets for {} cells",
+                positions.len(),
+                self.cells.len()
+            )));
+        }
+        let mut cells = Vec::with_capacity(positions.len());
+        for (c, x) in positions.into_iter().enumerate() {
+            if x.len() != self.cells[c].vertex_count() {
+                return Err(CouplingError::State(format!(
+                    "cell {c}: {} positions for {} vertices",
+                    x.len(),
+                    self.cells[c].vertex_count()
+                )));
+            }
+            self.transfer
+                .check_positions(&x)
+                .map_err(|error| CouplingError::Placement { cell: c, error })?;
+            let mut f = vec![Vec3::ZERO; x.len()];
+            self.cells[c].add_forces(&x, &mut f);
+            if let Some(k) = f.iter().position(|v| !v.is_finite()) {
+                return Err(CouplingError::NonFinite {
+                    cell: c,
+                    vertex: k,
+                    quantity: "initial elastic force",
+                });
+            }
+            cells.push(CellState {
+                x_prev: x.clone(),
+                x,
+                lambda_prev: f.clone(),
+                lambda: f,
+            });
+        }
+        Ok(CoupledState {
+            fluid,
+            cells,
+            dt_prev: 0.0,
+        })
+    }
+
+    /// Advances the state by `dt`. On error the state holds a partial step: keep a copy (or
+    /// a checkpoint) to roll back.
+    pub fn step(
+        &mut self,
+        state: &mut CoupledState,
+        dt: Real,
+    ) -> Result<CoupledStepStats, CouplingError> {
+        if state.cells.len() != self.cells.len() {
+            return Err(CouplingError::State(
+                "cell count differs from the solver".into(),
+            ));
+        }
+        let mut stats = CoupledStepStats::default();
+        let scheme = self.params.scheme;
+        let h = self.h;
+        // 1. Predictor multiplier, spread at Xⁿ.
+        let t0 = Instant::now();
+        if self.forcing_dirty {
+            self.forcing.clear();
+        }
+        self.forcing_dirty = true;
+        for (c, cs) in state.cells.iter().enumerate() {
+            let w = &mut self.work[c];
+            let n = cs.x.len();
+            w.lambda_star.resize(n, Vec3::ZERO);
+            match scheme {
+                CouplingScheme::Ib => {
+                    w.lambda_star.iter_mut().for_each(|v| *v = Vec3::ZERO);
+                    self.cells[c].add_forces(&cs.x, &mut w.lambda_star);
+                }
+                _ if self.params.extrapolate => {
+                    for k in 0..n {
+                        w.lambda_star[k] = 2.0 * cs.lambda[k] - cs.lambda_prev[k];
+                    }
+                }
+                _ => w.lambda_star.copy_from_slice(&cs.lambda),
+            }
+            if let Some(k) = w.lambda_star.iter().position(|v| !v.is_finite()) {
+                return Err(CouplingError::NonFinite {
+                    cell: c,
+                    vertex: k,
+                    quantity: "membrane force",
+                });
+            }
+            self.transfer
+                .locate(&cs.x, &mut w.st_old)
+                .map_err(|error| CouplingError::Placement { cell: c, error })?;
+            self.transfer
+                .spread(&w.st_old, &w.lambda_star, &mut self.forcing);
+        }
+        let t_transfer = t0.elapsed().as_secs_f64();
+
+        // 2. Fluid step.
+        let t1 = Instant::now();
+        stats.fluid = self.fluid.step(&mut state.fluid, Some(&self.forcing), dt)?;
+        stats.seconds[0] = t1.elapsed().as_secs_f64();
+        // Leave the forcing zero for the next step (only where it was written).
+        let t_clear = Instant::now();
+        for w in &self.work {
+            self.transfer.clear_touched(&w.st_old, &mut self.forcing);
+        }
+        self.forcing_dirty = false;
+        let t_transfer = t_transfer + t_clear.elapsed().as_secs_f64();
+
+        // 3. Solid step.
+        let t2 = Instant::now();
+        for c in 0..self.cells.len() {
+            let cs = &state.cells[c];
+            let w = &mut self.work[c];
+            let n = cs.x.len();
+            w.x_new.resize(n, Vec3::ZERO);
+            w.lambda_new.resize(n, Vec3::ZERO);
+            w.ju.resize(n, Vec3::ZERO);
+            w.force.resize(n, Vec3::ZERO);
+            w.trial_x.resize(n, Vec3::ZERO);
+            let u = &state.fluid.u;
+            if scheme == CouplingScheme::Ib {
+                self.transfer.interpolate(&w.st_old, u, &mut w.ju);
+                for k in 0..n {
+                    w.x_new[k] = cs.x[k] + dt * w.ju[k];
+                }
+                w.lambda_new.copy_from_slice(&w.lambda_star);
+                continue;
+            }
+            let dv = &self.dv[c];
+            let rho_excess = self.params.density_ratio - 1.0;
+            let mech = &*self.cells[c];
+            let transfer = &self.transfer;
+            let lagged = scheme == CouplingScheme::DlmPaper;
+            // Initial guess: follow the predicted fluid, y = Δt I(Xⁿ)u*/h.
+            transfer.interpolate(&w.st_old, u, &mut w.ju);
+            w.y.resize(3 * n, 0.0);
+            for k in 0..n {
+                let g = dt * w.ju[k] / h;
+                w.y[3 * k] = g.x;
+                w.y[3 * k + 1] = g.y;
+                w.y[3 * k + 2] = g.z;
+            }
+            // Preconditioner: I + D⁻¹K(Xⁿ), D = (m + M)/Δt² (literal scheme: m/Δt²).
+            if let Some(pc) = w.precond.as_mut() {
+                pc.stiffness.clear();
+                mech.add_stiffness(&cs.x, &mut pc.stiffness);
+                for k in 0..n {
+                    let m = rho_excess * dv[k];
+                    let mass = if lagged { m } else { m + dv[k] };
+                    pc.mass[k] = mass / (dt * dt);
+                }
+                pc.factor();
+            }
+            let Work {
+                st_trial,
+                trial_x,
+                ju,
+                force,
+                lambda_star,
+                y,
+                precond,
+                ..
+            } = &mut *w;
+            let lambda_star: &[Vec3] = lambda_star;
+            let lambda_n = &cs.lambda;
+            let residual = |yv: &[Real], g: &mut [Real]| -> Result<(), String> {
+                for k in 0..n {
+                    trial_x[k] = cs.x[k] + h * Vec3::new(yv[3 * k], yv[3 * k + 1], yv[3 * k + 2]);
+                }
+                transfer
+                    .locate(trial_x, st_trial)
+                    .map_err(|e| e.to_string())?;
+                transfer.interpolate(st_trial, u, ju);
+                force.iter_mut().for_each(|v| *v = Vec3::ZERO);
+                mech.add_forces(trial_x, force);
+                for k in 0..n {
+                    let m = rho_excess * dv[k];
+                    let big_m = dv[k];
+                    let x = trial_x[k];
+                    let inertia = m * (x - 2.0 * cs.x[k] + cs.x_prev[k]) / (dt * dt);
+                    let gk = if lagged {
+                        (inertia - force[k] + lambda_n[k]) * (dt * dt / (m * h))
+                    } else {
+                        let lam = lambda_star[k] + big_m * ((x - cs.x[k]) / dt - ju[k]) / dt;
+                        (inertia - force[k] + lam) * (dt * dt / ((m + big_m) * h))
+                    };
+                    if !gk.is_finite() {
+                        return Err(format!("non-finite residual at vertex {k}"));
+                    }
+                    g[3 * k] = gk.x;
+                    g[3 * k + 1] = gk.y;
+                    g[3 * k + 2] = gk.z;
+                }
+                Ok(())
+            };
+            let mut identity = Identity;
+            let pc: &mut dyn Preconditioner = match precond.as_mut() {
+                Some(p) => p,
+                None => &mut identity,
+            };
+            let ns = self
+                .newton
+                .solve(residual, pc, y)
+                .map_err(|failure| CouplingError::Newton { cell: c, failure })?;
+            if ns.newton_iterations >= stats.newton_iterations {
+                stats.newton_iterations = ns.newton_iterations;
+                stats.newton_history = ns.history;
+            }
+            stats.krylov_iterations += ns.krylov_iterations;
+            stats.residual_evaluations += ns.residual_evaluations;
+            // Final positions and multiplier from the converged y.
+            for k in 0..n {
+                w.x_new[k] = cs.x[k] + h * Vec3::new(w.y[3 * k], w.y[3 * k + 1], w.y[3 * k + 2]);
+            }
+            self.transfer
+                .locate(&w.x_new, &mut w.st_trial)
+                .map_err(|error| CouplingError::Placement { cell: c, error })?;
+            self.transfer.interpolate(&w.st_trial, u, &mut w.ju);
+            for k in 0..n {
+                w.lambda_new[k] =
+                    w.lambda_star[k] + dv[k] * ((w.x_new[k] - cs.x[k]) / dt - w.ju[k]) / dt;
+            }
+        }
+        stats.seconds[1] = t2.elapsed().as_secs_f64();
+
+        // 4. Correction (DLM), displacement check, slip.
+        let t3 = Instant::now();
+        for (c, cs) in state.cells.iter().enumerate() {
+            let w = &self.work[c];
+            let (k, d) = max_disp(&w.x_new, &cs.x, h);
+            if !d.is_finite() || d > self.params.max_displacement {
+                return Err(if d.is_finite() {
+                    CouplingError::Displacement {
+                        cell: c,
+                        vertex: k,
+                        moved: d,
+                        limit: self.params.max_displacement,
+                    }
+                } else {
+                    CouplingError::NonFinite {
+                        cell: c,
+                        vertex: k,
+                        quantity: "position",
+                    }
+                });
+            }
+            stats.max_displacement = stats.max_displacement.max(d);
+        }
+        if scheme != CouplingScheme::Ib {
+            // uⁿ⁺¹ = u* + Δt S(Xⁿ⁺¹)(Λⁿ⁺¹ − Λ*): spread the impulse straight into u (ρ = 1).
+            for c in 0..self.cells.len() {
+                let w = &mut self.work[c];
+                // st_trial holds the stencils at Xⁿ⁺¹ (located after the solve).
+                for k in 0..w.lambda_new.len() {
+                    w.force[k] = dt * (w.lambda_new[k] - w.lambda_star[k]);
+                }
+                self.transfer
+                    .spread(&w.st_trial, &w.force, &mut state.fluid.u);
+            }
+            self.fluid.prepare(&mut state.fluid);
+        }
+        // Commit the Lagrangian state and measure the slip.
+        let mut num = 0.0;
+        let mut den = 0.0;
+        for (c, cs) in state.cells.iter_mut().enumerate() {
+            let w = &mut self.work[c];
+            self.transfer
+                .locate(&w.x_new, &mut w.st_trial)
+                .map_err(|error| CouplingError::Placement { cell: c, error })?;
+            self.transfer
+                .interpolate(&w.st_trial, &state.fluid.u, &mut w.ju);
+            for k in 0..w.x_new.len() {
+                let uk = (w.x_new[k] - cs.x[k]) / dt;
+                num += (uk - w.ju[k]).length_squared();
+                den += uk.length_squared();
+            }
+            std::mem::swap(&mut cs.x_prev, &mut cs.x);
+            cs.x.copy_from_slice(&w.x_new);
+            std::mem::swap(&mut cs.lambda_prev, &mut cs.lambda);
+            cs.lambda.copy_from_slice(&w.lambda_new);
+        }
+        let nv: usize = state.cells.iter().map(|c| c.x.len()).sum();
+        stats.slip_rms = (num / nv.max(1) as Real).sqrt();
+        stats.speed_rms = (den / nv.max(1) as Real).sqrt();
+        stats.slip = if den > 0.0 { (num / den).sqrt() } else { 0.0 };
+        state.dt_prev = dt;
+        stats.seconds[2] = t_transfer + t3.elapsed().as_secs_f64();
+        Ok(stats)
+    }
+
+    /// Elastic energy of every cell, summed (solver units).
+    pub fn elastic_energy(&self, state: &CoupledState) -> Real {
+        self.cells
+            .iter()
+            .zip(&state.cells)
+            .map(|(m, s)| m.energy(&s.x))
+            .sum()
+    }
+
+    /// Kinetic energy: fluid `½Σ|u|²h³` plus the excess membrane mass `½Σ m|U|²`.
+    pub fn kinetic_energy(&self, state: &CoupledState) -> Real {
+        let mut e = crate::fluid::stepper::kinetic_energy(self.fluid.grid(), &state.fluid.u);
+        if state.dt_prev > 0.0 && self.params.scheme != CouplingScheme::Ib {
+            let r = self.params.density_ratio - 1.0;
+            for (c, s) in state.cells.iter().enumerate() {
+                for k in 0..s.x.len() {
+                    let u = (s.x[k] - s.x_prev[k]) / state.dt_prev;
+                    e += 0.5 * r * self.dv[c][k] * u.length_squared();
+                }
+            }
+        }
+        e
+    }
+
+    /// Total momentum: fluid `Σ u h³` (each component over its faces) plus `Σ m U`.
+    pub fn momentum(&self, state: &CoupledState) -> Vec3 {
+        let mut p = self.transfer.total(&state.fluid.u);
+        if state.dt_prev > 0.0 && self.params.scheme != CouplingScheme::Ib {
+            let r = self.params.density_ratio - 1.0;
+            for (c, s) in state.cells.iter().enumerate() {
+                for k in 0..s.x.len() {
+                    p += r * self.dv[c][k] * (s.x[k] - s.x_prev[k]) / state.dt_prev;
+                }
+            }
+        }
+        p
+    }
+}

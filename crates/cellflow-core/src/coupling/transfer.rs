@@ -1,0 +1,484 @@
+//! Interpolation `I` (grid → membrane vertices) and spreading `S` (vertices → grid) on the
+//! MAC grid, written as an adjoint pair.
+//!
+//! Each velocity component is interpolated from, and each force component spread to, its
+//! own staggered location (u on x-faces, v on y-faces, w on z-faces; see [`crate::grid`]):
+//!
+//! ```text
+//! (I u)_k,c = Σ_p  u_c(x_p) φ((x_p − X_k)/h_x) φ((y_p − Y_k)/h_y) φ((z_p − Z_k)/h_z)    [velocity]
+//! (S F)_c(x_p) = Σ_k F_k,c φ(…) φ(…) φ(…) / (h_x h_y h_z)                                 [force/volume]
+//! ```
+//!
+//! with `p` running over the points of the location of component `c` and `φ` the 1D kernel
+//! ([`super::kernel`]). `F_k` is a **nodal force** (force, not a density); `S F` is a force
+//! per unit volume on the faces, the `λ` slot of the fluid step. By construction
+//!
+//! ```text
+//! Σ_p (S F)_c(x_p) u_c(x_p) h_x h_y h_z = Σ_k F_k · (I u)_k        (adjointness)
+//! Σ_p (S F)_c(x_p) h_x h_y h_z = Σ_k F_k,c                         (Σφ = 1)
+//! ```
+//!
+//! and total torque is conserved exactly when the kernel's first moment vanishes (Peskin's
+//! kernels; the paper's cosine kernel shifts the point of action by ≤ 0.0215 h).
+//!
+//! Boundaries: a periodic axis wraps indices; a flat axis (2D through the 3D code) has one
+//! point with weight 1, and the spread density is per unit depth `h_z = L_z`. **Walls:** the
+//! kernel is not modified near a wall; instead every vertex must stay at least the kernel
+//! half-width (2h for the 4-point kernels, 1.5h for the 3-point kernel) from each wall, so
+//! the stencil never reaches a wall face (whose velocity is prescribed) or a ghost point.
+//! [`Transfer::locate`] refuses positions closer than that, or outside the box, naming the
+//! vertex. The paper's cases keep cells ≥ 5h from the walls.
+//!
+//! Data flow: [`Transfer::locate`] computes the weights of all vertices once into a
+//! [`Stencils`] buffer (reused, no allocation after the first call); [`Transfer::interpolate`]
+//! and [`Transfer::spread`] then use them. Interpolation parallelises over vertices (pure
+//! reads). Spreading parallelises without data races by colouring: vertices are binned into
+//! slabs of [`SLAB`] cells along the outermost non-flat axis; slabs of one parity touch
+//! disjoint grid rows (the stencil reaches at most 3 cells beyond its slab), so all even
+//! slabs run in parallel, then all odd ones. Within a slab vertices are processed in index
+//! order, so the result does not depend on the number of threads.
+
+use rayon::prelude::*;
+
+use super::kernel::Kernel;
+use crate::field::{Field, MacVector};
+use crate::grid::{Grid, Location, Topology};
+use crate::real::{Real, Vec3};
+
+/// Width in cells of the spreading slabs (≥ 7 keeps slabs of equal parity apart).
+pub const SLAB: usize = 8;
+
+/// Vertex count below which interpolation and spreading run serially.
+pub const PARALLEL_THRESHOLD: usize = 4096;
+
+/// Why a vertex cannot be transferred.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlacementError {
+    /// Index of the vertex in the array passed.
+    pub vertex: usize,
+    /// Its position.
+    pub position: Vec3,
+    /// What is wrong.
+    pub why: String,
+}
+
+impl std::fmt::Display for PlacementError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "vertex {} at ({:.6e}, {:.6e}, {:.6e}): {}",
+            self.vertex, self.position.x, self.position.y, self.position.z, self.why
+        )
+    }
+}
+
+impl std::error::Error for PlacementError {}
+
+/// Kernel weights of one vertex: per axis, the first index and weights for points aligned
+/// with the faces normal to that axis (`node`) and with cell centres (`cell`).
+#[derive(Debug, Clone, Copy, Default)]
+struct VertexStencil {
+    /// Wrapped indices `[axis][alignment][m]`, alignment 0 = face (node), 1 = centre.
+    index: [[[u32; 4]; 2]; 3],
+    /// Weights `[axis][alignment][m]`.
+    weight: [[[Real; 4]; 2]; 3],
+}
+
+/// The kernel weights of a set of vertices on one grid (see [`Transfer::locate`]).
+#[derive(Debug, Clone, Default)]
+pub struct Stencils {
+    v: Vec<VertexStencil>,
+    /// Vertex order by slab, and the slab boundaries in it (spreading colours).
+    order: Vec<u32>,
+    slab_start: Vec<usize>,
+    counts: Vec<usize>,
+}
+
+impl Stencils {
+    /// An empty buffer.
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// Number of vertices located.
+    pub fn len(&self) -> usize {
+        self.v.len()
+    }
+    /// Whether no vertex is located.
+    pub fn is_empty(&self) -> bool {
+        self.v.is_empty()
+    }
+}
+
+/// Interpolation and spreading on one grid with one kernel.
+#[derive(Debug, Clone)]
+pub struct Transfer {
+    grid: Grid,
+    kernel: Kernel,
+    /// Axis along which spreading slabs are cut (`None`: always serial).
+    slab_axis: Option<usize>,
+}
+
+impl Transfer {
+    /// The transfer operators of `grid` with `kernel`.
+    pub fn new(grid: &Grid, kernel: Kernel) -> Transfer {
+        let n = grid.n();
+        let slab_axis = (0..3)
+            .rev()
+            .find(|&a| grid.topology()[a] != Topology::Flat && n[a] / SLAB >= 4);
+        Transfer {
+            grid: grid.clone(),
+            kernel,
+            slab_axis,
+        }
+    }
+
+    /// The grid.
+    pub fn grid(&self) -> &Grid {
+        &self.grid
+    }
+
+    /// The kernel.
+    pub fn kernel(&self) -> Kernel {
+        self.kernel
+    }
+
+    /// Smallest distance a vertex may have from a wall (kernel half-width times `h`), per axis.
+    pub fn wall_clearance(&self) -> [Real; 3] {
+        let h = self.grid.h();
+        [0, 1, 2].map(|a| self.kernel.half_width() * h[a])
+    }
+
+    /// Checks that every vertex is finite, inside the box along bounded axes and at least
+    /// [`Transfer::wall_clearance`] from every wall. Periodic positions may lie anywhere.
+    pub fn check_positions(&self, x: &[Vec3]) -> Result<(), PlacementError> {
+        let o = self.grid.origin();
+        let l = self.grid.lengths();
+        let topo = self.grid.topology();
+        let clear = self.wall_clearance();
+        for (k, p) in x.iter().enumerate() {
+            let pa = p.to_array();
+            if !pa.iter().all(|c| c.is_finite()) {
+                return Err(PlacementError {
+                    vertex: k,
+                    position: *p,
+                    why: "position is not finite".into(),
+                });
+            }
+            for a in 0..3 {
+                if topo[a] != Topology::Bounded {
+                    continue;
+                }
+                let d = (pa[a] - o[a]).min(o[a] + l[a] - pa[a]);
+                if d < clear[a] {
+                    let axis = ["x", "y", "z"][a];
+                    let why = if d < 0.0 {
+                        format!("outside the domain along {axis}")
+                    } else {
+                        format!(
+                            "{d:.4e} from a wall normal to {axis}, closer than the kernel \
+                             half-width {:.4e} ({} h); keep cells at least that far from walls",
+                            clear[a],
+                            self.kernel.half_width()
+                        )
+                    };
+                    return Err(PlacementError {
+                        vertex: k,
+                        position: *p,
+                        why,
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Computes the kernel weights of the vertices `x` into `st` (overwrites it; reuses its
+    /// storage). Errors as [`Transfer::check_positions`].
+    pub fn locate(&self, x: &[Vec3], st: &mut Stencils) -> Result<(), PlacementError> {
+        self.check_positions(x)?;
+        let n = self.grid.n();
+        let h = self.grid.h();
+        let o = self.grid.origin();
+        let topo = self.grid.topology();
+        let kernel = self.kernel;
+        st.v.resize(x.len(), VertexStencil::default());
+        let fill = |p: &Vec3, vs: &mut VertexStencil| {
+            let pa = p.to_array();
+            for a in 0..3 {
+                if topo[a] == Topology::Flat {
+                    vs.index[a] = [[0; 4]; 2];
+                    vs.weight[a] = [[1.0, 0.0, 0.0, 0.0]; 2];
+                    continue;
+                }
+                let s = (pa[a] - o[a]) / h[a];
+                for (align, shift) in [(0usize, 0.0), (1usize, 0.5)] {
+                    let mut w = [0.0; 4];
+                    let first = kernel.weights(s - shift, &mut w);
+                    let mut idx = [0u32; 4];
+                    for (m, im) in idx.iter_mut().enumerate() {
+                        let j = first + m as i64;
+                        *im = match topo[a] {
+                            Topology::Periodic => j.rem_euclid(n[a] as i64) as u32,
+                            // Within bounds by the clearance check (zero-weight points may
+                            // touch the ghost layer at −1 or n: stored as n+1 ⇒ clamp).
+                            _ => j.clamp(0, n[a] as i64) as u32,
+                        };
+                    }
+                    vs.index[a][align] = idx;
+                    vs.weight[a][align] = w;
+                }
+            }
+        };
+        if x.len() >= PARALLEL_THRESHOLD {
+            st.v.par_iter_mut()
+                .zip(x.par_iter())
+                .for_each(|(vs, p)| fill(p, vs));
+        } else {
+            for (vs, p) in st.v.iter_mut().zip(x) {
+                fill(p, vs);
+            }
+        }
+        // Slab colouring for the parallel spread.
+        st.order.clear();
+        st.slab_start.clear();
+        st.counts.clear();
+        if let (Some(a), true) = (self.slab_axis, x.len() >= PARALLEL_THRESHOLD) {
+            let nslab = (n[a] / SLAB) & !1; // even, ≥ 4
+            let slab_of = |p: &Vec3| -> usize {
+                let c = ((p.to_array()[a] - o[a]) / h[a]).floor() as i64;
+                let c = c.rem_euclid(n[a] as i64) as usize;
+                (c / SLAB).min(nslab - 1)
+            };
+            st.counts.resize(nslab, 0);
+            for p in x {
+                st.counts[slab_of(p)] += 1;
+            }
+            st.slab_start.push(0);
+            for s in 0..nslab {
+                let last = *st.slab_start.last().unwrap_or(&0);
+                st.slab_start.push(last + st.counts[s]);
+            }
+            st.order.resize(x.len(), 0);
+            let mut fillp = st.slab_start[..nslab].to_vec();
+            for (k, p) in x.iter().enumerate() {
+                let s = slab_of(p);
+                st.order[fillp[s]] = k as u32;
+                fillp[s] += 1;
+            }
+        }
+        Ok(())
+    }
+
+    /// Interpolates the face velocity `u` to the located vertices: **overwrites**
+    /// `out[k] = (I u)_k`. `out.len()` must equal the number of located vertices.
+    pub fn interpolate(&self, st: &Stencils, u: &MacVector, out: &mut [Vec3]) {
+        assert_eq!(out.len(), st.v.len(), "interpolate: output length");
+        let one = |vs: &VertexStencil| -> Vec3 {
+            Vec3::new(
+                gather(&u.x, vs, 0),
+                gather(&u.y, vs, 1),
+                gather(&u.z, vs, 2),
+            )
+        };
+        if st.v.len() >= PARALLEL_THRESHOLD {
+            out.par_iter_mut()
+                .zip(st.v.par_iter())
+                .for_each(|(o, vs)| *o = one(vs));
+        } else {
+            for (o, vs) in out.iter_mut().zip(&st.v) {
+                *o = one(vs);
+            }
+        }
+    }
+
+    /// Spreads the nodal forces `force` (one per located vertex) to the faces: **adds**
+    /// `S F` (force per unit volume) to `f`. Ghost and wall-face values are not touched.
+    pub fn spread(&self, st: &Stencils, force: &[Vec3], f: &mut MacVector) {
+        assert_eq!(force.len(), st.v.len(), "spread: force length");
+        let inv_vol = 1.0 / self.grid.cell_volume();
+        if st.order.is_empty() {
+            for (vs, fk) in st.v.iter().zip(force) {
+                scatter(&mut f.x, vs, 0, fk.x * inv_vol);
+                scatter(&mut f.y, vs, 1, fk.y * inv_vol);
+                scatter(&mut f.z, vs, 2, fk.z * inv_vol);
+            }
+            return;
+        }
+        let nslab = st.counts.len();
+        let px = SharedField::new(&mut f.x);
+        let py = SharedField::new(&mut f.y);
+        let pz = SharedField::new(&mut f.z);
+        for parity in 0..2 {
+            (0..nslab)
+                .into_par_iter()
+                .filter(|s| s % 2 == parity)
+                .for_each(|s| {
+                    for &k in &st.order[st.slab_start[s]..st.slab_start[s + 1]] {
+                        let k = k as usize;
+                        let vs = &st.v[k];
+                        let fk = force[k];
+                        // SAFETY: a vertex in slab s writes only rows [sW − 2, (s+1)W + 2]
+                        // of the slab axis (W = SLAB); slab s + 2 starts writing at
+                        // (s+2)W − 2 > (s+1)W + 2, and the slab count is even, so tasks of
+                        // one parity write disjoint elements (also across the periodic
+                        // wrap); the two parities run one after the other.
+                        unsafe {
+                            px.scatter(vs, 0, fk.x * inv_vol);
+                            py.scatter(vs, 1, fk.y * inv_vol);
+                            pz.scatter(vs, 2, fk.z * inv_vol);
+                        }
+                    }
+                });
+        }
+    }
+
+    /// Sets to zero every face value the located vertices' stencils touch (undoes a
+    /// [`Transfer::spread`] into a field that was zero, at the cost of one spread).
+    pub fn clear_touched(&self, st: &Stencils, f: &mut MacVector) {
+        for vs in &st.v {
+            scatter_zero(&mut f.x, vs, 0);
+            scatter_zero(&mut f.y, vs, 1);
+            scatter_zero(&mut f.z, vs, 2);
+        }
+    }
+
+    /// Total force `Σ_p (S F)_c h³` held by a face field (for conservation checks), over the
+    /// stored points (wall faces included).
+    pub fn total(&self, f: &MacVector) -> Vec3 {
+        let vol = self.grid.cell_volume();
+        Vec3::new(
+            interior_sum(&f.x) * vol,
+            interior_sum(&f.y) * vol,
+            interior_sum(&f.z) * vol,
+        )
+    }
+}
+
+fn interior_sum<L: Location>(f: &Field<L>) -> Real {
+    let s = f.shape();
+    let mut t = 0.0;
+    for k in 0..s[2] {
+        for j in 0..s[1] {
+            for i in 0..s[0] {
+                t += f.get(i, j, k);
+            }
+        }
+    }
+    t
+}
+
+/// Alignment of axis `a` for component `c`: the face axis is node-aligned.
+#[inline(always)]
+fn align(a: usize, c: usize) -> usize {
+    usize::from(a != c)
+}
+
+#[inline(always)]
+fn gather<L: Location>(f: &Field<L>, vs: &VertexStencil, c: usize) -> Real {
+    let st = f.stride();
+    let d = f.data();
+    let (ix, wx) = (&vs.index[0][align(0, c)], &vs.weight[0][align(0, c)]);
+    let (iy, wy) = (&vs.index[1][align(1, c)], &vs.weight[1][align(1, c)]);
+    let (iz, wz) = (&vs.index[2][align(2, c)], &vs.weight[2][align(2, c)]);
+    let mut acc = 0.0;
+    for m3 in 0..4 {
+        if wz[m3] == 0.0 {
+            continue;
+        }
+        let bz = st[2] * (iz[m3] as usize + 1);
+        let mut accy = 0.0;
+        for m2 in 0..4 {
+            let b = bz + st[1] * (iy[m2] as usize + 1) + 1;
+            let row = wx[0] * d[b + ix[0] as usize]
+                + wx[1] * d[b + ix[1] as usize]
+                + wx[2] * d[b + ix[2] as usize]
+                + wx[3] * d[b + ix[3] as usize];
+            accy += wy[m2] * row;
+        }
+        acc += wz[m3] * accy;
+    }
+    acc
+}
+
+/// Calls `f(linear index, weight)` for every point of component `c`'s stencil whose weight
+/// is non-zero, in a fixed order (z outermost, x innermost); `stride` is the field's.
+#[inline(always)]
+fn for_each_point(
+    stride: [usize; 3],
+    vs: &VertexStencil,
+    c: usize,
+    mut f: impl FnMut(usize, Real),
+) {
+    let (ix, wx) = (&vs.index[0][align(0, c)], &vs.weight[0][align(0, c)]);
+    let (iy, wy) = (&vs.index[1][align(1, c)], &vs.weight[1][align(1, c)]);
+    let (iz, wz) = (&vs.index[2][align(2, c)], &vs.weight[2][align(2, c)]);
+    for m3 in 0..4 {
+        if wz[m3] == 0.0 {
+            continue;
+        }
+        let bz = stride[2] * (iz[m3] as usize + 1);
+        for m2 in 0..4 {
+            let w2 = wz[m3] * wy[m2];
+            if w2 == 0.0 {
+                continue;
+            }
+            let b = bz + stride[1] * (iy[m2] as usize + 1) + 1;
+            for m1 in 0..4 {
+                if wx[m1] != 0.0 {
+                    f(b + ix[m1] as usize, w2 * wx[m1]);
+                }
+            }
+        }
+    }
+}
+
+#[inline(always)]
+fn scatter<L: Location>(f: &mut Field<L>, vs: &VertexStencil, c: usize, value: Real) {
+    let st = f.stride();
+    let d = f.data_mut();
+    for_each_point(st, vs, c, |e, w| d[e] += value * w);
+}
+
+/// Zeroes every point a spread of this stencil can have written (non-zero weight).
+#[inline(always)]
+fn scatter_zero<L: Location>(f: &mut Field<L>, vs: &VertexStencil, c: usize) {
+    let st = f.stride();
+    let d = f.data_mut();
+    for_each_point(st, vs, c, |e, _| d[e] = 0.0);
+}
+
+/// A field written from several threads at provably disjoint elements.
+struct SharedField {
+    ptr: *mut Real,
+    len: usize,
+    stride: [usize; 3],
+}
+
+// SAFETY: only used by `Transfer::spread`, whose colouring guarantees disjoint writes.
+unsafe impl Sync for SharedField {}
+unsafe impl Send for SharedField {}
+
+impl SharedField {
+    fn new<L: Location>(f: &mut Field<L>) -> SharedField {
+        let stride = f.stride();
+        let d = f.data_mut();
+        SharedField {
+            ptr: d.as_mut_ptr(),
+            len: d.len(),
+            stride,
+        }
+    }
+
+    /// # Safety
+    /// No other thread may write the elements this stencil touches concurrently.
+    unsafe fn scatter(&self, vs: &VertexStencil, c: usize, value: Real) {
+        for_each_point(self.stride, vs, c, |e, w| {
+            assert!(e < self.len);
+            // SAFETY: `e` is in bounds (checked) and, by the caller's contract, no other
+            // thread touches this element concurrently.
+            unsafe {
+                *self.ptr.add(e) += value * w;
+            }
+        });
+    }
+}

@@ -1,0 +1,205 @@
+//! Outputs of runs with cells, next to the fluid outputs of [`crate::run_output`]:
+//!
+//! * `cells/cell<C>_<step>.vtp` — each cell's triangulation with point data `velocity`
+//!   (`(Xⁿ − Xⁿ⁻¹)/Δt`), `elastic_force` (nodal force `−∂E/∂X`) and `multiplier` (the
+//!   nodal force `Λ` handed to the fluid); coordinates in µm, velocity in µm/s, forces in pN
+//!   (dimensionless cases: solver units);
+//! * `cells.pvd` — the series, one part per cell;
+//! * `cells.csv` — per diagnostics step and cell: `step, time, time_s, cell, cx, cy, cz,
+//!   volume, area, volume_change, area_change, elastic_energy` (centroid in output length
+//!   units, volume and area relative changes from the first row, energy in solver units);
+//! * `coupling.csv` — per diagnostics step: `step, time, slip, slip_rms, newton, krylov,
+//!   residual_evaluations, max_displacement_h, fluid_s, solid_s, transfer_s`.
+
+use std::fs::{self, File};
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use cellflow_core::coupling::cell::{enclosed_volume, surface_area};
+use cellflow_core::coupling::{CoupledSolver, CoupledState, CoupledStepStats};
+use cellflow_core::{Real, Vec3};
+
+use crate::run_output::OutputScales;
+use crate::vtk::{write_vtp, DataArray, PvdWriter, TriangleMesh};
+
+/// Cell outputs of a run directory.
+pub struct CellOutput {
+    dir: PathBuf,
+    pvd: PvdWriter,
+    cells_csv: BufWriter<File>,
+    coupling_csv: BufWriter<File>,
+    scales: OutputScales,
+    force_unit_pn: Real,
+    first: Vec<(Real, Real)>,
+    points: Vec<[f64; 3]>,
+    vel: Vec<[f64; 3]>,
+    force: Vec<[f64; 3]>,
+    lambda: Vec<[f64; 3]>,
+    fbuf: Vec<Vec3>,
+}
+
+impl std::fmt::Debug for CellOutput {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CellOutput")
+            .field("dir", &self.dir)
+            .finish()
+    }
+}
+
+fn io(path: &Path, e: std::io::Error) -> String {
+    format!("{}: {e}", path.display())
+}
+
+impl CellOutput {
+    /// Opens the cell outputs in the run directory `dir` (which must exist). `force_unit_pn`
+    /// converts solver forces to pN (1 for dimensionless cases).
+    pub fn create(dir: &Path, scales: OutputScales, force_unit_pn: Real) -> Result<Self, String> {
+        fs::create_dir_all(dir.join("cells")).map_err(|e| io(dir, e))?;
+        let p = dir.join("cells.csv");
+        let mut cells_csv = BufWriter::new(File::create(&p).map_err(|e| io(&p, e))?);
+        writeln!(
+            cells_csv,
+            "step,time,time_s,cell,cx,cy,cz,volume,area,volume_change,area_change,elastic_energy"
+        )
+        .map_err(|e| io(&p, e))?;
+        let p = dir.join("coupling.csv");
+        let mut coupling_csv = BufWriter::new(File::create(&p).map_err(|e| io(&p, e))?);
+        writeln!(coupling_csv, "step,time,slip,slip_rms,newton,krylov,residual_evaluations,max_displacement_h,fluid_s,solid_s,transfer_s")
+            .map_err(|e| io(&p, e))?;
+        let pvd = PvdWriter::create(dir.join("cells.pvd")).map_err(|e| e.to_string())?;
+        Ok(CellOutput {
+            dir: dir.to_path_buf(),
+            pvd,
+            cells_csv,
+            coupling_csv,
+            scales,
+            force_unit_pn,
+            first: vec![],
+            points: vec![],
+            vel: vec![],
+            force: vec![],
+            lambda: vec![],
+            fbuf: vec![],
+        })
+    }
+
+    /// Appends the per-cell and coupling rows of the current state.
+    pub fn diagnostics(
+        &mut self,
+        solver: &CoupledSolver,
+        state: &CoupledState,
+        stats: Option<&CoupledStepStats>,
+    ) -> Result<(), String> {
+        let fs = &state.fluid;
+        for (c, cs) in state.cells.iter().enumerate() {
+            let mech = &solver.cells()[c];
+            let (vol, area) = match mech.triangles() {
+                Some(t) => (enclosed_volume(t, &cs.x), surface_area(t, &cs.x)),
+                None => (Real::NAN, Real::NAN),
+            };
+            if self.first.len() <= c {
+                self.first.push((vol, area));
+            }
+            let (v0, a0) = self.first[c];
+            let ctr: Vec3 = cs.x.iter().copied().sum::<Vec3>() / cs.x.len() as Real;
+            let l = self.scales.length;
+            let p = self.dir.join("cells.csv");
+            writeln!(
+                self.cells_csv,
+                "{},{:.12e},{:.12e},{c},{:.9e},{:.9e},{:.9e},{:.9e},{:.9e},{:.3e},{:.3e},{:.9e}",
+                fs.step,
+                fs.time,
+                fs.time * self.scales.time,
+                ctr.x * l,
+                ctr.y * l,
+                ctr.z * l,
+                vol * l * l * l,
+                area * l * l,
+                vol / v0 - 1.0,
+                area / a0 - 1.0,
+                mech.energy(&cs.x)
+            )
+            .map_err(|e| io(&p, e))?;
+        }
+        if let Some(s) = stats {
+            let p = self.dir.join("coupling.csv");
+            writeln!(
+                self.coupling_csv,
+                "{},{:.12e},{:.4e},{:.4e},{},{},{},{:.4e},{:.4e},{:.4e},{:.4e}",
+                fs.step,
+                fs.time,
+                s.slip,
+                s.slip_rms,
+                s.newton_iterations,
+                s.krylov_iterations,
+                s.residual_evaluations,
+                s.max_displacement,
+                s.seconds[0],
+                s.seconds[1],
+                s.seconds[2]
+            )
+            .map_err(|e| io(&p, e))?;
+        }
+        self.cells_csv
+            .flush()
+            .and_then(|_| self.coupling_csv.flush())
+            .map_err(|e| io(&self.dir, e))
+    }
+
+    /// Writes every cell's mesh with its point data and adds it to `cells.pvd`.
+    pub fn write(&mut self, solver: &CoupledSolver, state: &CoupledState) -> Result<(), String> {
+        let l = self.scales.length;
+        let vs = self.scales.velocity;
+        let fu = self.force_unit_pn;
+        for (c, cs) in state.cells.iter().enumerate() {
+            let mech = &solver.cells()[c];
+            let Some(tri) = mech.triangles() else {
+                continue;
+            };
+            let n = cs.x.len();
+            self.fbuf.clear();
+            self.fbuf.resize(n, Vec3::ZERO);
+            mech.add_forces(&cs.x, &mut self.fbuf);
+            let dt = state.dt_prev;
+            self.points.clear();
+            self.vel.clear();
+            self.force.clear();
+            self.lambda.clear();
+            for k in 0..n {
+                self.points.push((cs.x[k] * l).to_array());
+                let u = if dt > 0.0 {
+                    (cs.x[k] - cs.x_prev[k]) / dt
+                } else {
+                    Vec3::ZERO
+                };
+                self.vel.push((u * vs).to_array());
+                self.force.push((self.fbuf[k] * fu).to_array());
+                self.lambda.push((cs.lambda[k] * fu).to_array());
+            }
+            let name = format!("cell{c}_{:08}.vtp", state.fluid.step);
+            let file = self.dir.join("cells").join(&name);
+            write_vtp(
+                &file,
+                &TriangleMesh {
+                    points: &self.points,
+                    triangles: tri,
+                },
+                &[
+                    DataArray::vectors3("velocity", &self.vel),
+                    DataArray::vectors3("elastic_force", &self.force),
+                    DataArray::vectors3("multiplier", &self.lambda),
+                ],
+                &[],
+            )
+            .map_err(|e| e.to_string())?;
+            self.pvd
+                .add_part(
+                    state.fluid.time * self.scales.time,
+                    c as u32,
+                    &format!("cells/{name}"),
+                )
+                .map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,536 @@
+//! Case-file sections for immersed cells: `[coupling]` and `[[cells]]`.
+//!
+//! ```toml
+//! [coupling]
+//! scheme = "dlm"            # dlm (default) | dlm-paper | ib
+//! kernel = "cosine4"        # cosine4 (the paper) | peskin4 | roma3
+//!
+//! [[cells]]
+//! shape = "rbc"             # rbc | sphere | ellipsoid | oblate-spheroid | mesh
+//! vertices = 1000
+//! center = ["0 um", "0 um", "0 um"]
+//! rotation = [0, 0, 30]     # degrees about x, then y, then z
+//! [cells.membrane]
+//! shear_modulus = "6.3 uN/m"
+//! bending_modulus = "2.4e-19 J"
+//! ```
+//!
+//! Units (physical cases): the mesh is built in µm, the membrane model works in µm and pN,
+//! and the coupling sees it through [`cellflow_core::coupling::ScaledMembrane`] with the
+//! solver length unit `L_c` (µm) and force unit `ρ U_c² L_c²` (pN). Conversions: 1 N/m =
+//! 10⁶ pN/µm (shear and area moduli), 1 J = 10¹⁸ pN·µm (bending), 1 Pa = 1 pN/µm² (volume
+//! modulus), 1/m = 10⁻⁶/µm (spontaneous curvature). Dimensionless cases take every number
+//! in solver units (force unit 1, length unit 1); their membrane moduli default to the same
+//! numbers as the physical defaults read in µm/pN, so give them explicitly.
+
+use std::path::Path;
+
+use cellflow_core::coupling::{CouplingParams, CouplingScheme, Kernel, Transfer};
+use cellflow_core::grid::Grid;
+use cellflow_core::membrane::generate::{self, EvansFung};
+use cellflow_core::membrane::params::Terms;
+use cellflow_core::membrane::{MembraneParameters, TriMesh};
+use cellflow_core::{Real, Vec3};
+use serde::{Deserialize, Serialize};
+
+use crate::config::{cerr, ConfigError, Quantity};
+use crate::units::Dim;
+
+/// `[coupling]`: how cells are coupled to the fluid.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CouplingSection {
+    /// `dlm` (consistent DLM, default), `dlm-paper` (the paper's literal scheme), `ib`.
+    #[serde(default)]
+    pub scheme: SchemeName,
+    /// Delta kernel.
+    #[serde(default)]
+    pub kernel: KernelName,
+    /// Membrane/fluid density ratio ρ_r ≥ 1 (default 1.18; 1 for ib).
+    #[serde(default)]
+    pub density_ratio: Option<f64>,
+    /// `c` of the effective nodal volume `ΔV = c h a₀` (default 8/3; dlm-paper 1).
+    #[serde(default)]
+    pub volume_factor: Option<f64>,
+    /// Extrapolated predictor multiplier (default true for dlm).
+    #[serde(default)]
+    pub extrapolate: Option<bool>,
+    /// Newton tolerance of the solid step, in grid spacings (default 1e-7).
+    #[serde(default)]
+    pub newton_tolerance: Option<f64>,
+    /// Newton iterations allowed per step (default 30).
+    #[serde(default)]
+    pub max_newton: Option<usize>,
+    /// Largest vertex displacement per step in grid spacings (default 1.5).
+    #[serde(default)]
+    pub max_displacement: Option<f64>,
+}
+
+/// Coupling scheme names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SchemeName {
+    /// DLM-IE.
+    #[default]
+    Dlm,
+    /// The paper's literal scheme.
+    DlmPaper,
+    /// Explicit immersed boundary.
+    Ib,
+}
+
+/// Kernel names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum KernelName {
+    /// The paper's cosine kernel.
+    #[default]
+    Cosine4,
+    /// Peskin's 4-point kernel.
+    Peskin4,
+    /// The 3-point kernel.
+    Roma3,
+}
+
+/// Shapes of generated cells.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ShapeName {
+    /// Evans–Fung biconcave red blood cell (`diameter`, default 7.82 µm).
+    Rbc,
+    /// Sphere (`diameter`).
+    Sphere,
+    /// Ellipsoid (`semi_axes`).
+    Ellipsoid,
+    /// Oblate spheroid, platelet (`diameter` = 2 × major semi-axis, `aspect` = minor/major).
+    OblateSpheroid,
+    /// A mesh file (`mesh`: OFF, PLY or OBJ, in µm, or solver units if dimensionless).
+    Mesh,
+}
+
+/// Bending model names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BendingName {
+    /// Jülicher's discrete Helfrich energy.
+    #[default]
+    Julicher,
+    /// No bending.
+    Off,
+}
+
+/// `[cells.membrane]`: physical membrane parameters (defaults: the RBC of
+/// [`MembraneParameters::default`]).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MembraneSpec {
+    /// Linear shear modulus µ₀ (N/m; default 6.3 µN/m).
+    pub shear_modulus: Option<Quantity>,
+    /// Bending modulus k_c (J; default 2.4e-19 J).
+    pub bending_modulus: Option<Quantity>,
+    /// Spontaneous curvature H₀ (1/m; default 0).
+    pub spontaneous_curvature: Option<Quantity>,
+    /// Temperature (K; default 296 K).
+    pub temperature: Option<Quantity>,
+    /// x₀ = l₀/l_max (default 1/2.2).
+    pub x0: Option<f64>,
+    /// POW exponent m (default 2).
+    pub pow_exponent: Option<f64>,
+    /// Local area modulus k_t (N/m).
+    pub local_area_modulus: Option<Quantity>,
+    /// Global area modulus k_s (N/m).
+    pub global_area_modulus: Option<Quantity>,
+    /// Volume modulus k_v (Pa).
+    pub volume_modulus: Option<Quantity>,
+    /// Bending model.
+    #[serde(default)]
+    pub bending: BendingName,
+}
+
+/// One `[[cells]]` entry.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CellSpec {
+    /// The shape.
+    pub shape: ShapeName,
+    /// Vertex count of a generated shape (default 1000; any count ≥ 12).
+    #[serde(default)]
+    pub vertices: Option<usize>,
+    /// Diameter (rbc, sphere, oblate-spheroid).
+    #[serde(default)]
+    pub diameter: Option<Quantity>,
+    /// Semi-axes (ellipsoid).
+    #[serde(default)]
+    pub semi_axes: Option<[Quantity; 3]>,
+    /// Minor/major axis ratio (oblate-spheroid).
+    #[serde(default)]
+    pub aspect: Option<f64>,
+    /// Mesh file (shape = "mesh"), relative to the case file.
+    #[serde(default)]
+    pub mesh: Option<String>,
+    /// Centre of the cell.
+    pub center: [Quantity; 3],
+    /// Rotation in degrees about x, then y, then z (applied about the cell centre).
+    #[serde(default)]
+    pub rotation: Option<[f64; 3]>,
+    /// Membrane parameters.
+    #[serde(default)]
+    pub membrane: MembraneSpec,
+}
+
+/// A cell ready to build: its mesh (membrane units: µm, or solver units if dimensionless),
+/// the stress-free reference (the mesh itself), parameters, and the solver-unit positions.
+#[derive(Debug, Clone)]
+pub struct ResolvedCell {
+    /// The mesh in membrane units, centred and rotated.
+    pub mesh: TriMesh,
+    /// Membrane parameters in µm/pN (solver units for dimensionless cases).
+    pub parameters: MembraneParameters,
+    /// Initial positions in solver units.
+    pub positions: Vec<Vec3>,
+    /// Solver length unit in membrane length units.
+    pub length_unit: Real,
+    /// Solver force unit in membrane force units.
+    pub force_unit: Real,
+}
+
+/// Resolves `[coupling]` into the core's parameters.
+pub fn resolve_coupling(c: &CouplingSection, file: &str) -> Result<CouplingParams, ConfigError> {
+    let mut p = match c.scheme {
+        SchemeName::Dlm => CouplingParams::dlm(),
+        SchemeName::DlmPaper => CouplingParams::dlm_paper(),
+        SchemeName::Ib => CouplingParams::ib(),
+    };
+    p.kernel = match c.kernel {
+        KernelName::Cosine4 => Kernel::Cosine4,
+        KernelName::Peskin4 => Kernel::Peskin4,
+        KernelName::Roma3 => Kernel::Roma3,
+    };
+    if let Some(v) = c.density_ratio {
+        if !(v.is_finite() && v >= 1.0) {
+            return Err(cerr(
+                file,
+                "coupling.density_ratio",
+                format!("must be ≥ 1, got {v}"),
+            ));
+        }
+        if p.scheme == CouplingScheme::DlmPaper && v <= 1.0 {
+            return Err(cerr(
+                file,
+                "coupling.density_ratio",
+                "the literal scheme (dlm-paper) is singular at density ratio 1; use > 1 or scheme = \"dlm\"",
+            ));
+        }
+        p.density_ratio = v;
+    }
+    if let Some(v) = c.volume_factor {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(cerr(
+                file,
+                "coupling.volume_factor",
+                format!("must be positive, got {v}"),
+            ));
+        }
+        p.volume_factor = v;
+    }
+    if let Some(v) = c.extrapolate {
+        p.extrapolate = v;
+    }
+    if let Some(v) = c.newton_tolerance {
+        if !(v.is_finite() && v > 0.0 && v < 0.1) {
+            return Err(cerr(
+                file,
+                "coupling.newton_tolerance",
+                format!("must lie in (0, 0.1) grid spacings, got {v}"),
+            ));
+        }
+        p.newton.tolerance = v;
+    }
+    if let Some(v) = c.max_newton {
+        if v == 0 || v > 1000 {
+            return Err(cerr(file, "coupling.max_newton", "must lie in 1..=1000"));
+        }
+        p.newton.max_newton = v;
+    }
+    if let Some(v) = c.max_displacement {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(cerr(file, "coupling.max_displacement", "must be positive"));
+        }
+        p.max_displacement = v;
+    }
+    Ok(p)
+}
+
+fn opt_si(
+    q: &Option<Quantity>,
+    file: &str,
+    key: &str,
+    dim: Dim,
+    dimless: bool,
+) -> Result<Option<f64>, ConfigError> {
+    q.as_ref()
+        .map(|q| q.si(file, key, dim, dimless))
+        .transpose()
+}
+
+/// Rotates `p` by `deg` degrees about x, then y, then z.
+fn rotate(p: Vec3, deg: [f64; 3]) -> Vec3 {
+    let [ax, ay, az] = deg.map(|d| d.to_radians());
+    let (s, c) = ax.sin_cos();
+    let p = Vec3::new(p.x, c * p.y - s * p.z, s * p.y + c * p.z);
+    let (s, c) = ay.sin_cos();
+    let p = Vec3::new(c * p.x + s * p.z, p.y, -s * p.x + c * p.z);
+    let (s, c) = az.sin_cos();
+    Vec3::new(c * p.x - s * p.y, s * p.x + c * p.y, p.z)
+}
+
+/// Resolves the `[[cells]]` list: builds every mesh, converts units, and checks that each
+/// cell lies inside the domain and clear of the walls by the kernel half-width.
+#[allow(clippy::too_many_arguments)]
+pub fn resolve_cells(
+    cells: &[CellSpec],
+    file: &str,
+    case_dir: Option<&Path>,
+    dimless: bool,
+    length_scale: Real,
+    force_scale_n: Real,
+    grid: &Grid,
+    coupling: &CouplingParams,
+) -> Result<Vec<ResolvedCell>, ConfigError> {
+    // Membrane length unit: µm (physical) or solver units.
+    let to_membrane_len = if dimless { 1.0 } else { 1e6 };
+    let length_unit = if dimless { 1.0 } else { length_scale * 1e6 };
+    let force_unit = if dimless { 1.0 } else { force_scale_n * 1e12 };
+    let transfer = Transfer::new(grid, coupling.kernel);
+    let mut out = Vec::with_capacity(cells.len());
+    for (ci, c) in cells.iter().enumerate() {
+        let key = |k: &str| format!("cells[{ci}].{k}");
+        let nv = c.vertices.unwrap_or(1000);
+        if c.shape != ShapeName::Mesh && !(12..=2_000_000).contains(&nv) {
+            return Err(cerr(
+                file,
+                &key("vertices"),
+                format!("must lie in 12..=2000000, got {nv}"),
+            ));
+        }
+        let len = |q: &Option<Quantity>, k: &str| -> Result<Option<f64>, ConfigError> {
+            Ok(opt_si(q, file, &key(k), Dim::LENGTH, dimless)?.map(|v| v * to_membrane_len))
+        };
+        let positive = |v: f64, k: &str| -> Result<f64, ConfigError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(v)
+            } else {
+                Err(cerr(file, &key(k), format!("must be positive, got {v}")))
+            }
+        };
+        let gen = |r: Result<TriMesh, generate::GenerateError>| {
+            r.map_err(|e| cerr(file, &key("shape"), e.to_string()))
+        };
+        let mesh = match c.shape {
+            ShapeName::Rbc => {
+                let mut ef = EvansFung::default();
+                if let Some(d) = len(&c.diameter, "diameter")? {
+                    ef.diameter = positive(d, "diameter")?;
+                }
+                gen(generate::evans_fung_rbc(nv, ef))?
+            }
+            ShapeName::Sphere => {
+                let d = len(&c.diameter, "diameter")?
+                    .ok_or_else(|| cerr(file, &key("diameter"), "required for a sphere"))?;
+                gen(generate::sphere(nv, 0.5 * positive(d, "diameter")?))?
+            }
+            ShapeName::Ellipsoid => {
+                let q = c
+                    .semi_axes
+                    .as_ref()
+                    .ok_or_else(|| cerr(file, &key("semi_axes"), "required for an ellipsoid"))?;
+                let mut s = [0.0; 3];
+                for a in 0..3 {
+                    s[a] = positive(
+                        q[a].si(file, &key(&format!("semi_axes[{a}]")), Dim::LENGTH, dimless)?
+                            * to_membrane_len,
+                        "semi_axes",
+                    )?;
+                }
+                gen(generate::ellipsoid(nv, s[0], s[1], s[2]))?
+            }
+            ShapeName::OblateSpheroid => {
+                let d = len(&c.diameter, "diameter")?.ok_or_else(|| {
+                    cerr(file, &key("diameter"), "required for an oblate spheroid")
+                })?;
+                let aspect = c
+                    .aspect
+                    .ok_or_else(|| cerr(file, &key("aspect"), "required for an oblate spheroid"))?;
+                if !(aspect > 0.0 && aspect <= 1.0) {
+                    return Err(cerr(
+                        file,
+                        &key("aspect"),
+                        format!("must lie in (0, 1], got {aspect}"),
+                    ));
+                }
+                gen(generate::oblate_spheroid(
+                    nv,
+                    0.5 * positive(d, "diameter")?,
+                    aspect,
+                ))?
+            }
+            ShapeName::Mesh => {
+                let name = c
+                    .mesh
+                    .as_ref()
+                    .ok_or_else(|| cerr(file, &key("mesh"), "required for shape = \"mesh\""))?;
+                let path = match case_dir {
+                    Some(d) => d.join(name),
+                    None => Path::new(name).to_path_buf(),
+                };
+                let raw = crate::mesh_format::read_mesh(&path)
+                    .map_err(|e| cerr(file, &key("mesh"), e.to_string()))?;
+                let v: Vec<Vec3> = raw.vertices.iter().map(|p| Vec3::from_array(*p)).collect();
+                TriMesh::new(v, raw.triangles)
+                    .map_err(|e| cerr(file, &key("mesh"), format!("{}: {e}", path.display())))?
+            }
+        };
+        // Place: rotate about the mesh centroid, then move the centroid to `center`.
+        let mut centre = [0.0; 3];
+        for a in 0..3 {
+            centre[a] =
+                c.center[a].si(file, &key(&format!("center[{a}]")), Dim::LENGTH, dimless)?
+                    * to_membrane_len;
+        }
+        let rot = c.rotation.unwrap_or([0.0; 3]);
+        if let Some(r) = c.rotation {
+            if !r.iter().all(|x| x.is_finite()) {
+                return Err(cerr(file, &key("rotation"), "must be finite"));
+            }
+        }
+        let c0: Vec3 = mesh.vertices().iter().copied().sum::<Vec3>() / mesh.vertex_count() as Real;
+        let placed: Vec<Vec3> = mesh
+            .vertices()
+            .iter()
+            .map(|p| rotate(*p - c0, rot) + Vec3::from_array(centre))
+            .collect();
+        let mesh = mesh
+            .with_positions(placed)
+            .map_err(|e| cerr(file, &key("shape"), e.to_string()))?;
+        // Membrane parameters.
+        let m = &c.membrane;
+        let mut p = MembraneParameters::default();
+        let (f_tension, f_energy, f_pressure, f_curv) = if dimless {
+            (1.0, 1.0, 1.0, 1.0)
+        } else {
+            (1e6, 1e18, 1.0, 1e-6)
+        };
+        let mk = |k: &str| format!("cells[{ci}].membrane.{k}");
+        let non_negative = |v: f64, k: &str| -> Result<f64, ConfigError> {
+            if v.is_finite() && v >= 0.0 {
+                Ok(v)
+            } else {
+                Err(cerr(file, &mk(k), format!("must be ≥ 0, got {v}")))
+            }
+        };
+        if let Some(v) = opt_si(
+            &m.shear_modulus,
+            file,
+            &mk("shear_modulus"),
+            Dim::TENSION,
+            dimless,
+        )? {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(cerr(
+                    file,
+                    &mk("shear_modulus"),
+                    format!("must be positive, got {v}"),
+                ));
+            }
+            p.shear_modulus = v * f_tension;
+        }
+        if let Some(v) = opt_si(
+            &m.bending_modulus,
+            file,
+            &mk("bending_modulus"),
+            Dim::ENERGY,
+            dimless,
+        )? {
+            p.bending_modulus = non_negative(v, "bending_modulus")? * f_energy;
+        }
+        if let Some(v) = opt_si(
+            &m.spontaneous_curvature,
+            file,
+            &mk("spontaneous_curvature"),
+            Dim(-1, 0, 0, 0),
+            dimless,
+        )? {
+            p.spontaneous_curvature = v * f_curv;
+        }
+        if let Some(v) = opt_si(
+            &m.temperature,
+            file,
+            &mk("temperature"),
+            Dim::TEMPERATURE,
+            dimless,
+        )? {
+            if !(v > 0.0) {
+                return Err(cerr(file, &mk("temperature"), "must be positive"));
+            }
+            p.temperature = v;
+        }
+        if let Some(v) = m.x0 {
+            p.x0 = v;
+        }
+        if let Some(v) = m.pow_exponent {
+            p.pow_exponent = v;
+        }
+        if let Some(v) = opt_si(
+            &m.local_area_modulus,
+            file,
+            &mk("local_area_modulus"),
+            Dim::TENSION,
+            dimless,
+        )? {
+            p.local_area_modulus = non_negative(v, "local_area_modulus")? * f_tension;
+        }
+        if let Some(v) = opt_si(
+            &m.global_area_modulus,
+            file,
+            &mk("global_area_modulus"),
+            Dim::TENSION,
+            dimless,
+        )? {
+            p.global_area_modulus = non_negative(v, "global_area_modulus")? * f_tension;
+        }
+        if let Some(v) = opt_si(
+            &m.volume_modulus,
+            file,
+            &mk("volume_modulus"),
+            Dim(-1, -2, 1, 0),
+            dimless,
+        )? {
+            p.volume_modulus = non_negative(v, "volume_modulus")? * f_pressure;
+        }
+        p.terms = Terms {
+            bending: m.bending != BendingName::Off && p.bending_modulus > 0.0,
+            ..Terms::default()
+        };
+        p.validate()
+            .map_err(|e| cerr(file, &format!("cells[{ci}].membrane"), e.to_string()))?;
+        let positions: Vec<Vec3> = mesh.vertices().iter().map(|v| *v / length_unit).collect();
+        transfer.check_positions(&positions).map_err(|e| {
+            cerr(
+                file,
+                &key("center"),
+                format!(
+                    "vertex {} would lie {}; move the cell or enlarge the domain",
+                    e.vertex, e.why
+                ),
+            )
+        })?;
+        out.push(ResolvedCell {
+            mesh,
+            parameters: p,
+            positions,
+            length_unit,
+            force_unit,
+        });
+    }
+    Ok(out)
+}
