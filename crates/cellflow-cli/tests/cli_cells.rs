@@ -49,10 +49,18 @@ fn capsule_case_runs_with_each_scheme_and_writes_cell_outputs() {
             assert!(out.join(f).is_file(), "{scheme}: missing {f}");
         }
         let csv = std::fs::read_to_string(out.join("cells.csv")).unwrap();
-        let last = csv.lines().last().unwrap();
-        let cols: Vec<&str> = last.split(',').collect();
-        let dv: f64 = cols[9].parse().unwrap();
-        assert!(dv.abs() < 1e-3, "{scheme}: volume change {dv}");
+        let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+        let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+        let last: Vec<&str> = csv.lines().last().unwrap().split(',').collect();
+        let value = |name: &str| -> f64 { last[col(name)].parse().unwrap() };
+        assert_eq!(header.len(), last.len());
+        assert!(
+            value("volume_change").abs() < 1e-3,
+            "{scheme}: volume change"
+        );
+        // A sphere of diameter 2 sheared for t = 0.05: still nearly round.
+        assert!((value("semi_a") - 1.0).abs() < 0.05, "{scheme}: semi-axis");
+        assert!(value("taylor_d") < 0.05, "{scheme}: Taylor deformation");
         let _ = std::fs::remove_dir_all(&d);
     }
 }

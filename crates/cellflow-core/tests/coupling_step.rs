@@ -298,3 +298,50 @@ fn laplace_law_pressure_jump() {
         );
     }
 }
+
+#[test]
+fn shape_descriptors_recover_a_rotated_ellipsoid() {
+    use cellflow_core::coupling::cell::shape_descriptors;
+    let (a, b, c) = (2.0, 1.0, 0.6);
+    let mesh = generate::ellipsoid(6000, a, b, c).unwrap();
+    let th: Real = 25.0_f64.to_radians();
+    let shift = Vec3::new(0.3, -1.2, 4.0);
+    let x: Vec<Vec3> = mesh
+        .vertices()
+        .iter()
+        .map(|p| {
+            Vec3::new(
+                th.cos() * p.x - th.sin() * p.y,
+                th.sin() * p.x + th.cos() * p.y,
+                p.z,
+            ) + shift
+        })
+        .collect();
+    let s = shape_descriptors(mesh.triangles(), &x);
+    println!("{s:?}");
+    let exact_v = 4.0 / 3.0 * std::f64::consts::PI * a * b * c;
+    assert!(
+        (s.volume / exact_v - 1.0).abs() < 2e-3,
+        "volume {}",
+        s.volume
+    );
+    assert!(
+        (s.centroid - shift).length() < 1e-3,
+        "centroid {}",
+        s.centroid
+    );
+    for (m, e) in s.semi_axes.iter().zip([a, b, c]) {
+        assert!((m / e - 1.0).abs() < 2e-3, "semi-axes {:?}", s.semi_axes);
+    }
+    assert!(
+        (s.inclination - th).abs() < 1e-3,
+        "inclination {}",
+        s.inclination
+    );
+    let d = (a - b) / (a + b);
+    assert!(
+        (s.taylor_deformation - d).abs() < 2e-3,
+        "D {}",
+        s.taylor_deformation
+    );
+}

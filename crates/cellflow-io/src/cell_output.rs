@@ -6,8 +6,14 @@
 //!   (dimensionless cases: solver units);
 //! * `cells.pvd` — the series, one part per cell;
 //! * `cells.csv` — per diagnostics step and cell: `step, time, time_s, cell, cx, cy, cz,
-//!   volume, area, volume_change, area_change, elastic_energy` (centroid in output length
-//!   units, volume and area relative changes from the first row, energy in solver units);
+//!   volume, area, volume_change, area_change, elastic_energy, semi_a, semi_b, semi_c,
+//!   inclination_deg, taylor_d, marker_angle` — centroid of the enclosed solid and the
+//!   equivalent-ellipsoid semi-axes in output length units, volume and area relative
+//!   changes from the first row, energy in solver units, the inclination of the x–y
+//!   section's major axis from x and its Taylor deformation `(L − B)/(L + B)`
+//!   ([`cellflow_core::coupling::cell::shape_descriptors`]), and the unwrapped angle (rad)
+//!   of vertex 0 about the centroid in the x–y plane (a material marker: its rate is the
+//!   tank-treading frequency);
 //! * `coupling.csv` — per diagnostics step: `step, time, slip, slip_rms, newton, krylov,
 //!   residual_evaluations, max_displacement_h, fluid_s, solid_s, transfer_s`.
 
@@ -15,7 +21,7 @@ use std::fs::{self, File};
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use cellflow_core::coupling::cell::{enclosed_volume, surface_area};
+use cellflow_core::coupling::cell::{shape_descriptors, surface_area};
 use cellflow_core::coupling::{CoupledSolver, CoupledState, CoupledStepStats};
 use cellflow_core::{Real, Vec3};
 
@@ -31,6 +37,8 @@ pub struct CellOutput {
     scales: OutputScales,
     force_unit_pn: Real,
     first: Vec<(Real, Real)>,
+    /// Last raw and accumulated marker angle per cell.
+    marker: Vec<(Real, Real)>,
     points: Vec<[f64; 3]>,
     vel: Vec<[f64; 3]>,
     force: Vec<[f64; 3]>,
@@ -59,7 +67,7 @@ impl CellOutput {
         let mut cells_csv = BufWriter::new(File::create(&p).map_err(|e| io(&p, e))?);
         writeln!(
             cells_csv,
-            "step,time,time_s,cell,cx,cy,cz,volume,area,volume_change,area_change,elastic_energy"
+            "step,time,time_s,cell,cx,cy,cz,volume,area,volume_change,area_change,elastic_energy,semi_a,semi_b,semi_c,inclination_deg,taylor_d,marker_angle"
         )
         .map_err(|e| io(&p, e))?;
         let p = dir.join("coupling.csv");
@@ -75,6 +83,7 @@ impl CellOutput {
             scales,
             force_unit_pn,
             first: vec![],
+            marker: vec![],
             points: vec![],
             vel: vec![],
             force: vec![],
@@ -93,20 +102,35 @@ impl CellOutput {
         let fs = &state.fluid;
         for (c, cs) in state.cells.iter().enumerate() {
             let mech = &solver.cells()[c];
-            let (vol, area) = match mech.triangles() {
-                Some(t) => (enclosed_volume(t, &cs.x), surface_area(t, &cs.x)),
-                None => (Real::NAN, Real::NAN),
+            let Some(tri) = mech.triangles() else {
+                continue;
             };
+            let shape = shape_descriptors(tri, &cs.x);
+            let (vol, area) = (shape.volume, surface_area(tri, &cs.x));
             if self.first.len() <= c {
                 self.first.push((vol, area));
             }
             let (v0, a0) = self.first[c];
-            let ctr: Vec3 = cs.x.iter().copied().sum::<Vec3>() / cs.x.len() as Real;
+            let r = cs.x[0] - shape.centroid;
+            let raw = r.y.atan2(r.x);
+            if self.marker.len() <= c {
+                self.marker.push((raw, raw));
+            }
+            let (last, acc) = self.marker[c];
+            let mut d = raw - last;
+            while d > std::f64::consts::PI {
+                d -= 2.0 * std::f64::consts::PI;
+            }
+            while d < -std::f64::consts::PI {
+                d += 2.0 * std::f64::consts::PI;
+            }
+            self.marker[c] = (raw, acc + d);
+            let ctr = shape.centroid;
             let l = self.scales.length;
             let p = self.dir.join("cells.csv");
             writeln!(
                 self.cells_csv,
-                "{},{:.12e},{:.12e},{c},{:.9e},{:.9e},{:.9e},{:.9e},{:.9e},{:.3e},{:.3e},{:.9e}",
+                "{},{:.12e},{:.12e},{c},{:.9e},{:.9e},{:.9e},{:.9e},{:.9e},{:.3e},{:.3e},{:.9e},{:.6e},{:.6e},{:.6e},{:.4},{:.6e},{:.6e}",
                 fs.step,
                 fs.time,
                 fs.time * self.scales.time,
@@ -117,7 +141,13 @@ impl CellOutput {
                 area * l * l,
                 vol / v0 - 1.0,
                 area / a0 - 1.0,
-                mech.energy(&cs.x)
+                mech.energy(&cs.x),
+                shape.semi_axes[0] * l,
+                shape.semi_axes[1] * l,
+                shape.semi_axes[2] * l,
+                shape.inclination.to_degrees(),
+                shape.taylor_deformation,
+                acc + d
             )
             .map_err(|e| io(&p, e))?;
         }

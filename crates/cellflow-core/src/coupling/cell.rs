@@ -367,3 +367,77 @@ pub fn surface_area(triangles: &[[u32; 3]], x: &[Vec3]) -> Real {
         })
         .sum()
 }
+
+/// Shape of a closed cell from the second moments of the enclosed (uniform) solid.
+///
+/// With `V = ∫dV`, `c = ∫x dV / V` and `S = ∫(x − c)(x − c)ᵀ dV` (each by the divergence
+/// theorem over the tetrahedra (0, a, b, c) of the triangles:
+/// `∫x xᵀ dV = (det/120)(a aᵀ + b bᵀ + c cᵀ + s sᵀ)`, `s = a + b + c`, `det = a·(b × c)`),
+/// the equivalent ellipsoid has `S = (V/5) diag(A², B², C²)` in its principal frame, so its
+/// semi-axes are `√(5λ/V)` for the eigenvalues `λ` of `S`. The shear-plane (x–y) section
+/// uses the 2×2 x–y block of `S`: its semi-axes `L ≥ B` give the Taylor deformation
+/// `D = (L − B)/(L + B)` and its major axis the inclination `θ` from the x axis, in
+/// (−90°, 90°].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShapeDescriptors {
+    /// Enclosed volume.
+    pub volume: Real,
+    /// Centroid of the enclosed solid.
+    pub centroid: Vec3,
+    /// Semi-axes of the equivalent ellipsoid, decreasing.
+    pub semi_axes: [Real; 3],
+    /// Their unit directions.
+    pub axes: [Vec3; 3],
+    /// Taylor deformation of the x–y section.
+    pub taylor_deformation: Real,
+    /// Inclination of the x–y section's major axis from x, radians in (−π/2, π/2].
+    pub inclination: Real,
+}
+
+/// The [`ShapeDescriptors`] of a closed, outward-oriented triangulation.
+pub fn shape_descriptors(triangles: &[[u32; 3]], x: &[Vec3]) -> ShapeDescriptors {
+    // Shift to the vertex mean first for round-off.
+    let o: Vec3 = x.iter().copied().sum::<Vec3>() / x.len().max(1) as Real;
+    let mut vol = 0.0;
+    let mut first = Vec3::ZERO;
+    let mut second = [[0.0; 3]; 3];
+    for t in triangles {
+        let [a, b, c] = t.map(|v| x[v as usize] - o);
+        let det = a.dot(b.cross(c));
+        vol += det / 6.0;
+        let s = a + b + c;
+        first += s * (det / 24.0);
+        let (aa, bb, cc, ss) = (a.to_array(), b.to_array(), c.to_array(), s.to_array());
+        for i in 0..3 {
+            for j in 0..3 {
+                second[i][j] +=
+                    det / 120.0 * (aa[i] * aa[j] + bb[i] * bb[j] + cc[i] * cc[j] + ss[i] * ss[j]);
+            }
+        }
+    }
+    let cm = first / vol;
+    let ca = cm.to_array();
+    for i in 0..3 {
+        for j in 0..3 {
+            second[i][j] -= vol * ca[i] * ca[j];
+        }
+    }
+    let (lam, axes) = crate::membrane::geometry::symmetric_eigen3(second);
+    let semi_axes = lam.map(|l| (5.0 * l.max(0.0) / vol).sqrt());
+    let (sxx, sxy, syy) = (second[0][0], second[0][1], second[1][1]);
+    let disc = ((sxx - syy) * (sxx - syy) / 4.0 + sxy * sxy).sqrt();
+    let l1 = ((sxx + syy) / 2.0 + disc).max(0.0).sqrt();
+    let l2 = ((sxx + syy) / 2.0 - disc).max(0.0).sqrt();
+    let mut inclination = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    if inclination <= -std::f64::consts::FRAC_PI_2 {
+        inclination += std::f64::consts::PI;
+    }
+    ShapeDescriptors {
+        volume: vol,
+        centroid: cm + o,
+        semi_axes,
+        axes,
+        taylor_deformation: (l1 - l2) / (l1 + l2),
+        inclination,
+    }
+}
