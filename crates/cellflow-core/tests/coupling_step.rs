@@ -345,3 +345,25 @@ fn shape_descriptors_recover_a_rotated_ellipsoid() {
         s.taylor_deformation
     );
 }
+
+#[test]
+fn a_solid_solve_that_does_not_converge_names_cell_vertex_and_history() {
+    let params = CouplingParams {
+        newton: cellflow_core::coupling::NewtonOptions {
+            max_newton: 1,
+            ..Default::default()
+        },
+        ..CouplingParams::dlm()
+    };
+    let mut s = capsule(params, 24, 500, 10.0);
+    let e = s.solver.step(&mut s.state, 0.01).unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        matches!(e, CouplingError::Newton { cell: 0, vertex, .. } if vertex < 500),
+        "{msg}"
+    );
+    assert!(
+        msg.contains("history") && msg.contains("largest residual at vertex"),
+        "{msg}"
+    );
+}

@@ -163,6 +163,11 @@ impl NewtonKrylov {
         &self.options
     }
 
+    /// The residual `G` at the last accepted iterate of the last solve (empty before any).
+    pub fn last_residual(&self) -> &[Real] {
+        &self.g
+    }
+
     fn resize(&mut self, n: usize) {
         if self.n == n && !self.v.is_empty() {
             return;

@@ -243,12 +243,19 @@ pub enum CouplingError {
         error: PlacementError,
     },
     /// The solid solve did not converge.
-    #[error("cell {cell}: solid step: {failure}")]
+    #[error(
+        "cell {cell}: solid step: {failure}; largest residual at vertex {vertex} \
+         ({residual:.3e} grid spacings)"
+    )]
     Newton {
         /// Cell index.
         cell: usize,
         /// Iteration history.
         failure: NewtonFailure,
+        /// The vertex with the largest residual at the last iterate.
+        vertex: usize,
+        /// Its residual (grid spacings).
+        residual: Real,
     },
     /// A vertex moved too far in one step.
     #[error(
@@ -607,10 +614,25 @@ impl CoupledSolver {
                 Some(p) => p,
                 None => &mut identity,
             };
-            let ns = self
-                .newton
-                .solve(residual, pc, y)
-                .map_err(|failure| CouplingError::Newton { cell: c, failure })?;
+            let ns = match self.newton.solve(residual, pc, y) {
+                Ok(ns) => ns,
+                Err(failure) => {
+                    let g = self.newton.last_residual();
+                    let (mut vertex, mut residual) = (0, 0.0);
+                    for (k, r) in g.chunks(3).enumerate() {
+                        let m = r.iter().fold(0.0, |a: Real, b| a.max(b.abs()));
+                        if m > residual || !m.is_finite() {
+                            (vertex, residual) = (k, m);
+                        }
+                    }
+                    return Err(CouplingError::Newton {
+                        cell: c,
+                        failure,
+                        vertex,
+                        residual,
+                    });
+                }
+            };
             if ns.newton_iterations >= stats.newton_iterations {
                 stats.newton_iterations = ns.newton_iterations;
                 stats.newton_history = ns.history;
