@@ -151,16 +151,7 @@ impl NarrowBand {
         x: &[Vec3],
         params: &NarrowBandParams,
     ) -> Result<NarrowBand, BuildError> {
-        if x.len() != mesh.vertex_count() {
-            return Err(BuildError::invalid(
-                "levelset.positions",
-                format!(
-                    "{} positions for a mesh of {} vertices",
-                    x.len(),
-                    mesh.vertex_count()
-                ),
-            ));
-        }
+        check_position_count(mesh, x)?;
         let sd = SignedDistance::with_positions(mesh, x);
         Self::build_with(mesh, x, params, |p, r| {
             sd.closest_within(p, r).map(|c| c.signed_distance)
@@ -179,16 +170,7 @@ impl NarrowBand {
         x: &[Vec3],
         params: &NarrowBandParams,
     ) -> Result<NarrowBand, BuildError> {
-        if x.len() != mesh.vertex_count() {
-            return Err(BuildError::invalid(
-                "levelset.positions",
-                format!(
-                    "{} positions for a mesh of {} vertices",
-                    x.len(),
-                    mesh.vertex_count()
-                ),
-            ));
-        }
+        check_position_count(mesh, x)?;
         let surface = patch::SmoothSurface::new(mesh, x);
         Self::build_with(mesh, x, params, |p, r| surface.signed_distance_within(p, r))
     }
@@ -447,4 +429,19 @@ impl eno::NodeValues for BandLookup {
     fn value(&self, i: isize, j: isize, k: isize) -> Option<Real> {
         self.get(i, j, k)
     }
+}
+
+/// `x` must hold one position per vertex of `mesh`.
+fn check_position_count(mesh: &TriMesh, x: &[Vec3]) -> Result<(), BuildError> {
+    if x.len() != mesh.vertex_count() {
+        return Err(BuildError::invalid(
+            "levelset.positions",
+            format!(
+                "{} positions for a mesh of {} vertices",
+                x.len(),
+                mesh.vertex_count()
+            ),
+        ));
+    }
+    Ok(())
 }
