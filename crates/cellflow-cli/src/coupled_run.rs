@@ -6,8 +6,10 @@ use std::process::ExitCode;
 
 use cellflow_core::coupling::{CellMechanics, CoupledSolver, ScaledMembrane};
 use cellflow_core::fluid::FluidSolver;
+use cellflow_core::levelset::bending::{LevelSetBending, LevelSetBendingParams};
 use cellflow_core::membrane::MembraneModel;
 use cellflow_io::cell_output::CellOutput;
+use cellflow_io::cells::BendingName;
 use cellflow_io::config::{ResolvedCase, UnitSystem};
 use cellflow_io::run_output::{OutputScales, RunDir};
 
@@ -62,8 +64,18 @@ pub fn build_solver(rc: &ResolvedCase, case: &Path) -> Result<CoupledSolver, Str
         .map_err(|e| format!("{}: {e}", case.display()))?;
     let mut cells: Vec<Box<dyn CellMechanics>> = Vec::with_capacity(rc.cells.len());
     for (i, c) in rc.cells.iter().enumerate() {
-        let model = MembraneModel::from_mesh(&c.mesh, &c.parameters)
+        let mut model = MembraneModel::from_mesh(&c.mesh, &c.parameters)
             .map_err(|e| format!("{}: cells[{i}].membrane: {e}", case.display()))?;
+        if c.bending == BendingName::LevelSet && c.parameters.bending_modulus > 0.0 {
+            let ls = LevelSetBending::new(
+                &c.mesh,
+                c.parameters.bending_modulus,
+                c.parameters.spontaneous_curvature,
+                &LevelSetBendingParams::default(),
+            )
+            .map_err(|e| format!("{}: cells[{i}].membrane.bending: {e}", case.display()))?;
+            model = model.with_bending_model(Some(Box::new(ls)));
+        }
         let m = ScaledMembrane::new(model, &c.mesh, c.length_unit, c.force_unit)
             .map_err(|e| format!("{}: cells[{i}]: {e}", case.display()))?;
         cells.push(Box::new(m));
@@ -110,7 +122,11 @@ pub fn print_cells(rc: &ResolvedCase) {
                     p.global_area_modulus,
                     p.volume_modulus,
                     if dimless { "" } else { " pN/um^2" },
-                    s.bending_model.unwrap_or("off")
+                    match cell.bending {
+                        BendingName::LevelSet if p.bending_modulus > 0.0 => "level-set",
+                        BendingName::Off => "off",
+                        _ => s.bending_model.unwrap_or("off"),
+                    }
                 );
                 println!(
                     "#   springs        l0 = {:.4e}{lu}, l_max = {:.4e}{lu} (x0 = {:.4}), p = {:.4e}{lu}, k_p = {:.4e}, m = {}, T = {} K",

@@ -124,3 +124,25 @@ fn case_file_reference_doc_matches_the_code() {
         "docs/case-files.md is stale: regenerate it with `cellflow keys > docs/case-files.md`"
     );
 }
+
+#[test]
+fn level_set_bending_is_selectable_in_a_case_file() {
+    let d = tmp("levelset");
+    let out = d.join("out");
+    let o = bin()
+        .arg("run")
+        .arg(case_path())
+        .arg("--out")
+        .arg(&out)
+        .args(["--set", "time.end=0.03", "--set", "cells.0.vertices=300"])
+        .args(["--set", "coupling.scheme=\"ib\""])
+        .args(["--set", "cells.0.membrane.bending=\"level-set\""])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("level-set bending"), "no warning: {err}");
+    let csv = std::fs::read_to_string(out.join("cells.csv")).unwrap();
+    assert!(csv.lines().count() >= 3, "{csv}");
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -115,6 +115,8 @@ pub enum BendingName {
     /// Jülicher's discrete Helfrich energy.
     #[default]
     Julicher,
+    /// The paper's level-set/ENO bending force (`cellflow_core::levelset::bending`).
+    LevelSet,
     /// No bending.
     Off,
 }
@@ -192,6 +194,8 @@ pub struct ResolvedCell {
     pub length_unit: Real,
     /// Solver force unit in membrane force units.
     pub force_unit: Real,
+    /// The bending model.
+    pub bending: BendingName,
 }
 
 /// Resolves `[coupling]` into the core's parameters.
@@ -530,6 +534,7 @@ pub fn resolve_cells(
             positions,
             length_unit,
             force_unit,
+            bending: m.bending,
         });
     }
     Ok(out)

@@ -840,6 +840,17 @@ fn resolve(
         &grid,
         &coupling,
     )?;
+    if cells
+        .iter()
+        .any(|c| c.bending == crate::cells::BendingName::LevelSet)
+    {
+        warnings.push(
+            "cells use the level-set bending force: about 1 s per force evaluation for a \
+             1000-vertex cell, and its nodal forces differ from the Jülicher model's (see \
+             docs/validation/ellipsoid-curvature.md); intended for experiments, not production runs"
+                .into(),
+        );
+    }
     if !cells.is_empty() && grid.topology().contains(&Topology::Flat) {
         return Err(cerr(file, "cells", "cells need a 3D domain (no flat axis)"));
     }
@@ -1128,9 +1139,9 @@ pub fn reference() -> Vec<(&'static str, &'static str, &'static str, &'static st
         ),
         (
             "cells[].membrane.bending",
-            "julicher | off",
+            "julicher | level-set | off",
             "julicher",
-            "bending model",
+            "bending model: Jülicher's discrete energy, or the paper's level-set/ENO force (slow: ~1 s per evaluation at 1000 vertices)",
         ),
     ]
 }
