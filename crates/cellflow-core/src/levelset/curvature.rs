@@ -38,6 +38,43 @@
 //! over nodes (rayon).
 
 use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+/// A fast hasher for grid-node keys (three `isize`s): multiply–rotate mixing of each word
+/// (the FxHash scheme). Node keys are not adversarial, so SipHash's DoS resistance buys
+/// nothing here and its cost dominated the curvature evaluation.
+#[derive(Default, Clone, Copy)]
+struct NodeHasher(u64);
+
+impl Hasher for NodeHasher {
+    #[inline]
+    fn write(&mut self, bytes: &[u8]) {
+        for chunk in bytes.chunks(8) {
+            let mut w = [0u8; 8];
+            w[..chunk.len()].copy_from_slice(chunk);
+            self.write_u64(u64::from_le_bytes(w));
+        }
+    }
+    #[inline]
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+    #[inline]
+    fn write_usize(&mut self, v: usize) {
+        self.write_u64(v as u64);
+    }
+    #[inline]
+    fn write_isize(&mut self, v: isize) {
+        self.write_u64(v as u64);
+    }
+    #[inline]
+    fn finish(&self) -> u64 {
+        self.0
+    }
+}
+
+/// Hash map keyed by grid nodes.
+type NodeMap<V> = HashMap<[isize; 3], V, BuildHasherDefault<NodeHasher>>;
 
 use rayon::prelude::*;
 
@@ -163,7 +200,7 @@ pub struct SurfaceCurvature {
     origin: Vec3,
     h: Real,
     interpolation: Interpolation,
-    nodes: HashMap<[isize; 3], Curvatures>,
+    nodes: NodeMap<Curvatures>,
 }
 
 impl SurfaceCurvature {
@@ -233,7 +270,7 @@ impl SurfaceCurvature {
             .collect();
         hnodes.par_sort_unstable();
         hnodes.dedup();
-        let geometry: HashMap<[isize; 3], (Vec3, Real, Real)> = hnodes
+        let geometry: NodeMap<(Vec3, Real, Real)> = hnodes
             .par_iter()
             .filter_map(|&p| {
                 let (g, m) = eno_gradient_hessian(d, p, h, params.order)?;
@@ -255,7 +292,7 @@ impl SurfaceCurvature {
             })
             .collect();
         let hfield = |i: isize, j: isize, k: isize| geometry.get(&[i, j, k]).map(|g| g.1);
-        let nodes: HashMap<[isize; 3], Curvatures> = targets
+        let nodes: NodeMap<Curvatures> = targets
             .par_iter()
             .filter_map(|&p| {
                 let &(normal, mean, gauss) = geometry.get(&p)?;
