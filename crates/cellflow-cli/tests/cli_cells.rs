@@ -19,20 +19,26 @@ fn case_path() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../cases/capsule-shear.toml")
 }
 
+/// `cellflow run` of the shipped capsule case into `out` with `--set` overrides.
+fn run_capsule(out: &std::path::Path, sets: &[&str]) -> std::process::Output {
+    let mut cmd = bin();
+    cmd.arg("run").arg(case_path()).arg("--out").arg(out);
+    for s in sets {
+        cmd.args(["--set", s]);
+    }
+    cmd.output().unwrap()
+}
+
 #[test]
 fn capsule_case_runs_with_each_scheme_and_writes_cell_outputs() {
     for scheme in ["dlm", "ib"] {
         let d = tmp(scheme);
         let out = d.join("out");
-        let o = bin()
-            .arg("run")
-            .arg(case_path())
-            .arg("--out")
-            .arg(&out)
-            .args(["--set", "time.end=0.05", "--set", "cells.0.vertices=300"])
-            .args(["--set", &format!("coupling.scheme=\"{scheme}\"")])
-            .output()
-            .unwrap();
+        let scheme_set = format!("coupling.scheme=\"{scheme}\"");
+        let o = run_capsule(
+            &out,
+            &["time.end=0.05", "cells.0.vertices=300", &scheme_set],
+        );
         assert!(
             o.status.success(),
             "{scheme}: {}{}",
@@ -96,12 +102,7 @@ fn bad_cell_setups_are_refused_by_key() {
     for (sets, key, what) in cases {
         let d = tmp("bad");
         let out = d.join("out");
-        let mut cmd = bin();
-        cmd.arg("run").arg(case_path()).arg("--out").arg(&out);
-        for s in &sets {
-            cmd.args(["--set", s]);
-        }
-        let o = cmd.output().unwrap();
+        let o = run_capsule(&out, &sets);
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(!o.status.success(), "{sets:?} was accepted");
         assert!(err.contains(key) && err.contains(what), "{sets:?}: {err}");
@@ -129,16 +130,15 @@ fn case_file_reference_doc_matches_the_code() {
 fn level_set_bending_is_selectable_in_a_case_file() {
     let d = tmp("levelset");
     let out = d.join("out");
-    let o = bin()
-        .arg("run")
-        .arg(case_path())
-        .arg("--out")
-        .arg(&out)
-        .args(["--set", "time.end=0.03", "--set", "cells.0.vertices=300"])
-        .args(["--set", "coupling.scheme=\"ib\""])
-        .args(["--set", "cells.0.membrane.bending=\"level-set\""])
-        .output()
-        .unwrap();
+    let o = run_capsule(
+        &out,
+        &[
+            "time.end=0.03",
+            "cells.0.vertices=300",
+            "coupling.scheme=\"ib\"",
+            "cells.0.membrane.bending=\"level-set\"",
+        ],
+    );
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
     assert!(err.contains("level-set bending"), "no warning: {err}");

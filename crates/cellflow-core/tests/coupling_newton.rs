@@ -177,3 +177,80 @@ fn failure_reports_the_residual_history() {
         "{msg}"
     );
 }
+
+/// The preconditioner's stiffness blocks against finite differences of the forces, where
+/// they are exact: WLC–POW springs in a uniformly stretched state (every tension and slope
+/// positive, so nothing is clamped) and the local-area term at its reference (ΔA = 0, so the
+/// Gauss–Newton Hessian is the Hessian).
+#[test]
+fn stiffness_blocks_match_finite_differences_of_the_forces() {
+    use cellflow_core::coupling::cell::{CellMechanics, ScaledMembrane};
+    use cellflow_core::coupling::precond::BlockStiffness;
+    use cellflow_core::membrane::params::Terms;
+    use cellflow_core::membrane::{generate, MembraneModel, MembraneParameters};
+    use cellflow_core::Vec3;
+    let mesh = generate::sphere(400, 1.0).unwrap();
+    for (name, terms, stretch) in [
+        (
+            "springs",
+            Terms {
+                springs: true,
+                area: false,
+                volume: false,
+                bending: false,
+            },
+            1.05,
+        ),
+        (
+            "local area",
+            Terms {
+                springs: false,
+                area: true,
+                volume: false,
+                bending: false,
+            },
+            1.0,
+        ),
+    ] {
+        let p = MembraneParameters {
+            global_area_modulus: 0.0,
+            local_area_modulus: 50.0,
+            terms,
+            ..Default::default()
+        };
+        let model = MembraneModel::from_mesh(&mesh, &p).unwrap();
+        let cell = ScaledMembrane::new(model, &mesh, 1.0, 1.0).unwrap();
+        let x: Vec<Vec3> = mesh.vertices().iter().map(|v| *v * stretch).collect();
+        let n = x.len();
+        let mut k = BlockStiffness::new(n, cell.stiffness_pairs().unwrap());
+        cell.add_stiffness(&x, &mut k);
+        let v: Vec<Vec3> = (0..n)
+            .map(|i| {
+                let t = i as f64;
+                Vec3::new((0.7 * t).sin(), (1.3 * t).cos(), (2.1 * t + 0.4).sin())
+            })
+            .collect();
+        let mut kv = vec![Vec3::ZERO; n];
+        k.apply(&v, &mut kv);
+        let eps = 1e-6;
+        let shifted = |s: f64| -> Vec<Vec3> {
+            let xs: Vec<Vec3> = x.iter().zip(&v).map(|(a, b)| *a + s * *b).collect();
+            let mut f = vec![Vec3::ZERO; n];
+            cell.add_forces(&xs, &mut f);
+            f
+        };
+        let (fp, fm) = (shifted(eps), shifted(-eps));
+        let mut err: f64 = 0.0;
+        let mut scale: f64 = 0.0;
+        for i in 0..n {
+            let fd = -(fp[i] - fm[i]) / (2.0 * eps);
+            err = err.max((kv[i] - fd).length());
+            scale = scale.max(fd.length());
+        }
+        println!("{name}: max |Kv − FD| = {err:.3e} (max |FD| = {scale:.3e})");
+        assert!(
+            scale > 0.0 && err <= 1e-5 * scale,
+            "{name}: {err} vs {scale}"
+        );
+    }
+}

@@ -18,11 +18,8 @@ struct Setup {
     triangles: Vec<[u32; 3]>,
 }
 
-/// A unit sphere capsule (reference), started as a volume-preserving ellipsoid
-/// (1.2, 1/√1.2, 1/√1.2) at the centre of a periodic box 4³ with `n` cells per side.
-/// Solver units: ρ = 1, Re = 1 (µ = 1), shear modulus `ks`, bending 0.02 ks, area and
-/// volume penalties 10 ks / 100 ks.
-fn capsule(params: CouplingParams, n: usize, vertices: usize, ks: Real) -> Setup {
+/// A periodic box 4³ centred on the origin with `n` cells per side, fluid at Re = 1.
+fn periodic_box(n: usize) -> (Grid, FluidSolver) {
     let grid = Grid::new([n; 3], [4.0; 3], [-2.0; 3], [Topology::Periodic; 3]).unwrap();
     let fluid = FluidSolver::new(
         grid.clone(),
@@ -33,6 +30,15 @@ fn capsule(params: CouplingParams, n: usize, vertices: usize, ks: Real) -> Setup
         },
     )
     .unwrap();
+    (grid, fluid)
+}
+
+/// A unit sphere capsule (reference), started as a volume-preserving ellipsoid
+/// (1.2, 1/√1.2, 1/√1.2) at the centre of a periodic box 4³ with `n` cells per side.
+/// Solver units: ρ = 1, Re = 1 (µ = 1), shear modulus `ks`, bending 0.02 ks, area and
+/// volume penalties 10 ks / 100 ks.
+fn capsule(params: CouplingParams, n: usize, vertices: usize, ks: Real) -> Setup {
+    let (grid, fluid) = periodic_box(n);
     let mesh = generate::sphere(vertices, 1.0).unwrap();
     // Physical parameters in µm/pN with force unit 1 pN: the solver sees them directly.
     let p = MembraneParameters {
@@ -200,16 +206,7 @@ fn literal_scheme_blows_up_at_the_papers_density_ratio_and_is_stable_at_1_5() {
 /// A sphere of radius 1 pre-tensioned by rest lengths of a sphere of radius `r0`, at rest in
 /// a periodic box; returns (measured pressure jump, expected jump Σ(−F·n)/A).
 fn laplace(n: usize, params: CouplingParams) -> (Real, Real) {
-    let grid = Grid::new([n; 3], [4.0; 3], [-2.0; 3], [Topology::Periodic; 3]).unwrap();
-    let fluid = FluidSolver::new(
-        grid.clone(),
-        FluidBoundaries::no_slip(&grid),
-        FluidParams {
-            reynolds: 1.0,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let (grid, fluid) = periodic_box(n);
     let h = 4.0 / n as Real;
     // Edge length ≈ h/2 … h.
     let area = 4.0 * std::f64::consts::PI;

@@ -38,12 +38,12 @@ pub trait CellMechanics: Send + Sync + std::fmt::Debug {
     fn triangles(&self) -> Option<&[[u32; 3]]> {
         None
     }
-    /// The edges of the stiffness pattern, when [`CellMechanics::add_stiffness`] is provided.
-    fn stiffness_edges(&self) -> Option<&[[u32; 2]]> {
+    /// The vertex pairs of the stiffness pattern (off-diagonal blocks), when [`CellMechanics::add_stiffness`] is provided.
+    fn stiffness_pairs(&self) -> Option<&[[u32; 2]]> {
         None
     }
     /// **Adds** a positive semi-definite approximation of the tangent stiffness `−∂F/∂X`
-    /// of the local terms at `x` to `k` (pattern of [`CellMechanics::stiffness_edges`]);
+    /// of the local terms at `x` to `k` (pattern of [`CellMechanics::stiffness_pairs`]);
     /// used only to precondition the implicit solid step.
     fn add_stiffness(&self, x: &[Vec3], k: &mut BlockStiffness) {
         let _ = (x, k);
@@ -58,9 +58,18 @@ pub struct ScaledMembrane {
     length_unit_um: Real,
     force_unit_pn: Real,
     vertex_areas: Vec<Real>,
-    edges: Vec<[u32; 2]>,
-    /// Stiffness pattern: the edges, then the second-neighbour pairs of the 1-rings.
+    /// The preconditioner's block pattern and the index tables that fill it.
+    pattern: StiffnessPattern,
+    scratch: Mutex<(Vec<Vec3>, Vec<Vec3>)>,
+}
+
+/// The block pattern of the membrane stiffness: the mesh edges (in mesh order, so pair `e`
+/// is edge `e` and spring `e`), then the second-neighbour pairs of the closed 1-rings, with
+/// the tables that map each 1-ring position pair and each triangle edge to its pair index.
+#[derive(Debug, Clone)]
+struct StiffnessPattern {
     pairs: Vec<[u32; 2]>,
+    edge_count: usize,
     /// Closed 1-rings `[v, neighbours…]` in CSR form.
     ring_start: Vec<usize>,
     ring: Vec<u32>,
@@ -69,58 +78,56 @@ pub struct ScaledMembrane {
     ring_pair_start: Vec<usize>,
     /// Pair indices of each triangle's edges (ab, bc, ca).
     triangle_pairs: Vec<[u32; 3]>,
-    scratch: Mutex<(Vec<Vec3>, Vec<Vec3>)>,
 }
 
-/// The closed 1-rings of a mesh and the pair pattern `edges ∪ {second neighbours}`.
-#[allow(clippy::type_complexity)]
-fn ring_pattern(mesh: &TriMesh) -> (Vec<[u32; 2]>, Vec<usize>, Vec<u32>, Vec<u32>, Vec<usize>) {
-    use std::collections::HashMap;
-    let mut pairs: Vec<[u32; 2]> = mesh.edges().to_vec();
-    let mut index: HashMap<(u32, u32), u32> = HashMap::new();
-    for (e, &[a, b]) in pairs.iter().enumerate() {
-        index.insert((a.min(b), a.max(b)), e as u32);
-    }
-    let mut ring_start = vec![0];
-    let mut ring = Vec::new();
-    let mut ring_pairs = Vec::new();
-    let mut ring_pair_start = Vec::new();
-    for v in 0..mesh.vertex_count() {
-        ring_pair_start.push(ring_pairs.len());
-        let start = ring.len();
-        ring.push(v as u32);
-        ring.extend(mesh.neighbours(v));
-        ring_start.push(ring.len());
-        let r = &ring[start..];
-        for p in 0..r.len() {
-            for q in (p + 1)..r.len() {
-                let key = (r[p].min(r[q]), r[p].max(r[q]));
-                let next = pairs.len() as u32;
-                let e = *index.entry(key).or_insert_with(|| {
-                    pairs.push([key.0, key.1]);
-                    next
-                });
-                ring_pairs.push(e);
+impl StiffnessPattern {
+    fn new(mesh: &TriMesh) -> Self {
+        use std::collections::HashMap;
+        let mut pairs: Vec<[u32; 2]> = mesh.edges().to_vec();
+        let edge_count = pairs.len();
+        let mut index: HashMap<(u32, u32), u32> = pairs
+            .iter()
+            .enumerate()
+            .map(|(e, &[a, b])| ((a.min(b), a.max(b)), e as u32))
+            .collect();
+        let triangle_pairs = mesh
+            .triangles()
+            .iter()
+            .map(|&[a, b, c]| [(a, b), (b, c), (c, a)].map(|(p, q)| index[&(p.min(q), p.max(q))]))
+            .collect();
+        let mut ring_start = vec![0];
+        let mut ring = Vec::new();
+        let mut ring_pairs = Vec::new();
+        let mut ring_pair_start = Vec::new();
+        for v in 0..mesh.vertex_count() {
+            ring_pair_start.push(ring_pairs.len());
+            let start = ring.len();
+            ring.push(v as u32);
+            ring.extend(mesh.neighbours(v));
+            ring_start.push(ring.len());
+            let r = &ring[start..];
+            for p in 0..r.len() {
+                for q in (p + 1)..r.len() {
+                    let key = (r[p].min(r[q]), r[p].max(r[q]));
+                    let next = pairs.len() as u32;
+                    let e = *index.entry(key).or_insert_with(|| {
+                        pairs.push([key.0, key.1]);
+                        next
+                    });
+                    ring_pairs.push(e);
+                }
             }
         }
+        StiffnessPattern {
+            pairs,
+            edge_count,
+            ring_start,
+            ring,
+            ring_pairs,
+            ring_pair_start,
+            triangle_pairs,
+        }
     }
-    (pairs, ring_start, ring, ring_pairs, ring_pair_start)
-}
-
-/// Pair index (in `mesh.edges()` order) of each triangle's edges ab, bc, ca.
-fn triangle_pairs(mesh: &TriMesh) -> Vec<[u32; 3]> {
-    use std::collections::HashMap;
-    let index: HashMap<(u32, u32), u32> = mesh
-        .edges()
-        .iter()
-        .enumerate()
-        .map(|(e, &[a, b])| ((a.min(b), a.max(b)), e as u32))
-        .collect();
-    let key = |a: u32, b: u32| index.get(&(a.min(b), a.max(b))).copied().unwrap_or(0);
-    mesh.triangles()
-        .iter()
-        .map(|&[a, b, c]| [key(a, b), key(b, c), key(c, a)])
-        .collect()
 }
 
 impl ScaledMembrane {
@@ -159,20 +166,13 @@ impl ScaledMembrane {
             }
         }
         let n = mesh.vertex_count();
-        let (pairs, ring_start, ring, ring_pairs, ring_pair_start) = ring_pattern(mesh);
         Ok(ScaledMembrane {
             model,
             triangles: mesh.triangles().to_vec(),
             length_unit_um,
             force_unit_pn,
             vertex_areas,
-            edges: mesh.edges().to_vec(),
-            pairs,
-            ring_start,
-            ring,
-            ring_pairs,
-            ring_pair_start,
-            triangle_pairs: triangle_pairs(mesh),
+            pattern: StiffnessPattern::new(mesh),
             scratch: Mutex::new((vec![Vec3::ZERO; n], vec![Vec3::ZERO; n])),
         })
     }
@@ -229,8 +229,8 @@ impl CellMechanics for ScaledMembrane {
         Some(&self.triangles)
     }
 
-    fn stiffness_edges(&self) -> Option<&[[u32; 2]]> {
-        Some(&self.pairs)
+    fn stiffness_pairs(&self) -> Option<&[[u32; 2]]> {
+        Some(&self.pattern.pairs)
     }
 
     /// Local area: the Gauss–Newton Hessian `(k_t/A₀,t) ∇A_t ∇A_tᵀ` per triangle.
@@ -259,7 +259,8 @@ impl CellMechanics for ScaledMembrane {
                 }
             }
             for v in 0..x.len() {
-                let r = &self.ring[self.ring_start[v]..self.ring_start[v + 1]];
+                let pat = &self.pattern;
+                let r = &pat.ring[pat.ring_start[v]..pat.ring_start[v + 1]];
                 let m = r.len() - 1;
                 if m == 0 {
                     continue;
@@ -279,11 +280,11 @@ impl CellMechanics for ScaledMembrane {
                 let w = 4.0 * kc * self.vertex_areas[v];
                 let c_nb = 1.0 / (3.0 * l2);
                 let coef = |p: usize| if p == 0 { -(m as Real) * c_nb } else { c_nb };
-                let mut idx = self.ring_pair_start[v];
+                let mut idx = pat.ring_pair_start[v];
                 for p in 0..r.len() {
                     k.diag[r[p] as usize] += nn * (w * coef(p) * coef(p));
                     for q in (p + 1)..r.len() {
-                        let e = self.ring_pairs[idx] as usize;
+                        let e = pat.ring_pairs[idx] as usize;
                         idx += 1;
                         k.off[e] += nn * (w * coef(p) * coef(q));
                     }
@@ -313,7 +314,7 @@ impl CellMechanics for ScaledMembrane {
                     k.diag[tri[i] as usize] += outer(g[i], g[i]) * w;
                 }
                 for (m, (i, j)) in [(0usize, 1usize), (1, 2), (2, 0)].into_iter().enumerate() {
-                    let e = self.triangle_pairs[t][m] as usize;
+                    let e = self.pattern.triangle_pairs[t][m] as usize;
                     // The stored block is K_{pairs[e][0], pairs[e][1]}.
                     let blk = if k.pairs[e][0] == tri[i] {
                         outer(g[i], g[j])
@@ -327,7 +328,8 @@ impl CellMechanics for ScaledMembrane {
         let Some(springs) = self.model.springs() else {
             return;
         };
-        for (e, &[a, b]) in self.edges.iter().enumerate() {
+        let edges = &self.pattern.pairs[..self.pattern.edge_count];
+        for (e, &[a, b]) in edges.iter().enumerate() {
             let d = (x[b as usize] - x[a as usize]) * lu;
             let l = d.length();
             if !(l > 0.0) {

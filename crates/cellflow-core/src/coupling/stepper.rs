@@ -365,7 +365,7 @@ impl CoupledSolver {
             .iter()
             .map(|c| Work {
                 precond: c
-                    .stiffness_edges()
+                    .stiffness_pairs()
                     .map(|e| StiffnessPreconditioner::new(c.vertex_count(), e)),
                 ..Default::default()
             })
@@ -695,9 +695,12 @@ impl CoupledSolver {
         let mut den = 0.0;
         for (c, cs) in state.cells.iter_mut().enumerate() {
             let w = &mut self.work[c];
-            self.transfer
-                .locate(&w.x_new, &mut w.st_trial)
-                .map_err(|error| CouplingError::Placement { cell: c, error })?;
+            // DLM located Xⁿ⁺¹ after its solve; IB has not located its new positions yet.
+            if scheme == CouplingScheme::Ib {
+                self.transfer
+                    .locate(&w.x_new, &mut w.st_trial)
+                    .map_err(|error| CouplingError::Placement { cell: c, error })?;
+            }
             self.transfer
                 .interpolate(&w.st_trial, &state.fluid.u, &mut w.ju);
             for k in 0..w.x_new.len() {
