@@ -4,9 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use cellflow_core::coupling::{CellMechanics, CoupledSolver, ScaledMembrane};
-use cellflow_core::fluid::FluidSolver;
-use cellflow_core::levelset::bending::{LevelSetBending, LevelSetBendingParams};
+use cellflow_core::coupling::CoupledSolver;
 use cellflow_core::membrane::MembraneModel;
 use cellflow_io::cell_output::CellOutput;
 use cellflow_io::cells::BendingName;
@@ -60,27 +58,7 @@ pub fn min_spacing(grid: &cellflow_core::grid::Grid) -> f64 {
 
 /// Builds the coupled solver of a resolved case with cells.
 pub fn build_solver(rc: &ResolvedCase, case: &Path) -> Result<CoupledSolver, String> {
-    let fluid = FluidSolver::new(rc.grid.clone(), rc.boundaries.clone(), rc.params.clone())
-        .map_err(|e| format!("{}: {e}", case.display()))?;
-    let mut cells: Vec<Box<dyn CellMechanics>> = Vec::with_capacity(rc.cells.len());
-    for (i, c) in rc.cells.iter().enumerate() {
-        let mut model = MembraneModel::from_mesh(&c.mesh, &c.parameters)
-            .map_err(|e| format!("{}: cells[{i}].membrane: {e}", case.display()))?;
-        if c.bending == BendingName::LevelSet && c.parameters.bending_modulus > 0.0 {
-            let ls = LevelSetBending::new(
-                &c.mesh,
-                c.parameters.bending_modulus,
-                c.parameters.spontaneous_curvature,
-                &LevelSetBendingParams::default(),
-            )
-            .map_err(|e| format!("{}: cells[{i}].membrane.bending: {e}", case.display()))?;
-            model = model.with_bending_model(Some(Box::new(ls)));
-        }
-        let m = ScaledMembrane::new(model, &c.mesh, c.length_unit, c.force_unit)
-            .map_err(|e| format!("{}: cells[{i}]: {e}", case.display()))?;
-        cells.push(Box::new(m));
-    }
-    CoupledSolver::new(fluid, cells, rc.coupling).map_err(|e| format!("{}: {e}", case.display()))
+    cellflow_io::solver::build_coupled_solver(rc).map_err(|e| format!("{}: {e}", case.display()))
 }
 
 /// Prints the cells and the coupling of a case (`cellflow check`).
@@ -156,11 +134,7 @@ pub fn run(
     force: bool,
 ) -> Result<ExitCode, String> {
     let mut solver = build_solver(rc, path)?;
-    let mut fluid = rc.initial_state().map_err(|e| e.to_string())?;
-    solver.fluid().prepare(&mut fluid);
-    let positions = rc.cells.iter().map(|c| c.positions.clone()).collect();
-    let mut state = solver
-        .initial_state(fluid, positions)
+    let mut state = cellflow_io::solver::initial_coupled_state(rc, &solver)
         .map_err(|e| format!("{}: {e}", path.display()))?;
     let scales = output_scales(rc);
     let force_unit_pn = rc.cells.first().map(|c| c.force_unit).unwrap_or(1.0);

@@ -8,5 +8,6 @@ pub mod cells;
 pub mod config;
 pub mod mesh_format;
 pub mod run_output;
+pub mod solver;
 pub mod units;
 pub mod vtk;

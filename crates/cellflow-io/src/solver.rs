@@ -1,0 +1,52 @@
+//! Building the coupled solver and its initial state from a resolved case with cells: the
+//! membrane model of each `[[cells]]` entry (with the level-set bending model where asked),
+//! scaled to solver units, the fluid solver, and the coupling. Shared by `cellflow run` and
+//! the flow-case validations, so both run exactly what a case file says.
+
+use cellflow_core::coupling::{CellMechanics, CoupledSolver, CoupledState, ScaledMembrane};
+use cellflow_core::fluid::FluidSolver;
+use cellflow_core::levelset::bending::{LevelSetBending, LevelSetBendingParams};
+use cellflow_core::membrane::MembraneModel;
+
+use crate::cells::BendingName;
+use crate::config::ResolvedCase;
+
+/// Builds the coupled solver of a resolved case. Errors name the `cells[i]` entry; the
+/// caller prefixes the case file.
+pub fn build_coupled_solver(rc: &ResolvedCase) -> Result<CoupledSolver, String> {
+    let fluid = FluidSolver::new(rc.grid.clone(), rc.boundaries.clone(), rc.params.clone())
+        .map_err(|e| e.to_string())?;
+    let mut cells: Vec<Box<dyn CellMechanics>> = Vec::with_capacity(rc.cells.len());
+    for (i, c) in rc.cells.iter().enumerate() {
+        let mut model = MembraneModel::from_mesh(&c.mesh, &c.parameters)
+            .map_err(|e| format!("cells[{i}].membrane: {e}"))?;
+        if c.bending == BendingName::LevelSet && c.parameters.bending_modulus > 0.0 {
+            let ls = LevelSetBending::new(
+                &c.mesh,
+                c.parameters.bending_modulus,
+                c.parameters.spontaneous_curvature,
+                &LevelSetBendingParams::default(),
+            )
+            .map_err(|e| format!("cells[{i}].membrane.bending: {e}"))?;
+            model = model.with_bending_model(Some(Box::new(ls)));
+        }
+        let m = ScaledMembrane::new(model, &c.mesh, c.length_unit, c.force_unit)
+            .map_err(|e| format!("cells[{i}]: {e}"))?;
+        cells.push(Box::new(m));
+    }
+    CoupledSolver::new(fluid, cells, rc.coupling).map_err(|e| e.to_string())
+}
+
+/// The initial coupled state of a case: the initial fluid field (ghosts filled) and each
+/// cell at its placed position.
+pub fn initial_coupled_state(
+    rc: &ResolvedCase,
+    solver: &CoupledSolver,
+) -> Result<CoupledState, String> {
+    let mut fluid = rc.initial_state().map_err(|e| e.to_string())?;
+    solver.fluid().prepare(&mut fluid);
+    let positions = rc.cells.iter().map(|c| c.positions.clone()).collect();
+    solver
+        .initial_state(fluid, positions)
+        .map_err(|e| e.to_string())
+}
