@@ -6,7 +6,7 @@ mod membrane_common;
 
 use cellflow_core::membrane::generate::{self, EvansFung};
 use cellflow_core::membrane::params::Terms;
-use cellflow_core::membrane::{MembraneModel, ReferenceState, TriMesh};
+use cellflow_core::membrane::{MembraneModel, MembraneParameters, ReferenceState, TriMesh};
 use cellflow_core::{Real, Vec3};
 use membrane_common::*;
 
@@ -186,5 +186,49 @@ fn fused_forces_and_energy_equal_the_separate_evaluations() {
             "{name}: {e} vs {e_ref}"
         );
         assert!(max_rel_diff(&g, &f) <= 1e-13, "{name}");
+    }
+}
+
+/// Shape-memory bending (`reference_curvature = true`): each vertex bends about its own
+/// reference curvature. The forces are still the exact negative gradient of the energy, sum
+/// to zero force and torque, and vanish in the reference shape — where the plain Helfrich
+/// bending of the same oblate spheroid does not.
+#[test]
+fn shape_memory_bending_is_an_exact_gradient_and_free_in_the_reference_shape() {
+    let mesh = generate::oblate_spheroid(300, 1.0, 0.47).expect("platelet");
+    let l0 = ReferenceState::from_mesh(&mesh).mean_rest_length();
+    for h0 in [0.0, 0.7] {
+        let params = MembraneParameters {
+            reference_curvature: true,
+            ..single_term(ONLY_BENDING, h0)
+        };
+        let model = MembraneModel::from_mesh(&mesh, &params).unwrap();
+        let plain = MembraneModel::from_mesh(&mesh, &single_term(ONLY_BENDING, 0.0)).unwrap();
+        for seed in [2u64, 9] {
+            let x = perturbed(mesh.vertices(), 0.08 * l0, seed);
+            let f = forces(&model, &x);
+            let fd = fd_forces(&model, &x, 1e-6 * l0);
+            let err = max_rel_diff(&f, &fd);
+            eprintln!("shape memory H0 = {h0}, seed {seed}: max rel error {err:.3e}");
+            assert!(err <= 1e-6, "forces differ from −∇E by {err:e}");
+            let scale: Real = f.iter().map(|v| v.length()).sum();
+            let net: Vec3 = f.iter().copied().sum();
+            let torque: Vec3 = x.iter().zip(&f).map(|(p, q)| p.cross(*q)).sum();
+            assert!(net.length() <= 1e-12 * scale && torque.length() <= 1e-12 * scale);
+        }
+        let f_ref = forces(&model, mesh.vertices());
+        let f_plain = forces(&plain, mesh.vertices());
+        let max = |f: &[Vec3]| f.iter().map(|v| v.length()).fold(0.0, Real::max);
+        eprintln!(
+            "reference shape: max |F| = {:.3e} (shape memory, H0 = {h0}) vs {:.3e} (plain Helfrich)",
+            max(&f_ref),
+            max(&f_plain)
+        );
+        if h0 == 0.0 {
+            assert!(max(&f_ref) <= 1e-12 * max(&f_plain), "not stress free");
+            assert!(model.energy(mesh.vertices()).abs() <= 1e-20);
+        } else {
+            assert!(max(&f_ref) > 1e-3 * max(&f_plain), "H0 must still act");
+        }
     }
 }

@@ -132,6 +132,8 @@ pub struct MembraneSpec {
     pub bending_modulus: Option<Quantity>,
     /// Spontaneous curvature H₀ (1/m; default 0).
     pub spontaneous_curvature: Option<Quantity>,
+    /// Shape memory: bend about the generated shape's own curvature (default false).
+    pub reference_curvature: Option<bool>,
     /// Temperature (K; default 296 K).
     pub temperature: Option<Quantity>,
     /// x₀ = l₀/l_max (default 1/2.2).
@@ -483,6 +485,16 @@ pub fn resolve_cells(
         }
         if let Some(v) = m.pow_exponent {
             p.pow_exponent = v;
+        }
+        if let Some(v) = m.reference_curvature {
+            if v && m.bending != BendingName::Julicher {
+                return Err(cerr(
+                    file,
+                    &mk("reference_curvature"),
+                    "shape memory needs bending = \"julicher\"",
+                ));
+            }
+            p.reference_curvature = v;
         }
         if let Some(v) = opt_si(
             &m.local_area_modulus,

@@ -1112,6 +1112,12 @@ pub fn reference() -> Vec<(&'static str, &'static str, &'static str, &'static st
             "spontaneous curvature H0",
         ),
         (
+            "cells[].membrane.reference_curvature",
+            "bool",
+            "false",
+            "shape memory: each vertex bends about H0 plus its curvature in the generated shape, so that shape is bending-stress-free (julicher only; for stiff non-spherical cells such as platelets)",
+        ),
+        (
             "cells[].membrane.temperature",
             "temperature",
             "296 K",

@@ -77,6 +77,7 @@ pub fn stretching_parameters() -> MembraneParameters {
         shear_modulus: 4.5,
         bending_modulus: 8.0e-20 * JOULE,
         spontaneous_curvature: 0.0,
+        reference_curvature: false,
         x0: 1.0 / 2.2,
         pow_exponent: 2.0,
         local_area_modulus: 3.0,

@@ -210,11 +210,13 @@ pub(crate) struct VolumeData {
     pub target: Real,
 }
 
-/// Jülicher bending data.
+/// Jülicher bending data: vertex `i` bends about `H₀ + reference[i]`.
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct BendingData {
+pub(crate) struct BendingData<'a> {
     pub modulus: Real,
     pub spontaneous_curvature: Real,
+    /// Per-vertex reference mean curvature (shape memory), if any.
+    pub reference: Option<&'a [Real]>,
 }
 
 /// The terms to evaluate.
@@ -223,7 +225,7 @@ pub(crate) struct Terms<'a> {
     pub springs: Option<SpringData<'a>>,
     pub area: Option<AreaData<'a>>,
     pub volume: Option<VolumeData>,
-    pub bending: Option<BendingData>,
+    pub bending: Option<BendingData<'a>>,
 }
 
 /// Energies of the evaluated terms (0 for terms off or not requested).
@@ -534,8 +536,8 @@ impl Ctx<'_> {
 
 /// Per-vertex pass V on one record; returns the vertex's energy contribution.
 #[inline(always)]
-fn vertex_pass(v: &mut VertRec, bd: &BendingData) -> Real {
-    let h0 = bd.spontaneous_curvature;
+fn vertex_pass(v: &mut VertRec, bd: &BendingData, i: usize) -> Real {
+    let h0 = bd.spontaneous_curvature + bd.reference.map_or(0.0, |r| r[i]);
     let e = v.moment / v.area - h0;
     v.eps = e;
     v.coef = e * e + 2.0 * h0 * e;
@@ -574,7 +576,7 @@ impl ForceKernel {
     }
 
     /// Mean curvatures `Mᵢ/Aᵢ` and barycentric areas `Aᵢ` (passes T1, E1).
-    pub(crate) fn curvatures(&self, x: &[Vec3], bending: BendingData) -> (Vec<Real>, Vec<Real>) {
+    pub(crate) fn curvatures(&self, x: &[Vec3], bending: BendingData<'_>) -> (Vec<Real>, Vec<Real>) {
         let terms = Terms {
             bending: Some(bending),
             ..Terms::default()
@@ -755,7 +757,7 @@ impl ForceKernel {
                         v.area = area;
                         v.moment = moment;
                     }
-                    acc += vertex_pass(v, bd);
+                    acc += vertex_pass(v, bd, blk * SUM_BLOCK + k);
                 }
                 acc
             };

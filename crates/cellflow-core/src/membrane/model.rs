@@ -88,12 +88,20 @@ pub struct MembraneModel {
     bending: Option<Box<dyn BendingModel>>,
     /// The built-in Jülicher bending, evaluated in the fused kernel (`None` when the bending
     /// is off or replaced).
-    fused_bending: Option<BendingData>,
+    fused_bending: Option<FusedBending>,
     kernel: ForceKernel,
     parameters: MembraneParameters,
     spring_parameters: SpringParameters,
     reference: ReferenceState,
     vertex_count: usize,
+}
+
+/// The built-in Jülicher bending as the fused kernel evaluates it.
+#[derive(Debug, Clone)]
+struct FusedBending {
+    modulus: Real,
+    spontaneous_curvature: Real,
+    reference: Option<Vec<Real>>,
 }
 
 impl MembraneModel {
@@ -160,12 +168,19 @@ impl MembraneModel {
         };
         let topology = Arc::new(Topology::new(mesh));
         let (bending, fused_bending): (Option<Box<dyn BendingModel>>, _) = if t.bending {
-            let b = JulicherBending::with_topology(
+            let mut b = JulicherBending::with_topology(
                 topology.clone(),
                 parameters.bending_modulus,
                 parameters.spontaneous_curvature,
             );
-            let data = b.kernel_data();
+            if parameters.reference_curvature {
+                b = b.with_reference_shape(mesh.vertices());
+            }
+            let data = FusedBending {
+                modulus: parameters.bending_modulus,
+                spontaneous_curvature: parameters.spontaneous_curvature,
+                reference: b.reference_curvatures().map(|r| r.to_vec()),
+            };
             (Some(Box::new(b)), Some(data))
         } else {
             (None, None)
@@ -224,7 +239,15 @@ impl MembraneModel {
                 .as_ref()
                 .filter(|_| on(Term::Volume))
                 .map(|v| v.kernel_data()),
-            bending: self.fused_bending.filter(|_| on(Term::Bending)),
+            bending: self
+                .fused_bending
+                .as_ref()
+                .filter(|_| on(Term::Bending))
+                .map(|f| BendingData {
+                    modulus: f.modulus,
+                    spontaneous_curvature: f.spontaneous_curvature,
+                    reference: f.reference.as_deref(),
+                }),
         }
     }
 

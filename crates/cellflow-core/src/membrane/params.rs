@@ -279,6 +279,10 @@ pub struct MembraneParameters {
     pub bending_modulus: Real,
     /// Spontaneous curvature H₀ (1/µm). Default 0.
     pub spontaneous_curvature: Real,
+    /// Shape memory of the bending: each vertex bends about `H₀` plus its mean curvature in
+    /// the reference mesh, so the reference shape carries no bending stress (Jülicher model
+    /// only). Default false (the Helfrich energy about `H₀`).
+    pub reference_curvature: bool,
     /// x₀ = l₀/l_max. Default 1/2.2 (Fedosov 2010; the paper's 1/3.17 is the other choice).
     pub x0: Real,
     /// POW exponent m. Default 2 (SPEC §5).
@@ -302,6 +306,7 @@ impl Default for MembraneParameters {
             shear_modulus: 6.3,
             bending_modulus: 2.4e-19 * JOULE,
             spontaneous_curvature: 0.0,
+            reference_curvature: false,
             x0: 1.0 / 2.2,
             pow_exponent: 2.0,
             local_area_modulus: 6000.0 * kbt / (l0 * l0),

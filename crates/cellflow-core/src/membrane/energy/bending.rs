@@ -72,6 +72,7 @@ pub struct JulicherBending {
     kernel: ForceKernel,
     modulus: Real,
     spontaneous_curvature: Real,
+    reference: Option<Vec<Real>>,
 }
 
 impl JulicherBending {
@@ -95,7 +96,30 @@ impl JulicherBending {
             kernel: ForceKernel::new(topology),
             modulus,
             spontaneous_curvature,
+            reference: None,
         }
+    }
+
+    /// Shape memory: each vertex bends about `H₀ + Hᵢ(x_ref)`, its discrete mean curvature
+    /// in the reference positions `x_ref`, so that the reference shape is bending-stress-free
+    /// (`E = Σ 2k_c (Hᵢ − H₀ − Hᵢ^ref)² Aᵢ`; for a stiff non-spherical cell such as a
+    /// platelet, whose shape a plain Helfrich energy would round off).
+    pub fn with_reference_shape(mut self, x_ref: &[Vec3]) -> JulicherBending {
+        let (h, _) = self.kernel.curvatures(
+            x_ref,
+            BendingData {
+                modulus: self.modulus,
+                spontaneous_curvature: 0.0,
+                reference: None,
+            },
+        );
+        self.reference = Some(h);
+        self
+    }
+
+    /// The per-vertex reference curvatures of [`Self::with_reference_shape`], if set.
+    pub fn reference_curvatures(&self) -> Option<&[Real]> {
+        self.reference.as_deref()
     }
 
     /// The bending modulus `k_c` (pN·µm).
@@ -109,10 +133,11 @@ impl JulicherBending {
     }
 
     /// The data the fused kernel reads.
-    pub(crate) fn kernel_data(&self) -> BendingData {
+    pub(crate) fn kernel_data(&self) -> BendingData<'_> {
         BendingData {
             modulus: self.modulus,
             spontaneous_curvature: self.spontaneous_curvature,
+            reference: self.reference.as_deref(),
         }
     }
 
@@ -121,7 +146,7 @@ impl JulicherBending {
         self.kernel.curvatures(x, self.kernel_data())
     }
 
-    fn terms(&self) -> Terms<'static> {
+    fn terms(&self) -> Terms<'_> {
         Terms {
             bending: Some(self.kernel_data()),
             ..Terms::default()
