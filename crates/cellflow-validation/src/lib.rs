@@ -12,8 +12,11 @@ pub mod bench_membrane;
 pub mod channel;
 pub mod coupling;
 pub mod ellipsoid_curvature;
+pub mod keller_skalak;
 pub mod report;
+pub mod shear_cell;
 pub mod stretching;
+pub mod tank_treading;
 pub mod taylor_green;
 
 /// A named validation: `(name, description, runner)`.
@@ -55,6 +58,11 @@ pub fn registry() -> Vec<Validation> {
             "stretching",
             "RBC optical-tweezers stretching vs Mills et al. 2004, N = 100..5000 (§4.3)",
             |q| Ok(stretching::stretching(q)),
+        ),
+        (
+            "tank-treading",
+            "RBC tank-treading in shear: frequency, inclination, swinging vs Keller–Skalak and rheoscope data (§4.4)",
+            tank_treading::tank_treading,
         ),
     ]
 }
