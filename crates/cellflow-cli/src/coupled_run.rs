@@ -8,10 +8,11 @@ use cellflow_core::coupling::{CellMechanics, CoupledSolver, ScaledMembrane};
 use cellflow_core::fluid::FluidSolver;
 use cellflow_core::levelset::bending::{LevelSetBending, LevelSetBendingParams};
 use cellflow_core::membrane::MembraneModel;
-use cellflow_io::cell_output::CellOutput;
 use cellflow_io::cells::BendingName;
 use cellflow_io::config::{ResolvedCase, UnitSystem};
-use cellflow_io::run_output::{OutputScales, RunDir};
+use cellflow_io::run_output::OutputScales;
+
+use crate::restart::Start;
 
 /// Output scales of a case (solver units → µm, µm/s, Pa, s; identity if dimensionless).
 pub fn output_scales(rc: &ResolvedCase) -> OutputScales {
@@ -154,19 +155,15 @@ pub fn run(
     path: &Path,
     out: Option<PathBuf>,
     force: bool,
+    begin: &Start,
 ) -> Result<ExitCode, String> {
     let mut solver = build_solver(rc, path)?;
-    let mut fluid = rc.initial_state().map_err(|e| e.to_string())?;
-    solver.fluid().prepare(&mut fluid);
-    let positions = rc.cells.iter().map(|c| c.positions.clone()).collect();
-    let mut state = solver
-        .initial_state(fluid, positions)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut state = begin.coupled_state(&solver, rc, path)?;
     let scales = output_scales(rc);
     let force_unit_pn = rc.cells.first().map(|c| c.force_unit).unwrap_or(1.0);
-    let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(&rc.file.case.name));
-    let mut run = RunDir::create(&dir, force, &cellflow_io::config::resolved_toml(rc), scales)?;
-    let mut cells_out = CellOutput::create(&dir, scales, force_unit_pn)?;
+    let dir = begin.dir(out, rc);
+    let mut run = begin.open_run_dir(&dir, force, rc, scales)?;
+    let mut cells_out = begin.open_cell_output(&dir, scales, force_unit_pn)?;
     let nv: usize = rc.cells.iter().map(|c| c.positions.len()).sum();
     println!(
         "cellflow run {}: {} cells ({nv} vertices), coupling {}, {} steps of dt = {:.4e}, Re = {:.4e}, CFL = {:.3}, output in {}",
@@ -179,15 +176,22 @@ pub fn run(
         rc.derived.cfl,
         dir.display()
     );
-    run.fields(solver.fluid(), &state.fluid)?;
-    cells_out.write(&solver, &state)?;
-    cells_out.diagnostics(&solver, &state, None)?;
+    if let Some(line) = begin.describe() {
+        println!("{line}");
+    }
+    if begin.is_fresh() {
+        run.fields(solver.fluid(), &state.fluid)?;
+        cells_out.write(&solver, &state)?;
+        cells_out.diagnostics(&solver, &state, None)?;
+    }
     let bar = progress_bar(rc.steps);
-    let start = std::time::Instant::now();
+    bar.set_position(begin.first_step());
+    let start = begin.clock();
+    let mut checkpoints = begin.checkpoints(rc, path, &dir)?;
     let every_f = rc.file.output.fields_every;
     let every_d = rc.file.output.diagnostics_every.max(1);
     let hmin = min_spacing(&rc.grid);
-    for n in 1..=rc.steps {
+    for n in begin.first_step() + 1..=rc.steps {
         let stats = match solver.step(&mut state, rc.dt) {
             Ok(s) => s,
             Err(e) => {
@@ -220,6 +224,11 @@ pub fn run(
         if (every_f > 0 && n % every_f == 0) || n == rc.steps {
             run.fields(solver.fluid(), &state.fluid)?;
             cells_out.write(&solver, &state)?;
+        }
+        if let Some(code) = checkpoints
+            .after_coupled_step(n, rc.steps, &state, &rc.grid, &cells_out, start, &bar)?
+        {
+            return Ok(code);
         }
         bar.inc(1);
     }

@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 
 mod coupled_run;
 mod mesh_cmd;
+mod restart;
 
 #[derive(Parser)]
 #[command(
@@ -32,8 +33,20 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
         /// Replace an existing run directory.
-        #[arg(long)]
+        #[arg(long, conflicts_with = "restart")]
         force: bool,
+        /// Continue from a checkpoint: a checkpoint file, or a run directory (its newest
+        /// checkpoint). Appends to that run directory (or --out), cut after the checkpoint's step.
+        #[arg(long, value_name = "DIR_OR_FILE")]
+        restart: Option<PathBuf>,
+    },
+    /// Continue a run directory from its newest checkpoint, with the case stored in it.
+    Resume {
+        /// The run directory.
+        run_dir: PathBuf,
+        /// Override a case-file value, e.g. --set time.steps=2000 to run further.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
     },
     /// Generate, inspect and convert membrane meshes.
     Mesh {
@@ -96,7 +109,18 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             out,
             set,
             force,
-        } => run_case(&case, out, &set, force),
+            restart,
+        } => {
+            let rc = cellflow_io::config::load_case(&case, &set).map_err(|e| e.to_string())?;
+            run_case(rc, &case, out, force, restart.as_deref())
+        }
+        Command::Resume { run_dir, set } => {
+            let (file, text, case_dir) = restart::resume_case(&run_dir)?;
+            let name = file.display().to_string();
+            let rc = cellflow_io::config::parse_case_in(&text, &name, &set, case_dir.as_deref())
+                .map_err(|e| e.to_string())?;
+            run_case(rc, &file, Some(run_dir), false, Some(&file))
+        }
         Command::Mesh { command } => {
             mesh_cmd::run(command)?;
             Ok(ExitCode::SUCCESS)
@@ -222,32 +246,31 @@ fn print_derived(rc: &cellflow_io::config::ResolvedCase) {
 }
 
 fn run_case(
+    mut rc: cellflow_io::config::ResolvedCase,
     path: &std::path::Path,
     out: Option<PathBuf>,
-    set: &[String],
     force: bool,
+    restart: Option<&std::path::Path>,
 ) -> Result<ExitCode, String> {
     use cellflow_core::fluid::FluidSolver;
-    use cellflow_io::run_output::RunDir;
-    let rc = cellflow_io::config::load_case(path, set).map_err(|e| e.to_string())?;
     for w in &rc.warnings {
         eprintln!("warning: {w}");
     }
+    let begin = restart::Start::new(&mut rc, restart, out.as_deref())?;
+    if begin.is_done() {
+        return Ok(ExitCode::SUCCESS);
+    }
+    restart::install_signal_handler();
     if !rc.cells.is_empty() {
-        return coupled_run::run(&rc, path, out, force);
+        return coupled_run::run(&rc, path, out, force, &begin);
     }
     let mut solver = FluidSolver::new(rc.grid.clone(), rc.boundaries.clone(), rc.params.clone())
         .map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut state = rc.initial_state().map_err(|e| e.to_string())?;
+    let mut state = begin.fluid_state(&rc)?;
     solver.prepare(&mut state);
     let scales = coupled_run::output_scales(&rc);
-    let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(&rc.file.case.name));
-    let mut run = RunDir::create(
-        &dir,
-        force,
-        &cellflow_io::config::resolved_toml(&rc),
-        scales,
-    )?;
+    let dir = begin.dir(out, &rc);
+    let mut run = begin.open_run_dir(&dir, force, &rc, scales)?;
     println!(
         "cellflow run {}: {} steps of dt = {:.4e}, Re = {:.4e}, CFL = {:.3}, output in {}",
         path.display(),
@@ -257,13 +280,20 @@ fn run_case(
         rc.derived.cfl,
         dir.display()
     );
-    run.fields(&solver, &state)?;
+    if let Some(line) = begin.describe() {
+        println!("{line}");
+    }
+    if begin.is_fresh() {
+        run.fields(&solver, &state)?;
+    }
     let bar = coupled_run::progress_bar(rc.steps);
-    let start = std::time::Instant::now();
+    bar.set_position(begin.first_step());
+    let start = begin.clock();
+    let mut checkpoints = begin.checkpoints(&rc, path, &dir)?;
     let hmin = coupled_run::min_spacing(&rc.grid);
     let every_f = rc.file.output.fields_every;
     let every_d = rc.file.output.diagnostics_every.max(1);
-    for n in 1..=rc.steps {
+    for n in begin.first_step() + 1..=rc.steps {
         let stats = match solver.step(&mut state, None, rc.dt) {
             Ok(s) => s,
             Err(e) => {
@@ -286,6 +316,11 @@ fn run_case(
         }
         if (every_f > 0 && n % every_f == 0) || n == rc.steps {
             run.fields(&solver, &state)?;
+        }
+        if let Some(code) =
+            checkpoints.after_fluid_step(n, rc.steps, &state, &rc.grid, start, &bar)?
+        {
+            return Ok(code);
         }
         bar.inc(1);
     }

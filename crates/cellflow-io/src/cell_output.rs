@@ -16,6 +16,11 @@
 //!   tank-treading frequency);
 //! * `coupling.csv` — per diagnostics step: `step, time, slip, slip_rms, newton, krylov,
 //!   residual_evaluations, max_displacement_h, fluid_s, solid_s, transfer_s`.
+//!
+//! [`CellOutput::resume`] continues these files after the step of a checkpoint, as
+//! [`crate::run_output::RunDir::resume`] does for the fluid files; the writer's own state
+//! (first volume and area, unwrapped marker angle) travels in the checkpoint
+//! ([`CellOutput::checkpoint_arrays`]).
 
 use std::fs::{self, File};
 use std::io::{BufWriter, Write};
@@ -25,7 +30,8 @@ use cellflow_core::coupling::cell::{shape_descriptors, surface_area};
 use cellflow_core::coupling::{CoupledSolver, CoupledState, CoupledStepStats};
 use cellflow_core::{Real, Vec3};
 
-use crate::run_output::OutputScales;
+use crate::checkpoint::Checkpoint;
+use crate::run_output::{remove_step_files, reopen_csv, reopen_pvd, OutputScales};
 use crate::vtk::{write_vtp, DataArray, PvdWriter, TriangleMesh};
 
 /// Cell outputs of a run directory.
@@ -54,6 +60,9 @@ impl std::fmt::Debug for CellOutput {
     }
 }
 
+const CELLS_HEADER: &str = "step,time,time_s,cell,cx,cy,cz,volume,area,volume_change,area_change,elastic_energy,semi_a,semi_b,semi_c,inclination_deg,taylor_d,marker_angle";
+const COUPLING_HEADER: &str = "step,time,slip,slip_rms,newton,krylov,residual_evaluations,max_displacement_h,fluid_s,solid_s,transfer_s";
+
 fn io(path: &Path, e: std::io::Error) -> String {
     format!("{}: {e}", path.display())
 }
@@ -65,17 +74,70 @@ impl CellOutput {
         fs::create_dir_all(dir.join("cells")).map_err(|e| io(dir, e))?;
         let p = dir.join("cells.csv");
         let mut cells_csv = BufWriter::new(File::create(&p).map_err(|e| io(&p, e))?);
-        writeln!(
-            cells_csv,
-            "step,time,time_s,cell,cx,cy,cz,volume,area,volume_change,area_change,elastic_energy,semi_a,semi_b,semi_c,inclination_deg,taylor_d,marker_angle"
-        )
-        .map_err(|e| io(&p, e))?;
+        writeln!(cells_csv, "{CELLS_HEADER}").map_err(|e| io(&p, e))?;
         let p = dir.join("coupling.csv");
         let mut coupling_csv = BufWriter::new(File::create(&p).map_err(|e| io(&p, e))?);
-        writeln!(coupling_csv, "step,time,slip,slip_rms,newton,krylov,residual_evaluations,max_displacement_h,fluid_s,solid_s,transfer_s")
-            .map_err(|e| io(&p, e))?;
+        writeln!(coupling_csv, "{COUPLING_HEADER}").map_err(|e| io(&p, e))?;
         let pvd = PvdWriter::create(dir.join("cells.pvd")).map_err(|e| e.to_string())?;
-        Ok(CellOutput {
+        Ok(Self::with(
+            dir,
+            pvd,
+            cells_csv,
+            coupling_csv,
+            scales,
+            force_unit_pn,
+        ))
+    }
+
+    /// Reopens the cell outputs of run directory `dir` to continue after the step of the
+    /// checkpoint `ckpt`: truncates `cells.csv`, `coupling.csv` and `cells.pvd` after that
+    /// step, removes later `cells/*.vtp`, and restores the writer's state from `ckpt`.
+    pub fn resume(
+        dir: &Path,
+        scales: OutputScales,
+        force_unit_pn: Real,
+        ckpt: &Checkpoint,
+    ) -> Result<Self, String> {
+        let step = ckpt.header.step;
+        let pairs = |name: &str| -> Result<Vec<(Real, Real)>, String> {
+            let v = ckpt
+                .get(name)
+                .ok_or_else(|| format!("{}: no '{name}' array", ckpt.source()))?;
+            if v.len() % 2 != 0 {
+                return Err(format!("{}: '{name}' has an odd length", ckpt.source()));
+            }
+            Ok(v.chunks_exact(2).map(|p| (p[0], p[1])).collect())
+        };
+        let (first, marker) = (pairs("output.cells.first")?, pairs("output.cells.marker")?);
+        fs::create_dir_all(dir.join("cells")).map_err(|e| io(dir, e))?;
+        let cells_csv = reopen_csv(&dir.join("cells.csv"), CELLS_HEADER, step)?;
+        let coupling_csv = reopen_csv(&dir.join("coupling.csv"), COUPLING_HEADER, step)?;
+        remove_step_files(&dir.join("cells"), "cell", ".vtp", step)?;
+        let pvd = reopen_pvd(&dir.join("cells.pvd"), step)?;
+        let mut out = Self::with(dir, pvd, cells_csv, coupling_csv, scales, force_unit_pn);
+        out.first = first;
+        out.marker = marker;
+        Ok(out)
+    }
+
+    /// The writer state a continued `cells.csv` needs, as named checkpoint arrays.
+    pub fn checkpoint_arrays(&self) -> Vec<(&'static str, Vec<f64>)> {
+        let flat = |v: &[(Real, Real)]| v.iter().flat_map(|&(a, b)| [a, b]).collect();
+        vec![
+            ("output.cells.first", flat(&self.first)),
+            ("output.cells.marker", flat(&self.marker)),
+        ]
+    }
+
+    fn with(
+        dir: &Path,
+        pvd: PvdWriter,
+        cells_csv: BufWriter<File>,
+        coupling_csv: BufWriter<File>,
+        scales: OutputScales,
+        force_unit_pn: Real,
+    ) -> Self {
+        CellOutput {
             dir: dir.to_path_buf(),
             pvd,
             cells_csv,
@@ -89,7 +151,7 @@ impl CellOutput {
             force: vec![],
             lambda: vec![],
             fbuf: vec![],
-        })
+        }
     }
 
     /// Appends the per-cell and coupling rows of the current state.

@@ -277,6 +277,19 @@ pub struct OutputSection {
     /// Write a diagnostics row every this many steps.
     #[serde(default = "default_diag")]
     pub diagnostics_every: u64,
+    /// Write a checkpoint (`checkpoints/step_NNNNNNNNN.ckpt`, see
+    /// [`crate::checkpoint`]) every this many steps; 0 = none on a schedule. With
+    /// checkpoints on (this or `checkpoint_interval`), the last step also writes one, so a
+    /// finished run can be extended. Ctrl-C / SIGTERM always writes one.
+    #[serde(default)]
+    pub checkpoint_every: u64,
+    /// Also write a checkpoint whenever the simulated time passes a multiple of this
+    /// interval (a time: `"1 ms"`; a plain number in dimensionless cases).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub checkpoint_interval: Option<Quantity>,
+    /// Keep the newest this many checkpoints (older ones are removed), at least 1.
+    #[serde(default = "default_keep")]
+    pub checkpoint_keep: u64,
 }
 
 fn default_every() -> u64 {
@@ -285,12 +298,38 @@ fn default_every() -> u64 {
 fn default_diag() -> u64 {
     1
 }
+fn default_keep() -> u64 {
+    2
+}
 
 impl Default for OutputSection {
     fn default() -> Self {
         OutputSection {
             fields_every: default_every(),
             diagnostics_every: default_diag(),
+            checkpoint_every: 0,
+            checkpoint_interval: None,
+            checkpoint_keep: default_keep(),
+        }
+    }
+}
+
+/// `output.checkpoint_interval` in solver time units (`ts`: the time scale in s).
+fn checkpoint_interval_of(
+    out: &OutputSection,
+    file: &str,
+    dimless: bool,
+    ts: Real,
+) -> Result<Option<Real>, ConfigError> {
+    let key = "output.checkpoint_interval";
+    match &out.checkpoint_interval {
+        None => Ok(None),
+        Some(q) => {
+            let v = q.si(file, key, Dim::TIME, dimless)? / ts;
+            if !(v.is_finite() && v > 0.0) {
+                return Err(cerr(file, key, "must be positive"));
+            }
+            Ok(Some(v))
         }
     }
 }
@@ -822,6 +861,10 @@ fn resolve(
             "Re = {reynolds:.3e}: the grid likely under-resolves this flow"
         ));
     }
+    if case.output.checkpoint_keep == 0 {
+        return Err(cerr(file, "output.checkpoint_keep", "must be at least 1"));
+    }
+    checkpoint_interval_of(&case.output, file, dimless, ts)?;
     let derived = Derived {
         reynolds,
         cfl,
@@ -1008,6 +1051,24 @@ pub fn reference() -> Vec<(&'static str, &'static str, &'static str, &'static st
             "steps between diagnostics.csv rows",
         ),
         (
+            "output.checkpoint_every",
+            "int",
+            "0",
+            "steps between checkpoints (checkpoints/step_N.ckpt; 0: none on a schedule). With checkpoints on, the last step writes one too; Ctrl-C / SIGTERM always does",
+        ),
+        (
+            "output.checkpoint_interval",
+            "time",
+            "—",
+            "also checkpoint whenever the simulated time passes a multiple of this",
+        ),
+        (
+            "output.checkpoint_keep",
+            "int",
+            "2",
+            "newest checkpoints kept (older ones are removed)",
+        ),
+        (
             "coupling.scheme",
             "dlm | dlm-paper | ib",
             "dlm",
@@ -1147,6 +1208,16 @@ pub fn reference() -> Vec<(&'static str, &'static str, &'static str, &'static st
 }
 
 impl ResolvedCase {
+    /// `output.checkpoint_interval` in solver time units (`None` if not given).
+    pub fn checkpoint_interval(&self) -> Result<Option<Real>, ConfigError> {
+        checkpoint_interval_of(
+            &self.file.output,
+            "case",
+            self.file.case.units == UnitSystem::Dimensionless,
+            self.derived.time_scale,
+        )
+    }
+
     /// The initial fluid state of the case (ghosts not yet filled; call
     /// [`cellflow_core::fluid::FluidSolver::prepare`]).
     pub fn initial_state(&self) -> Result<cellflow_core::fluid::FluidState, ConfigError> {

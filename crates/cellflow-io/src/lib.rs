@@ -1,10 +1,11 @@
 //! # cellflow-io
 //!
 //! Everything that touches files or text formats: case files (TOML, physical units),
-//! VTK and CSV writers, mesh readers and writers. Built on [`cellflow_core`], which does no I/O.
+//! VTK and CSV writers, checkpoints, mesh readers and writers. Built on [`cellflow_core`], which does no I/O.
 
 pub mod cell_output;
 pub mod cells;
+pub mod checkpoint;
 pub mod config;
 pub mod mesh_format;
 pub mod run_output;
