@@ -6,10 +6,8 @@
 //! checkpoints are refused with a message; SIGTERM stops a run with a checkpoint that
 //! `cellflow resume` continues.
 //!
-//! Every run here uses one rayon thread: the fluid step's direct solver removes the mean of
-//! the singular Poisson right-hand side with a rayon parallel sum whose association depends
-//! on work stealing, so with several threads two *uninterrupted* runs of the same case may
-//! already differ in the last bits (see the README, "Checkpoint and restart").
+//! The runs use two rayon threads: every parallel reduction in a step is deterministic
+//! (fixed chunks added in order), so the comparison is bitwise with several threads too.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -18,7 +16,7 @@ use cellflow_io::checkpoint::Checkpoint;
 
 fn bin() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_cellflow"));
-    c.env("RAYON_NUM_THREADS", "1");
+    c.env("RAYON_NUM_THREADS", "2");
     c
 }
 

@@ -153,22 +153,32 @@ impl<L: Location> Field<L> {
             )
     }
 
-    /// `(Σ v², max |v|, all finite)` over the interior, in one parallel pass.
+    /// `(Σ v², max |v|, all finite)` over the interior, in one parallel pass over the
+    /// z-planes. The sum is deterministic: each plane is summed serially and the plane sums
+    /// are added in order, so the result does not depend on the thread count or schedule
+    /// (a rayon `reduce` would group them differently from run to run).
     pub fn interior_stats(&self) -> (Real, Real, bool) {
-        self.interior_rows()
-            .map(|row| {
+        let s = self.shape;
+        let row = self.stride[1];
+        let plane = self.stride[2];
+        let per_plane: Vec<(Real, Real, bool)> = (GHOST..s[2] + GHOST)
+            .into_par_iter()
+            .map(|kk| {
                 let mut acc = (0.0, 0.0 as Real, true);
-                for v in row {
-                    acc.0 += v * v;
-                    acc.1 = acc.1.max(v.abs());
-                    acc.2 &= v.is_finite();
+                for jj in GHOST..s[1] + GHOST {
+                    let start = kk * plane + jj * row + GHOST;
+                    for &v in &self.data[start..start + s[0]] {
+                        acc.0 += v * v;
+                        acc.1 = acc.1.max(v.abs());
+                        acc.2 &= v.is_finite();
+                    }
                 }
                 acc
             })
-            .reduce(
-                || (0.0, 0.0, true),
-                |a, b| (a.0 + b.0, a.1.max(b.1), a.2 && b.2),
-            )
+            .collect();
+        per_plane
+            .into_iter()
+            .fold((0.0, 0.0, true), |a, b| (a.0 + b.0, a.1.max(b.1), a.2 && b.2))
     }
 
     /// The interior rows (x-lines without ghosts), as a parallel iterator.

@@ -106,6 +106,26 @@ pub struct DirectSolver {
     work: Vec<Real>,
     workers: Vec<Mutex<Worker>>,
     worker_dims: (usize, usize, usize, usize),
+    /// Partial sums of the gauge-fixing mean, one per fixed chunk (deterministic for any
+    /// thread count and schedule).
+    partials: Vec<Real>,
+}
+
+/// Chunk length of the deterministic parallel mean.
+const MEAN_CHUNK: usize = 4096;
+
+/// Removes the mean of `work`: partial sums over fixed chunks, added in order, so the
+/// result does not depend on how rayon schedules the chunks (a plain `par_iter().sum()`
+/// does, and made two runs of the same case differ in the last bits).
+fn remove_mean(work: &mut [Real], partials: &mut [Real]) {
+    let n = work.len();
+    let parts = &mut partials[..n.div_ceil(MEAN_CHUNK)];
+    parts
+        .par_iter_mut()
+        .zip(work.par_chunks(MEAN_CHUNK))
+        .for_each(|(p, c)| *p = c.iter().sum());
+    let mean = parts.iter().sum::<Real>() / n as Real;
+    work.par_iter_mut().for_each(|w| *w -= mean);
 }
 
 impl std::fmt::Debug for DirectSolver {
@@ -181,6 +201,7 @@ impl DirectSolver {
             plans,
             line_axis,
             work: vec![0.0; spec.len()],
+            partials: vec![0.0; spec.len().div_ceil(MEAN_CHUNK)],
             workers,
             worker_dims: (mmax, clen, cs, rs),
         };
@@ -766,8 +787,7 @@ impl EllipticSolver for DirectSolver {
         let singular = a == 0.0 && self.spec.has_constant_nullspace();
         let dims = self.spec.dims();
         if singular {
-            let mean = work.par_iter().sum::<Real>() / n as Real;
-            work.par_iter_mut().for_each(|w| *w -= mean);
+            remove_mean(work, &mut self.partials);
         }
         let plans = &self.plans;
         let workers = &self.workers;
@@ -792,8 +812,7 @@ impl EllipticSolver for DirectSolver {
                 Self::transform_axis(work, dims, 0, workers, &plans[0], false);
             }
             if singular {
-                let mean = work.par_iter().sum::<Real>() / n as Real;
-                work.par_iter_mut().for_each(|w| *w -= mean);
+                remove_mean(work, &mut self.partials);
             }
             return Ok(SolveStats {
                 iterations: 1,
@@ -848,8 +867,7 @@ impl EllipticSolver for DirectSolver {
             }
         }
         if singular {
-            let mean = work.par_iter().sum::<Real>() / n as Real;
-            work.par_iter_mut().for_each(|w| *w -= mean);
+            remove_mean(work, &mut self.partials);
         }
         Ok(SolveStats {
             iterations: 1,
