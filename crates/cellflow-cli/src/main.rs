@@ -64,9 +64,10 @@ enum Command {
         set: Vec<String>,
     },
     /// Timing runs: `fluid` (projection step and solvers), `membrane` (membrane forces),
-    /// `levelset` (level-set bending), `coupling` (spreading/interpolation, coupled step).
+    /// `levelset` (level-set bending), `coupling` (spreading/interpolation, coupled step),
+    /// `tank-treading` (one step of the paper's tank-treading case at 80³, its split).
     Bench {
-        /// What to time: fluid, membrane, levelset or coupling.
+        /// What to time: fluid, membrane, levelset, coupling or tank-treading.
         name: String,
         /// Grid sizes (cells per side) for `fluid`.
         #[arg(long, value_delimiter = ',', default_value = "64,128")]
@@ -164,8 +165,12 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                 print_table(&cellflow_validation::bench_coupling::bench_coupled(reps)?);
                 Ok(ExitCode::SUCCESS)
             }
+            "tank-treading" => {
+                print_table(&cellflow_validation::bench_flowcases::bench_tank_treading(reps)?);
+                Ok(ExitCode::SUCCESS)
+            }
             other => Err(format!(
-                "unknown benchmark '{other}' (known: fluid, membrane, levelset, coupling)"
+                "unknown benchmark '{other}' (known: fluid, membrane, levelset, coupling, tank-treading)"
             )),
         },
         Command::Validate {

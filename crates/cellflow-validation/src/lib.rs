@@ -6,12 +6,14 @@
 //! pass/fail verdict per criterion, plus the series to plot.
 
 pub mod bench_coupling;
+pub mod bench_flowcases;
 pub mod bench_fluid;
 pub mod bench_levelset;
 pub mod bench_membrane;
 pub mod channel;
 pub mod coupling;
 pub mod ellipsoid_curvature;
+pub mod jeffery;
 pub mod keller_skalak;
 pub mod report;
 pub mod shear_cell;
@@ -64,6 +66,11 @@ pub fn registry() -> Vec<Validation> {
             "RBC tank-treading in shear: frequency, inclination, swinging vs Keller–Skalak and rheoscope data (§4.4)",
             tank_treading::tank_treading,
         ),
+        (
+            "jeffery",
+            "stiff platelet flipping in shear: θ(t) and period vs Jeffery's orbit (§4.5)",
+            jeffery::jeffery,
+        ),
     ]
 }
 
@@ -73,6 +80,32 @@ mod tests {
     fn channel_flows_quick_passes() {
         let r = crate::channel::channel_flows(true).unwrap();
         assert!(r.passed(), "{}", r.markdown());
+    }
+
+    /// The quick tank-treading run (32³, 300 vertices, γ̇ = 45 1/s, ~1 revolution after the
+    /// transient): tank-treads, θ̄ within 2° of Keller–Skalak, frequency within 20 % of KS and
+    /// 25 % of the full run's, drifts below 5 %.
+    #[test]
+    fn tank_treading_quick_passes() {
+        let r = crate::tank_treading::tank_treading(true).unwrap();
+        assert!(r.passed(), "{}", r.markdown());
+    }
+
+    /// The quick Jeffery run (40³, one flip of the S2/S1 = 0.47 platelet): it flips, keeps
+    /// its shape and rotates rigidly. Its half period is 11 % above Jeffery's at this
+    /// resolution (S2 = 1.9 h), so the 10 % criterion fails in the report; here the
+    /// deviation is held below 15 % so that a regression shows.
+    #[test]
+    fn jeffery_quick_flips_rigidly_and_tracks_the_period() {
+        let r = crate::jeffery::jeffery(true).unwrap();
+        for c in &r.criteria {
+            if c.name.contains("half period") {
+                let dev = (c.measured / c.reference - 1.0).abs();
+                assert!(dev < 0.15, "half period off by {dev}: {}", r.markdown());
+            } else {
+                assert!(c.pass, "{}: {}", c.name, r.markdown());
+            }
+        }
     }
 
     #[test]

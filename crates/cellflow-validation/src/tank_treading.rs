@@ -4,8 +4,8 @@
 //!
 //! Set-up (the case file): Evans–Fung RBC, disc initially in the flow–vorticity plane, box of
 //! 20 µm, walls at y = ±10 µm moving at ±U (γ̇ = 2U/L), periodic in x and z, outer viscosity
-//! 35 cP (Tran-Son-Tay's dextran medium), Re = ρUL/μ = 0.01 as in the paper (the density is
-//! set to give it at every shear rate), stretching-calibrated membrane (μ₀ = 4.5 µN/m,
+//! 35 cP (Tran-Son-Tay's dextran medium), Re = ρUL/μ = 0.01 at γ̇ = 30 1/s as in the paper
+//! (the same fluid at every shear rate, so Re ∝ γ̇), stretching-calibrated membrane (μ₀ = 4.5 µN/m,
 //! k_c = 8e-20 J, k_t = 3 µN/m) with Fedosov's global area and volume moduli at this mesh
 //! resolution. The fictitious-domain method has one viscosity: λ = μ_in/μ_out = 1, while the
 //! experiments had λ ≈ 0.29 (10 cP cytoplasm in 35 cP dextran). Keller–Skalak predicts
@@ -18,8 +18,8 @@
 //! equivalent ellipsoid (KS order a1, a2 in the shear plane, a3 along the vorticity), and the
 //! volume and area drift. Criteria: every marker completes a full revolution after the
 //! transient, θ̄ within 2° of KS θ* (λ = 1) for the simulated ellipsoid, the frequency within
-//! 20 % of KS ν* (λ = 1), drifts below 2 %; `--quick` (coarse grid) also asserts its
-//! frequency within 25 % of the full run's at the same shear rate.
+//! 20 % of KS ν* (λ = 1), drifts below 2 % (5 % on the coarse quick grid); `--quick` also
+//! asserts its frequency within 25 % of the full run's at the same shear rate.
 
 use serde_json::json;
 
@@ -32,11 +32,9 @@ const CASE_FILE: &str = "cases/tank-treading.toml";
 const TST: &str = include_str!("../../../validation/data/tran_son_tay1984_table1_ttf.csv");
 const FISCHER: &str = include_str!("../../../validation/data/fischer1980_table1_single_cell.csv");
 
-/// Outer viscosity of the case (Pa·s) and the bounded length (m): Re = ρ U L / μ.
+/// Outer viscosity of the case (Pa·s) and the bounded length (m).
 const MU: f64 = 35e-3;
 const LENGTH: f64 = 20e-6;
-/// The paper's Reynolds number.
-const REYNOLDS: f64 = 0.01;
 /// Viscosity ratio of the experiments (10 cP cytoplasm / 35 cP dextran).
 const LAMBDA_EXP: f64 = 10.0 / 35.0;
 /// f/γ̇ of the full run at γ̇ = 45 s⁻¹ (docs/validation/tank-treading.json), the reference
@@ -83,19 +81,24 @@ pub struct RateResult {
     pub wall: f64,
     /// Analysis window start (s).
     pub t_from: f64,
+    /// Reynolds number ρUL/μ of the run.
+    pub reynolds: f64,
     /// The trace.
     pub trace: ShearTrace,
 }
 
 /// Runs one shear rate.
-pub fn run_rate(gd: f64, res: Resolution, revolutions: f64, t_max: f64) -> Result<RateResult, String> {
+pub fn run_rate(
+    gd: f64,
+    res: Resolution,
+    revolutions: f64,
+    t_max: f64,
+) -> Result<RateResult, String> {
     let u = 0.5 * gd * LENGTH; // m/s
-    let rho = REYNOLDS * MU / (u * LENGTH);
     let um_s = u * 1e6;
     let overrides = vec![
         format!("walls.y_low=[\"{} um/s\", \"0 um/s\", \"0 um/s\"]", -um_s),
         format!("walls.y_high=[\"{um_s} um/s\", \"0 um/s\", \"0 um/s\"]"),
-        format!("fluid.density=\"{rho} kg/m^3\""),
         format!("domain.cells=[{0}, {0}, {0}]", res.cells),
         format!("cells.0.vertices={}", res.vertices),
         format!("time.dt=\"{} s\"", res.dt),
@@ -109,22 +112,18 @@ pub fn run_rate(gd: f64, res: Resolution, revolutions: f64, t_max: f64) -> Resul
         every,
         StopRule::Revolutions(revolutions, t_max),
     )?;
-    let re = run.case.derived.reynolds;
-    if (re / REYNOLDS - 1.0).abs() > 1e-6 {
-        return Err(format!("Re = {re}, expected {REYNOLDS}: the case file's viscosity or box changed"));
-    }
+    let reynolds = run.case.derived.reynolds;
     let tr = run.trace;
     // Transient: until the markers' mean angle has turned by π.
     let mean_angle: Vec<f64> = (0..tr.t.len())
         .map(|i| tr.markers.iter().map(|m| m[i]).sum::<f64>() / tr.markers.len() as f64)
         .collect();
-    let t_from = tr
-        .t
-        .iter()
-        .zip(&mean_angle)
-        .find(|(_, &a)| mean_angle[0] - a >= std::f64::consts::PI)
-        .map(|(&t, _)| t)
-        .unwrap_or(f64::INFINITY);
+    let t_from =
+        tr.t.iter()
+            .zip(&mean_angle)
+            .find(|(_, &a)| mean_angle[0] - a >= std::f64::consts::PI)
+            .map(|(&t, _)| t)
+            .unwrap_or(f64::INFINITY);
     let two_pi = 2.0 * std::f64::consts::PI;
     let mut freqs = Vec::new();
     let mut revs = f64::INFINITY;
@@ -181,6 +180,7 @@ pub fn run_rate(gd: f64, res: Resolution, revolutions: f64, t_max: f64) -> Resul
         steps: tr.steps,
         wall: tr.wall,
         t_from,
+        reynolds,
         trace: tr,
     })
 }
@@ -217,9 +217,9 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
             Resolution {
                 cells: 40,
                 vertices: 500,
-                dt: 1e-4,
+                dt: 8e-5,
             },
-            vec![15.0, 28.6, 45.0],
+            vec![20.0, 30.0, 45.0],
             2.5,
             5.0,
         )
@@ -236,7 +236,7 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
         "dt_s": res.dt,
         "outer_viscosity_pa_s": MU,
         "viscosity_ratio": 1.0,
-        "reynolds": REYNOLDS,
+        "reynolds": results.iter().map(|r| r.reynolds).collect::<Vec<_>>(),
         "shear_rates_per_s": rates,
         "t_max_s": t_max,
         "stop_revolutions": revolutions,
@@ -250,13 +250,31 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
         report.metric(format!("{tag}: TT frequency"), r.frequency, "rad/s");
         report.metric(format!("{tag}: f/γ̇"), r.frequency / r.shear_rate, "");
         report.metric(format!("{tag}: mean inclination"), r.theta_mean, "deg");
-        report.metric(format!("{tag}: swinging amplitude"), r.theta_amplitude, "deg");
+        report.metric(
+            format!("{tag}: swinging amplitude"),
+            r.theta_amplitude,
+            "deg",
+        );
         report.metric(format!("{tag}: KS θ* (λ = 1)"), r.ks[0].0, "deg");
         report.metric(format!("{tag}: KS ν* (λ = 1)"), r.ks[0].1, "rad/s");
         report.metric(format!("{tag}: KS ν* (λ = 0.29)"), r.ks[1].1, "rad/s");
-        report.check_ge(format!("{tag}: revolutions after the transient (every marker)"), r.revolutions, 1.0);
-        report.check_abs(format!("{tag}: θ̄ vs KS θ* (λ = 1), deg"), r.theta_mean, r.ks[0].0, 2.0);
-        report.check_rel(format!("{tag}: frequency vs KS ν* (λ = 1)"), r.frequency, r.ks[0].1, 0.2);
+        report.check_ge(
+            format!("{tag}: revolutions after the transient (every marker)"),
+            r.revolutions,
+            1.0,
+        );
+        report.check_abs(
+            format!("{tag}: θ̄ vs KS θ* (λ = 1), deg"),
+            r.theta_mean,
+            r.ks[0].0,
+            2.0,
+        );
+        report.check_rel(
+            format!("{tag}: frequency vs KS ν* (λ = 1)"),
+            r.frequency,
+            r.ks[0].1,
+            0.2,
+        );
         report.check_le(format!("{tag}: max |ΔV/V₀|"), r.drift[0], drift_bound);
         report.check_le(format!("{tag}: max |ΔA/A₀|"), r.drift[1], drift_bound);
         rows.push(vec![
@@ -284,7 +302,8 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
         }
     }
     report.tables.push(Table {
-        title: "Simulated tank-treading (λ = 1) and Keller–Skalak for the simulated ellipsoid".into(),
+        title: "Simulated tank-treading (λ = 1) and Keller–Skalak for the simulated ellipsoid"
+            .into(),
         header: vec![
             "γ̇ (1/s)".into(),
             "f (rad/s) ± half marker spread".into(),
@@ -319,7 +338,10 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
             "Fischer 1980 (one cell, 23 cP)".into(),
             r[0].clone(),
             format!("{:.2}", 2.0 * std::f64::consts::PI * num(&r[1])),
-            format!("{:.4}", 2.0 * std::f64::consts::PI * num(&r[1]) / num(&r[0])),
+            format!(
+                "{:.4}",
+                2.0 * std::f64::consts::PI * num(&r[1]) / num(&r[0])
+            ),
             r[4].clone(),
         ]);
     }
@@ -348,15 +370,27 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
         results.iter().map(|r| r.shear_rate).collect(),
         results.iter().map(|r| r.frequency).collect(),
     )];
-    if let Some(r) = results.iter().find(|r| r.shear_rate == 28.6).or(results.first()) {
+    if let Some(r) = results
+        .iter()
+        .find(|r| r.shear_rate == 30.0)
+        .or(results.first())
+    {
         let shape = KsShape::new(r.axes[0], r.axes[1], r.axes[2]);
-        for (lam, label) in [(1.0, "KS, simulated shape, λ = 1"), (LAMBDA_EXP, "KS, simulated shape, λ = 0.29")] {
+        for (lam, label) in [
+            (1.0, "KS, simulated shape, λ = 1"),
+            (LAMBDA_EXP, "KS, simulated shape, λ = 0.29"),
+        ] {
             series.push(Series::line(
                 label,
                 gd_line.clone(),
                 gd_line
                     .iter()
-                    .map(|&g| shape.steady(g, lam).map(|(_, n)| n.abs()).unwrap_or(f64::NAN))
+                    .map(|&g| {
+                        shape
+                            .steady(g, lam)
+                            .map(|(_, n)| n.abs())
+                            .unwrap_or(f64::NAN)
+                    })
                     .collect(),
             ));
         }
@@ -372,7 +406,10 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
     series.push(Series::points(
         "Fischer 1980 (one cell)",
         fis_d.iter().map(|r| num(&r[0])).collect(),
-        fis_d.iter().map(|r| 2.0 * std::f64::consts::PI * num(&r[1])).collect(),
+        fis_d
+            .iter()
+            .map(|r| 2.0 * std::f64::consts::PI * num(&r[1]))
+            .collect(),
     ));
     report.plots.push(Plot {
         title: "Tank-treading frequency vs shear rate".into(),
@@ -393,8 +430,14 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
                 "cellflow θ̄ and swing",
                 results.iter().map(|r| r.shear_rate).collect(),
                 results.iter().map(|r| r.theta_mean).collect(),
-                results.iter().map(|r| r.theta_mean - r.theta_amplitude).collect(),
-                results.iter().map(|r| r.theta_mean + r.theta_amplitude).collect(),
+                results
+                    .iter()
+                    .map(|r| r.theta_mean - r.theta_amplitude)
+                    .collect(),
+                results
+                    .iter()
+                    .map(|r| r.theta_mean + r.theta_amplitude)
+                    .collect(),
             ),
             Series::points(
                 "KS θ* (λ = 1, simulated shape)",
@@ -408,7 +451,11 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
             ),
         ],
     });
-    if let Some(r) = results.iter().find(|r| r.shear_rate == 28.6).or(results.first()) {
+    if let Some(r) = results
+        .iter()
+        .find(|r| r.shear_rate == 30.0)
+        .or(results.first())
+    {
         let tr = &r.trace;
         report.plots.push(Plot {
             title: format!("γ̇ = {} 1/s: inclination and marker angle", r.shear_rate),
@@ -417,11 +464,18 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
             log_x: false,
             log_y: false,
             series: vec![
-                Series::line("θ (deg)", tr.t.clone(), tr.theta.iter().map(|v| v.to_degrees()).collect()),
+                Series::line(
+                    "θ (deg)",
+                    tr.t.clone(),
+                    tr.theta.iter().map(|v| v.to_degrees()).collect(),
+                ),
                 Series::line(
                     "marker 0 angle / 10 (deg)",
                     tr.t.clone(),
-                    tr.markers[0].iter().map(|v| v.to_degrees() / 10.0).collect(),
+                    tr.markers[0]
+                        .iter()
+                        .map(|v| v.to_degrees() / 10.0)
+                        .collect(),
                 ),
             ],
         });
