@@ -176,9 +176,9 @@ impl<L: Location> Field<L> {
                 acc
             })
             .collect();
-        per_plane
-            .into_iter()
-            .fold((0.0, 0.0, true), |a, b| (a.0 + b.0, a.1.max(b.1), a.2 && b.2))
+        per_plane.into_iter().fold((0.0, 0.0, true), |a, b| {
+            (a.0 + b.0, a.1.max(b.1), a.2 && b.2)
+        })
     }
 
     /// The interior rows (x-lines without ghosts), as a parallel iterator.

@@ -121,14 +121,18 @@ pub fn jeffery_angle(t: f64, r: f64, shear_rate: f64) -> f64 {
 mod tests {
     use super::*;
 
-    const TST_KS: &str = include_str!("../../../validation/data/keller_skalak_predictions_tst1984_geometry.csv");
+    const TST_KS: &str =
+        include_str!("../../../validation/data/keller_skalak_predictions_tst1984_geometry.csv");
 
     /// The derived table of `../shared/data`: KS (d = 0, λ = 10/35) for the five
     /// Tran-Son-Tay 1984 young-cell ellipsoids — θ to 0.01°, ν to 0.01 rad/s.
     #[test]
     fn reproduces_the_keller_skalak_table_for_tran_son_tay_geometry() {
         let mut rows = 0;
-        for line in TST_KS.lines().filter(|l| !l.starts_with('#') && !l.starts_with("shear")) {
+        for line in TST_KS
+            .lines()
+            .filter(|l| !l.starts_with('#') && !l.starts_with("shear"))
+        {
             let v: Vec<f64> = line.split(',').map(|x| x.trim().parse().unwrap()).collect();
             let (gd, a, b, c) = (v[0], v[1], v[2], v[3]);
             let shape = KsShape::new(a, b, c);
@@ -139,7 +143,11 @@ mod tests {
                 theta.to_degrees(),
                 v[6]
             );
-            assert!((nu.abs() - v[7]).abs() < 0.01, "γ̇ = {gd}: ν = {nu} vs {}", v[7]);
+            assert!(
+                (nu.abs() - v[7]).abs() < 0.01,
+                "γ̇ = {gd}: ν = {nu} vs {}",
+                v[7]
+            );
             rows += 1;
         }
         assert_eq!(rows, 5);
@@ -166,7 +174,10 @@ mod tests {
         let mut prev = jeffery_angle(0.0, r, g);
         for i in 1..=1000 {
             let th = jeffery_angle(i as f64 * t / 1000.0, r, g);
-            assert!(th <= prev + 1e-12 && prev - th < 0.1, "step {i}: {prev} → {th}");
+            assert!(
+                th <= prev + 1e-12 && prev - th < 0.1,
+                "step {i}: {prev} → {th}"
+            );
             prev = th;
         }
         assert!((prev + 2.0 * std::f64::consts::PI).abs() < 1e-9, "{prev}");

@@ -123,7 +123,10 @@ impl Sampler {
         let iz = (0..3)
             .max_by(|&i, &j| s.axes[i].z.abs().total_cmp(&s.axes[j].z.abs()))
             .unwrap_or(2);
-        let mut inplane: Vec<f64> = (0..3).filter(|&i| i != iz).map(|i| s.semi_axes[i]).collect();
+        let mut inplane: Vec<f64> = (0..3)
+            .filter(|&i| i != iz)
+            .map(|i| s.semi_axes[i])
+            .collect();
         inplane.sort_by(|a, b| b.total_cmp(a));
         let l = self.length_um;
         tr.ks_axes
@@ -160,9 +163,13 @@ pub fn run_shear_case(
 ) -> Result<ShearRun, String> {
     let rc = parse_case_in(text, file, overrides, None).map_err(|e| e.to_string())?;
     if rc.cells.len() != 1 {
-        return Err(format!("{file}: expected one cell, found {}", rc.cells.len()));
+        return Err(format!(
+            "{file}: expected one cell, found {}",
+            rc.cells.len()
+        ));
     }
-    let mut solver: CoupledSolver = build_coupled_solver(&rc).map_err(|e| format!("{file}: {e}"))?;
+    let mut solver: CoupledSolver =
+        build_coupled_solver(&rc).map_err(|e| format!("{file}: {e}"))?;
     let mut state = initial_coupled_state(&rc, &solver).map_err(|e| format!("{file}: {e}"))?;
     let tris = solver.cells()[0]
         .triangles()
@@ -189,9 +196,13 @@ pub fn run_shear_case(
     };
     let mut n = 0u64;
     loop {
-        let st = solver
-            .step(&mut state, rc.dt)
-            .map_err(|e| format!("{file}: step {} (t = {:.4e} s): {e}", n + 1, state.fluid.time * ts))?;
+        let st = solver.step(&mut state, rc.dt).map_err(|e| {
+            format!(
+                "{file}: step {} (t = {:.4e} s): {e}",
+                n + 1,
+                state.fluid.time * ts
+            )
+        })?;
         n += 1;
         tr.max_slip = tr.max_slip.max(st.slip);
         let t = state.fluid.time * ts;
@@ -220,7 +231,10 @@ pub fn run_shear_case(
     }
     tr.steps = n;
     tr.wall = start.elapsed().as_secs_f64();
-    Ok(ShearRun { case: rc, trace: tr })
+    Ok(ShearRun {
+        case: rc,
+        trace: tr,
+    })
 }
 
 /// Times where the decreasing series `y` crosses `y(t_from) − step·k`, k = 1, 2, …,
@@ -260,7 +274,10 @@ mod tests {
         // φ(t) = −(ωt + 0.4 sin 2ωt): non-uniform angular speed, period 2π/ω.
         let w = 3.0;
         let t: Vec<f64> = (0..4000).map(|i| i as f64 * 1e-3).collect();
-        let y: Vec<f64> = t.iter().map(|&s| -(w * s + 0.4 * (2.0 * w * s).sin())).collect();
+        let y: Vec<f64> = t
+            .iter()
+            .map(|&s| -(w * s + 0.4 * (2.0 * w * s).sin()))
+            .collect();
         let c = crossing_times(&t, &y, 0.5, 2.0 * std::f64::consts::PI);
         let p = mean_period(&c).unwrap();
         assert!((p - 2.0 * std::f64::consts::PI / w).abs() < 1e-5, "{p}");
@@ -272,6 +289,9 @@ mod tests {
         for raw in [3.1, -3.1, -3.0] {
             prev = unwrap(prev, raw, 2.0 * std::f64::consts::PI);
         }
-        assert!((prev - (-3.0 + 2.0 * std::f64::consts::PI)).abs() < 1e-12, "{prev}");
+        assert!(
+            (prev - (-3.0 + 2.0 * std::f64::consts::PI)).abs() < 1e-12,
+            "{prev}"
+        );
     }
 }

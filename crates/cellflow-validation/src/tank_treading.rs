@@ -88,7 +88,12 @@ pub struct RateResult {
 }
 
 /// Runs one shear rate.
-pub fn run_rate(gd: f64, res: Resolution, revolutions: f64, t_max: f64) -> Result<RateResult, String> {
+pub fn run_rate(
+    gd: f64,
+    res: Resolution,
+    revolutions: f64,
+    t_max: f64,
+) -> Result<RateResult, String> {
     let u = 0.5 * gd * LENGTH; // m/s
     let rho = REYNOLDS * MU / (u * LENGTH);
     let um_s = u * 1e6;
@@ -111,20 +116,21 @@ pub fn run_rate(gd: f64, res: Resolution, revolutions: f64, t_max: f64) -> Resul
     )?;
     let re = run.case.derived.reynolds;
     if (re / REYNOLDS - 1.0).abs() > 1e-6 {
-        return Err(format!("Re = {re}, expected {REYNOLDS}: the case file's viscosity or box changed"));
+        return Err(format!(
+            "Re = {re}, expected {REYNOLDS}: the case file's viscosity or box changed"
+        ));
     }
     let tr = run.trace;
     // Transient: until the markers' mean angle has turned by π.
     let mean_angle: Vec<f64> = (0..tr.t.len())
         .map(|i| tr.markers.iter().map(|m| m[i]).sum::<f64>() / tr.markers.len() as f64)
         .collect();
-    let t_from = tr
-        .t
-        .iter()
-        .zip(&mean_angle)
-        .find(|(_, &a)| mean_angle[0] - a >= std::f64::consts::PI)
-        .map(|(&t, _)| t)
-        .unwrap_or(f64::INFINITY);
+    let t_from =
+        tr.t.iter()
+            .zip(&mean_angle)
+            .find(|(_, &a)| mean_angle[0] - a >= std::f64::consts::PI)
+            .map(|(&t, _)| t)
+            .unwrap_or(f64::INFINITY);
     let two_pi = 2.0 * std::f64::consts::PI;
     let mut freqs = Vec::new();
     let mut revs = f64::INFINITY;
@@ -250,13 +256,31 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
         report.metric(format!("{tag}: TT frequency"), r.frequency, "rad/s");
         report.metric(format!("{tag}: f/γ̇"), r.frequency / r.shear_rate, "");
         report.metric(format!("{tag}: mean inclination"), r.theta_mean, "deg");
-        report.metric(format!("{tag}: swinging amplitude"), r.theta_amplitude, "deg");
+        report.metric(
+            format!("{tag}: swinging amplitude"),
+            r.theta_amplitude,
+            "deg",
+        );
         report.metric(format!("{tag}: KS θ* (λ = 1)"), r.ks[0].0, "deg");
         report.metric(format!("{tag}: KS ν* (λ = 1)"), r.ks[0].1, "rad/s");
         report.metric(format!("{tag}: KS ν* (λ = 0.29)"), r.ks[1].1, "rad/s");
-        report.check_ge(format!("{tag}: revolutions after the transient (every marker)"), r.revolutions, 1.0);
-        report.check_abs(format!("{tag}: θ̄ vs KS θ* (λ = 1), deg"), r.theta_mean, r.ks[0].0, 2.0);
-        report.check_rel(format!("{tag}: frequency vs KS ν* (λ = 1)"), r.frequency, r.ks[0].1, 0.2);
+        report.check_ge(
+            format!("{tag}: revolutions after the transient (every marker)"),
+            r.revolutions,
+            1.0,
+        );
+        report.check_abs(
+            format!("{tag}: θ̄ vs KS θ* (λ = 1), deg"),
+            r.theta_mean,
+            r.ks[0].0,
+            2.0,
+        );
+        report.check_rel(
+            format!("{tag}: frequency vs KS ν* (λ = 1)"),
+            r.frequency,
+            r.ks[0].1,
+            0.2,
+        );
         report.check_le(format!("{tag}: max |ΔV/V₀|"), r.drift[0], drift_bound);
         report.check_le(format!("{tag}: max |ΔA/A₀|"), r.drift[1], drift_bound);
         rows.push(vec![
@@ -284,7 +308,8 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
         }
     }
     report.tables.push(Table {
-        title: "Simulated tank-treading (λ = 1) and Keller–Skalak for the simulated ellipsoid".into(),
+        title: "Simulated tank-treading (λ = 1) and Keller–Skalak for the simulated ellipsoid"
+            .into(),
         header: vec![
             "γ̇ (1/s)".into(),
             "f (rad/s) ± half marker spread".into(),
@@ -319,7 +344,10 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
             "Fischer 1980 (one cell, 23 cP)".into(),
             r[0].clone(),
             format!("{:.2}", 2.0 * std::f64::consts::PI * num(&r[1])),
-            format!("{:.4}", 2.0 * std::f64::consts::PI * num(&r[1]) / num(&r[0])),
+            format!(
+                "{:.4}",
+                2.0 * std::f64::consts::PI * num(&r[1]) / num(&r[0])
+            ),
             r[4].clone(),
         ]);
     }
@@ -348,15 +376,27 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
         results.iter().map(|r| r.shear_rate).collect(),
         results.iter().map(|r| r.frequency).collect(),
     )];
-    if let Some(r) = results.iter().find(|r| r.shear_rate == 28.6).or(results.first()) {
+    if let Some(r) = results
+        .iter()
+        .find(|r| r.shear_rate == 28.6)
+        .or(results.first())
+    {
         let shape = KsShape::new(r.axes[0], r.axes[1], r.axes[2]);
-        for (lam, label) in [(1.0, "KS, simulated shape, λ = 1"), (LAMBDA_EXP, "KS, simulated shape, λ = 0.29")] {
+        for (lam, label) in [
+            (1.0, "KS, simulated shape, λ = 1"),
+            (LAMBDA_EXP, "KS, simulated shape, λ = 0.29"),
+        ] {
             series.push(Series::line(
                 label,
                 gd_line.clone(),
                 gd_line
                     .iter()
-                    .map(|&g| shape.steady(g, lam).map(|(_, n)| n.abs()).unwrap_or(f64::NAN))
+                    .map(|&g| {
+                        shape
+                            .steady(g, lam)
+                            .map(|(_, n)| n.abs())
+                            .unwrap_or(f64::NAN)
+                    })
                     .collect(),
             ));
         }
@@ -372,7 +412,10 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
     series.push(Series::points(
         "Fischer 1980 (one cell)",
         fis_d.iter().map(|r| num(&r[0])).collect(),
-        fis_d.iter().map(|r| 2.0 * std::f64::consts::PI * num(&r[1])).collect(),
+        fis_d
+            .iter()
+            .map(|r| 2.0 * std::f64::consts::PI * num(&r[1]))
+            .collect(),
     ));
     report.plots.push(Plot {
         title: "Tank-treading frequency vs shear rate".into(),
@@ -393,8 +436,14 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
                 "cellflow θ̄ and swing",
                 results.iter().map(|r| r.shear_rate).collect(),
                 results.iter().map(|r| r.theta_mean).collect(),
-                results.iter().map(|r| r.theta_mean - r.theta_amplitude).collect(),
-                results.iter().map(|r| r.theta_mean + r.theta_amplitude).collect(),
+                results
+                    .iter()
+                    .map(|r| r.theta_mean - r.theta_amplitude)
+                    .collect(),
+                results
+                    .iter()
+                    .map(|r| r.theta_mean + r.theta_amplitude)
+                    .collect(),
             ),
             Series::points(
                 "KS θ* (λ = 1, simulated shape)",
@@ -408,7 +457,11 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
             ),
         ],
     });
-    if let Some(r) = results.iter().find(|r| r.shear_rate == 28.6).or(results.first()) {
+    if let Some(r) = results
+        .iter()
+        .find(|r| r.shear_rate == 28.6)
+        .or(results.first())
+    {
         let tr = &r.trace;
         report.plots.push(Plot {
             title: format!("γ̇ = {} 1/s: inclination and marker angle", r.shear_rate),
@@ -417,11 +470,18 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
             log_x: false,
             log_y: false,
             series: vec![
-                Series::line("θ (deg)", tr.t.clone(), tr.theta.iter().map(|v| v.to_degrees()).collect()),
+                Series::line(
+                    "θ (deg)",
+                    tr.t.clone(),
+                    tr.theta.iter().map(|v| v.to_degrees()).collect(),
+                ),
                 Series::line(
                     "marker 0 angle / 10 (deg)",
                     tr.t.clone(),
-                    tr.markers[0].iter().map(|v| v.to_degrees() / 10.0).collect(),
+                    tr.markers[0]
+                        .iter()
+                        .map(|v| v.to_degrees() / 10.0)
+                        .collect(),
                 ),
             ],
         });

@@ -576,7 +576,11 @@ impl ForceKernel {
     }
 
     /// Mean curvatures `Mᵢ/Aᵢ` and barycentric areas `Aᵢ` (passes T1, E1).
-    pub(crate) fn curvatures(&self, x: &[Vec3], bending: BendingData<'_>) -> (Vec<Real>, Vec<Real>) {
+    pub(crate) fn curvatures(
+        &self,
+        x: &[Vec3],
+        bending: BendingData<'_>,
+    ) -> (Vec<Real>, Vec<Real>) {
         let terms = Terms {
             bending: Some(bending),
             ..Terms::default()
