@@ -146,3 +146,96 @@ fn level_set_bending_is_selectable_in_a_case_file() {
     assert!(csv.lines().count() >= 3, "{csv}");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+#[test]
+fn bad_propulsion_keys_and_values_are_refused_by_key() {
+    let case = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../cases/swimming.toml");
+    let cases = [
+        (
+            vec!["cells.0.propulsion.thrust=\"-1 pN\""],
+            "cells[0].propulsion.thrust",
+            "≥ 0",
+        ),
+        (
+            vec!["cells.0.propulsion.thrust=\"1 um\""],
+            "cells[0].propulsion.thrust",
+            "pN",
+        ),
+        (
+            vec!["cells.0.propulsion.thrus=\"1 pN\""],
+            "unknown field",
+            "thrus",
+        ),
+        (
+            vec!["cells.0.propulsion.bundle_length=\"0 um\""],
+            "cells[0].propulsion.bundle_length",
+            "positive",
+        ),
+        (
+            vec!["cells.0.propulsion.bundle_points=0"],
+            "cells[0].propulsion.bundle_points",
+            "1..=10000",
+        ),
+        (
+            vec!["cells.0.propulsion.tilt=95"],
+            "cells[0].propulsion.tilt",
+            "(−90, 90)",
+        ),
+        (
+            vec!["cells.0.propulsion.bundle_radius=\"0 um\""],
+            "cells[0].propulsion.bundle_radius",
+            "torque dipole",
+        ),
+        (
+            // A wall at x = −5 µm: the bundle behind the body (x < −3.5 µm) reaches it.
+            vec!["domain.topology=[\"bounded\", \"periodic\", \"periodic\"]"],
+            "cells[0].propulsion.bundle_length",
+            "outside the domain",
+        ),
+    ];
+    for (sets, key, what) in cases {
+        let d = tmp("badprop");
+        let out = d.join("out");
+        let mut cmd = bin();
+        cmd.arg("run").arg(&case).arg("--out").arg(&out);
+        for s in &sets {
+            cmd.args(["--set", s]);
+        }
+        let o = cmd.output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{sets:?} was accepted");
+        assert!(err.contains(key) && err.contains(what), "{sets:?}: {err}");
+        assert!(!out.exists(), "{sets:?}: wrote {}", out.display());
+        let _ = std::fs::remove_dir_all(&d);
+    }
+}
+
+#[test]
+fn swimming_case_runs_and_swims_forward() {
+    let case = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../cases/swimming.toml");
+    let d = tmp("swim");
+    let out = d.join("out");
+    let o = bin()
+        .arg("run")
+        .arg(&case)
+        .arg("--out")
+        .arg(&out)
+        .args([
+            "--set",
+            "time.end=\"0.004 s\"",
+            "--set",
+            "output.diagnostics_every=50",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(out.join("cells.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "cx").unwrap();
+    let x = |line: &str| -> f64 { line.split(',').nth(col).unwrap().parse().unwrap() };
+    let first = x(csv.lines().nth(1).unwrap());
+    let last = x(csv.lines().last().unwrap());
+    // The body starts along x, front at +x: it moves towards +x (µm).
+    assert!(last - first > 0.01, "{first} → {last}");
+    let _ = std::fs::remove_dir_all(&d);
+}

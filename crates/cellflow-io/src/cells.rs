@@ -25,7 +25,9 @@
 
 use std::path::Path;
 
-use cellflow_core::coupling::{CouplingParams, CouplingScheme, Kernel, Transfer};
+use cellflow_core::coupling::{
+    ActiveForcing, CouplingParams, CouplingScheme, Kernel, Propulsion, PropulsionParams, Transfer,
+};
 use cellflow_core::grid::Grid;
 use cellflow_core::membrane::generate::{self, EvansFung};
 use cellflow_core::membrane::params::Terms;
@@ -180,6 +182,38 @@ pub struct CellSpec {
     /// Membrane parameters.
     #[serde(default)]
     pub membrane: MembraneSpec,
+    /// Active propulsion (a swimming bacterium, SPEC §4.6).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub propulsion: Option<PropulsionSpec>,
+}
+
+/// `[cells.propulsion]`: the force- and torque-free swimmer of
+/// [`cellflow_core::coupling::Propulsion`] — thrust +r d on the body, −r d on a bundle of
+/// points behind it, optional torque dipole ±T d.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PropulsionSpec {
+    /// Thrust r (force, ≥ 0).
+    pub thrust: Quantity,
+    /// Bundle length L (length, > 0).
+    pub bundle_length: Quantity,
+    /// Bundle stations N (default 8).
+    #[serde(default)]
+    pub bundle_points: Option<usize>,
+    /// Gap between the body's rear and the bundle (length ≥ 0; default 2 grid spacings).
+    #[serde(default)]
+    pub bundle_gap: Option<Quantity>,
+    /// Ring radius of the bundle points (length ≥ 0; default 0 without torque, 2 grid
+    /// spacings with).
+    #[serde(default)]
+    pub bundle_radius: Option<Quantity>,
+    /// Torque T about the propulsion axis on the body, −T on the bundle (energy units, e.g.
+    /// "0.2 pN*um"; default 0).
+    #[serde(default)]
+    pub torque: Option<Quantity>,
+    /// Tilt of the propulsion axis from the body axis, degrees in (−90, 90) (default 0).
+    #[serde(default)]
+    pub tilt: Option<f64>,
 }
 
 /// A cell ready to build: its mesh (membrane units: µm, or solver units if dimensionless),
@@ -198,6 +232,8 @@ pub struct ResolvedCell {
     pub force_unit: Real,
     /// The bending model.
     pub bending: BendingName,
+    /// Propulsion in solver units, if the cell swims.
+    pub propulsion: Option<PropulsionParams>,
 }
 
 /// Resolves `[coupling]` into the core's parameters.
@@ -540,6 +576,24 @@ pub fn resolve_cells(
                 ),
             )
         })?;
+        let propulsion = match &c.propulsion {
+            Some(ps) => Some(resolve_propulsion(
+                ps,
+                &PropulsionContext {
+                    file,
+                    ci,
+                    dimless,
+                    to_membrane_len,
+                    length_unit,
+                    force_unit,
+                    grid,
+                    transfer: &transfer,
+                },
+                &mesh,
+                &positions,
+            )?),
+            None => None,
+        };
         out.push(ResolvedCell {
             mesh,
             parameters: p,
@@ -547,7 +601,139 @@ pub fn resolve_cells(
             length_unit,
             force_unit,
             bending: m.bending,
+            propulsion,
         });
     }
     Ok(out)
+}
+
+/// What [`resolve_propulsion`] needs from the cell loop.
+struct PropulsionContext<'a> {
+    file: &'a str,
+    ci: usize,
+    dimless: bool,
+    to_membrane_len: Real,
+    length_unit: Real,
+    force_unit: Real,
+    grid: &'a Grid,
+    transfer: &'a Transfer,
+}
+
+/// Reference nodal areas (one third of the adjacent triangles) of `x` on `mesh`'s triangles.
+pub fn vertex_areas(mesh: &TriMesh, x: &[Vec3]) -> Vec<Real> {
+    let mut a = vec![0.0; x.len()];
+    for t in mesh.triangles() {
+        let [p, q, r] = t.map(|v| x[v as usize]);
+        let at = 0.5 * (q - p).cross(r - p).length() / 3.0;
+        for &v in t {
+            a[v as usize] += at;
+        }
+    }
+    a
+}
+
+/// Resolves `[cells.propulsion]` into solver units and checks that the initial bundle
+/// points keep the kernel's wall clearance.
+fn resolve_propulsion(
+    ps: &PropulsionSpec,
+    cx: &PropulsionContext<'_>,
+    mesh: &TriMesh,
+    positions: &[Vec3],
+) -> Result<PropulsionParams, ConfigError> {
+    let file = cx.file;
+    let key = |k: &str| format!("cells[{}].propulsion.{k}", cx.ci);
+    let hs = cx.grid.h();
+    let h = (hs[0] * hs[1] * hs[2]).cbrt();
+    // Lengths: membrane units (µm) → solver units.
+    let len = |q: &Quantity, k: &str, positive: bool| -> Result<Real, ConfigError> {
+        let v = q.si(file, &key(k), Dim::LENGTH, cx.dimless)? * cx.to_membrane_len / cx.length_unit;
+        if !(v.is_finite() && (v > 0.0 || (!positive && v == 0.0))) {
+            let rule = if positive { "positive" } else { "≥ 0" };
+            return Err(cerr(file, &key(k), format!("must be {rule}, got {v}")));
+        }
+        Ok(v)
+    };
+    let thrust_n = ps.thrust.si(file, &key("thrust"), Dim::FORCE, cx.dimless)?;
+    // Forces: membrane units (pN) = 1e12 N physical; solver force unit = force_unit.
+    let to_membrane_force = if cx.dimless { 1.0 } else { 1e12 };
+    let thrust = thrust_n * to_membrane_force / cx.force_unit;
+    if !(thrust.is_finite() && thrust >= 0.0) {
+        return Err(cerr(
+            file,
+            &key("thrust"),
+            format!("must be finite and ≥ 0, got {thrust_n}"),
+        ));
+    }
+    let torque = match &ps.torque {
+        Some(q) => {
+            let v = q.si(file, &key("torque"), Dim::ENERGY, cx.dimless)?;
+            let t = v * to_membrane_force * cx.to_membrane_len / (cx.force_unit * cx.length_unit);
+            if !t.is_finite() {
+                return Err(cerr(file, &key("torque"), "must be finite"));
+            }
+            t
+        }
+        None => 0.0,
+    };
+    let length = len(&ps.bundle_length, "bundle_length", true)?;
+    let gap = match &ps.bundle_gap {
+        Some(q) => len(q, "bundle_gap", false)?,
+        None => 2.0 * h,
+    };
+    let radius = match &ps.bundle_radius {
+        Some(q) => len(q, "bundle_radius", false)?,
+        None if torque != 0.0 => 2.0 * h,
+        None => 0.0,
+    };
+    if torque != 0.0 && radius == 0.0 {
+        return Err(cerr(
+            file,
+            &key("bundle_radius"),
+            "a torque dipole needs a bundle radius > 0 (its counter-torque acts on rings of points)",
+        ));
+    }
+    let stations = ps.bundle_points.unwrap_or(8);
+    if !(1..=10_000).contains(&stations) {
+        return Err(cerr(
+            file,
+            &key("bundle_points"),
+            format!("must lie in 1..=10000, got {stations}"),
+        ));
+    }
+    let tilt = ps.tilt.unwrap_or(0.0);
+    if !(tilt.is_finite() && tilt.abs() < 90.0) {
+        return Err(cerr(
+            file,
+            &key("tilt"),
+            format!("must lie in (−90, 90) degrees, got {tilt}"),
+        ));
+    }
+    let params = PropulsionParams {
+        thrust,
+        torque,
+        tilt: tilt.to_radians(),
+        gap,
+        length,
+        stations,
+        radius,
+        ring_points: if radius > 0.0 { 4 } else { 1 },
+    };
+    let areas = vertex_areas(mesh, positions);
+    let prop = Propulsion::new(params, positions, &areas)
+        .map_err(|e| cerr(file, &format!("cells[{}].propulsion", cx.ci), e.to_string()))?;
+    let mut f = vec![Vec3::ZERO; positions.len()];
+    let mut pts = vec![Vec3::ZERO; prop.point_count()];
+    let mut g = pts.clone();
+    prop.evaluate(positions, &mut f, &mut pts, &mut g);
+    cx.transfer.check_positions(&pts).map_err(|e| {
+        cerr(
+            file,
+            &key("bundle_length"),
+            format!(
+                "bundle point {} would lie {}; shorten the bundle, move the cell or use periodic axes",
+                e.vertex, e.why
+            ),
+        )
+    })?;
+    Ok(params)
 }

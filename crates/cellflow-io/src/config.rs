@@ -1210,6 +1210,48 @@ pub fn reference() -> Vec<(&'static str, &'static str, &'static str, &'static st
             "julicher",
             "bending model: Jülicher's discrete energy, or the paper's level-set/ENO force (slow: ~1 s per evaluation at 1000 vertices)",
         ),
+        (
+            "cells[].propulsion.thrust",
+            "force",
+            "required",
+            "swimmer thrust r: +r d spread over the body vertices (by area), −r d over the bundle points behind it; zero net force (SPEC §4.6)",
+        ),
+        (
+            "cells[].propulsion.bundle_length",
+            "length",
+            "required",
+            "length of the flagellar-bundle region along −d behind the body's rear",
+        ),
+        (
+            "cells[].propulsion.bundle_points",
+            "int",
+            "8",
+            "bundle stations (each an equal share of −r d; a ring of 4 points if bundle_radius > 0)",
+        ),
+        (
+            "cells[].propulsion.bundle_gap",
+            "length",
+            "2 h",
+            "gap between the body's rear extent along d and the first bundle station",
+        ),
+        (
+            "cells[].propulsion.bundle_radius",
+            "length",
+            "0 (2 h with torque)",
+            "ring radius of the bundle points, where the counter-torque acts",
+        ),
+        (
+            "cells[].propulsion.torque",
+            "energy (pN*um)",
+            "0",
+            "torque dipole: T about d on the body, −T on the bundle (counter-rotation); zero net torque",
+        ),
+        (
+            "cells[].propulsion.tilt",
+            "degrees in (−90, 90)",
+            "0",
+            "tilt of the propulsion axis d from the body's major axis τ (towards a body-fixed side vertex)",
+        ),
     ]
 }
 

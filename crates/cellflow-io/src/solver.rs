@@ -1,9 +1,12 @@
 //! Building the coupled solver and its initial state from a resolved case with cells: the
 //! membrane model of each `[[cells]]` entry (with the level-set bending model where asked),
-//! scaled to solver units, the fluid solver, and the coupling. Shared by `cellflow run` and
+//! scaled to solver units, the fluid solver, the coupling, and each swimming cell's
+//! propulsion ([`cellflow_core::coupling::Propulsion`]). Shared by `cellflow run` and
 //! the flow-case validations, so both run exactly what a case file says.
 
-use cellflow_core::coupling::{CellMechanics, CoupledSolver, CoupledState, ScaledMembrane};
+use cellflow_core::coupling::{
+    CellMechanics, CoupledSolver, CoupledState, Propulsion, ScaledMembrane,
+};
 use cellflow_core::fluid::FluidSolver;
 use cellflow_core::levelset::bending::{LevelSetBending, LevelSetBendingParams};
 use cellflow_core::membrane::MembraneModel;
@@ -34,7 +37,17 @@ pub fn build_coupled_solver(rc: &ResolvedCase) -> Result<CoupledSolver, String> 
             .map_err(|e| format!("cells[{i}]: {e}"))?;
         cells.push(Box::new(m));
     }
-    CoupledSolver::new(fluid, cells, rc.coupling).map_err(|e| e.to_string())
+    let mut solver = CoupledSolver::new(fluid, cells, rc.coupling).map_err(|e| e.to_string())?;
+    for (i, c) in rc.cells.iter().enumerate() {
+        if let Some(p) = c.propulsion {
+            let prop = Propulsion::for_cell(p, &*solver.cells()[i], &c.positions)
+                .map_err(|e| format!("cells[{i}].propulsion: {e}"))?;
+            solver
+                .set_forcing(i, Some(Box::new(prop)))
+                .map_err(|e| format!("cells[{i}].propulsion: {e}"))?;
+        }
+    }
+    Ok(solver)
 }
 
 /// The initial coupled state of a case: the initial fluid field (ghosts filled) and each

@@ -16,6 +16,7 @@ pub mod keller_skalak;
 pub mod report;
 pub mod shear_cell;
 pub mod stretching;
+pub mod swimming;
 pub mod tank_treading;
 pub mod taylor_green;
 
@@ -63,6 +64,11 @@ pub fn registry() -> Vec<Validation> {
             "tank-treading",
             "RBC tank-treading in shear: frequency, inclination, swinging vs Keller–Skalak and rheoscope data (§4.4)",
             tank_treading::tank_treading,
+        ),
+        (
+            "swimming",
+            "bacterial swimming: force- and torque-free swimmer, speed vs Stokes drag, helical path (§4.6)",
+            swimming::swimming,
         ),
     ]
 }

@@ -9,9 +9,12 @@
 //! * [`precond`]: the membrane-stiffness preconditioner of the solid step;
 //! * [`cell`]: the [`cell::CellMechanics`] interface (forces in solver units) and the
 //!   adapter of a physical [`crate::membrane::model::MembraneModel`];
+//! * [`forcing`]: the active-forcing hook (extra membrane and fluid point forces per step)
+//!   and the force- and torque-free bacterial propulsion model;
 //! * [`stepper`]: the coupled step — DLM-IE (default), the paper's literal scheme, explicit IB.
 
 pub mod cell;
+pub mod forcing;
 pub mod kernel;
 pub mod newton;
 pub mod precond;
@@ -19,6 +22,7 @@ pub mod stepper;
 pub mod transfer;
 
 pub use cell::{CellMechanics, ScaledMembrane};
+pub use forcing::{ActiveForcing, BodyFrame, Propulsion, PropulsionParams};
 pub use kernel::Kernel;
 pub use newton::{NewtonKrylov, NewtonOptions, NewtonStats};
 pub use stepper::{

@@ -38,12 +38,21 @@
 //! **Explicit IB** ([`CouplingScheme::Ib`], Peskin 2002): spread `F(Xⁿ)`, fluid step to
 //! `uⁿ⁺¹`, move `Xⁿ⁺¹ = Xⁿ + Δt I(Xⁿ)uⁿ⁺¹`. Massless membrane.
 //!
+//! **Active forcing** ([`CoupledSolver::set_forcing`], [`super::forcing`]): per cell, extra
+//! nodal forces `F^a(Xⁿ)` and fluid point forces `g(Xⁿ)` at points `p(Xⁿ)`, both evaluated
+//! at `Xⁿ` once per step. Explicit IB spreads `F(Xⁿ) + F^a` and `g`; the DLM schemes add
+//! `F^a` to `F(X)` in the solid equation (held at its `Xⁿ` value during the solve) and spread
+//! `g` with the predictor. Fluid + membrane momentum then changes by
+//! `Δt (ΣF^a + Σg)` per step: zero for a force-free swimmer. [`CoupledStepStats::net_force`]
+//! and [`CoupledStepStats::net_torque`] report the force and torque handed to the fluid.
+//!
 //! **Slip monitor** (every scheme): `‖Uⁿ⁺¹ − I(Xⁿ⁺¹)uⁿ⁺¹‖ / ‖Uⁿ⁺¹‖` (RMS over the vertices
 //! of all cells), `U = (Xⁿ⁺¹ − Xⁿ)/Δt`; choose Δt so it stays ≤ 1 %.
 
 use std::time::Instant;
 
 use super::cell::CellMechanics;
+use super::forcing::ActiveForcing;
 use super::kernel::Kernel;
 use super::newton::{Identity, NewtonFailure, NewtonKrylov, NewtonOptions, Preconditioner};
 use super::precond::StiffnessPreconditioner;
@@ -229,6 +238,11 @@ pub struct CoupledStepStats {
     pub max_displacement: Real,
     /// Wall-clock seconds: fluid step, solid solve (incl. its interpolations), transfer.
     pub seconds: [Real; 3],
+    /// Sum of the nodal forces spread at `Xⁿ` (membrane, or the predictor multiplier for
+    /// DLM) and of the active point forces (solver units).
+    pub net_force: Vec3,
+    /// Their torque about the origin (solver units).
+    pub net_torque: Vec3,
 }
 
 /// Why a coupled step failed.
@@ -282,6 +296,14 @@ pub enum CouplingError {
         /// What.
         quantity: &'static str,
     },
+    /// A point of a cell's active forcing left the admissible region.
+    #[error("cell {cell}: active forcing point: {error}")]
+    ForcingPlacement {
+        /// Cell index.
+        cell: usize,
+        /// The point and why.
+        error: PlacementError,
+    },
     /// The fluid step failed.
     #[error("fluid step: {0}")]
     Fluid(#[from] SolveError),
@@ -303,6 +325,11 @@ struct Work {
     x_new: Vec<Vec3>,
     y: Vec<Real>,
     precond: Option<StiffnessPreconditioner>,
+    /// Active nodal forces `F^a(Xⁿ)`, fluid points and their forces, and their stencils.
+    active: Vec<Vec3>,
+    points: Vec<Vec3>,
+    point_forces: Vec<Vec3>,
+    st_points: Stencils,
 }
 
 /// The coupled solver: a fluid solver, the transfer operators and the cells' mechanics.
@@ -312,6 +339,7 @@ pub struct CoupledSolver {
     transfer: Transfer,
     params: CouplingParams,
     cells: Vec<Box<dyn CellMechanics>>,
+    forcings: Vec<Option<Box<dyn ActiveForcing>>>,
     dv: Vec<Vec<Real>>,
     h: Real,
     newton: NewtonKrylov,
@@ -371,6 +399,7 @@ impl CoupledSolver {
             })
             .collect();
         Ok(CoupledSolver {
+            forcings: cells.iter().map(|_| None).collect(),
             transfer: Transfer::new(&grid, params.kernel),
             forcing: MacVector::zeros(&grid),
             forcing_dirty: false,
@@ -399,6 +428,39 @@ impl CoupledSolver {
     /// The cells' mechanics.
     pub fn cells(&self) -> &[Box<dyn CellMechanics>] {
         &self.cells
+    }
+    /// Attaches an active forcing to cell `c` (replacing any earlier one; `None` removes
+    /// it). Call before [`CoupledSolver::initial_state`], whose DLM multiplier includes it.
+    /// Errors: no such cell, or a forcing built for another vertex count.
+    pub fn set_forcing(
+        &mut self,
+        c: usize,
+        forcing: Option<Box<dyn ActiveForcing>>,
+    ) -> Result<(), BuildError> {
+        let Some(cell) = self.cells.get(c) else {
+            return Err(BuildError::invalid("forcing", format!("no cell {c}")));
+        };
+        if let Some(f) = &forcing {
+            if f.vertex_count() != cell.vertex_count() {
+                return Err(BuildError::invalid(
+                    "forcing",
+                    format!(
+                        "built for {} vertices, cell {c} has {}",
+                        f.vertex_count(),
+                        cell.vertex_count()
+                    ),
+                ));
+            }
+            let w = &mut self.work[c];
+            w.points = vec![Vec3::ZERO; f.point_count()];
+            w.point_forces = vec![Vec3::ZERO; f.point_count()];
+        }
+        self.forcings[c] = forcing;
+        Ok(())
+    }
+    /// The active forcing of cell `c`, if any.
+    pub fn forcing(&self, c: usize) -> Option<&dyn ActiveForcing> {
+        self.forcings.get(c).and_then(|f| f.as_deref())
     }
     /// Effective nodal volumes `ΔV_k` of cell `c`.
     pub fn effective_volumes(&self, c: usize) -> &[Real] {
@@ -437,6 +499,14 @@ impl CoupledSolver {
                 .map_err(|error| CouplingError::Placement { cell: c, error })?;
             let mut f = vec![Vec3::ZERO; x.len()];
             self.cells[c].add_forces(&x, &mut f);
+            if let Some(fa) = &self.forcings[c] {
+                let mut pts = vec![Vec3::ZERO; fa.point_count()];
+                let mut g = pts.clone();
+                fa.evaluate(&x, &mut f, &mut pts, &mut g);
+                self.transfer
+                    .check_positions(&pts)
+                    .map_err(|error| CouplingError::ForcingPlacement { cell: c, error })?;
+            }
             if let Some(k) = f.iter().position(|v| !v.is_finite()) {
                 return Err(CouplingError::NonFinite {
                     cell: c,
@@ -495,6 +565,21 @@ impl CoupledSolver {
                 }
                 _ => w.lambda_star.copy_from_slice(&cs.lambda),
             }
+            // Active forcing at Xⁿ: IB spreads it with the membrane force; DLM adds it to
+            // the solid equation (below) and its multiplier carries it to the fluid.
+            w.active.resize(n, Vec3::ZERO);
+            w.active.iter_mut().for_each(|v| *v = Vec3::ZERO);
+            let forced = if let Some(fa) = &self.forcings[c] {
+                fa.evaluate(&cs.x, &mut w.active, &mut w.points, &mut w.point_forces);
+                if scheme == CouplingScheme::Ib {
+                    for (l, a) in w.lambda_star.iter_mut().zip(&w.active) {
+                        *l += *a;
+                    }
+                }
+                true
+            } else {
+                false
+            };
             if let Some(k) = w.lambda_star.iter().position(|v| !v.is_finite()) {
                 return Err(CouplingError::NonFinite {
                     cell: c,
@@ -507,6 +592,30 @@ impl CoupledSolver {
                 .map_err(|error| CouplingError::Placement { cell: c, error })?;
             self.transfer
                 .spread(&w.st_old, &w.lambda_star, &mut self.forcing);
+            for (p, l) in cs.x.iter().zip(&w.lambda_star) {
+                stats.net_force += *l;
+                stats.net_torque += p.cross(*l);
+            }
+            if forced {
+                if let Some(k) = w.point_forces.iter().position(|v| !v.is_finite()) {
+                    return Err(CouplingError::NonFinite {
+                        cell: c,
+                        vertex: k,
+                        quantity: "active point force",
+                    });
+                }
+                self.transfer
+                    .locate(&w.points, &mut w.st_points)
+                    .map_err(|error| CouplingError::ForcingPlacement { cell: c, error })?;
+                self.transfer
+                    .spread(&w.st_points, &w.point_forces, &mut self.forcing);
+                for (p, g) in w.points.iter().zip(&w.point_forces) {
+                    stats.net_force += *g;
+                    stats.net_torque += p.cross(*g);
+                }
+            } else {
+                w.st_points.clear();
+            }
         }
         let t_transfer = t0.elapsed().as_secs_f64();
 
@@ -518,6 +627,7 @@ impl CoupledSolver {
         let t_clear = Instant::now();
         for w in &self.work {
             self.transfer.clear_touched(&w.st_old, &mut self.forcing);
+            self.transfer.clear_touched(&w.st_points, &mut self.forcing);
         }
         self.forcing_dirty = false;
         let t_transfer = t_transfer + t_clear.elapsed().as_secs_f64();
@@ -575,8 +685,10 @@ impl CoupledSolver {
                 lambda_star,
                 y,
                 precond,
+                active,
                 ..
             } = &mut *w;
+            let active: &[Vec3] = active;
             let lambda_star: &[Vec3] = lambda_star;
             let lambda_n = &cs.lambda;
             let residual = |yv: &[Real], g: &mut [Real]| -> Result<(), String> {
@@ -587,7 +699,7 @@ impl CoupledSolver {
                     .locate(trial_x, st_trial)
                     .map_err(|e| e.to_string())?;
                 transfer.interpolate(st_trial, u, ju);
-                force.iter_mut().for_each(|v| *v = Vec3::ZERO);
+                force.copy_from_slice(active);
                 mech.add_forces(trial_x, force);
                 for k in 0..n {
                     let m = rho_excess * dv[k];

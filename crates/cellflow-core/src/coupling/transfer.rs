@@ -107,6 +107,13 @@ impl Stencils {
     pub fn is_empty(&self) -> bool {
         self.v.is_empty()
     }
+    /// Forgets every located vertex (keeps the storage).
+    pub fn clear(&mut self) {
+        self.v.clear();
+        self.order.clear();
+        self.slab_start.clear();
+        self.counts.clear();
+    }
 }
 
 /// Interpolation and spreading on one grid with one kernel.
