@@ -18,6 +18,7 @@ pub mod keller_skalak;
 pub mod report;
 pub mod shear_cell;
 pub mod stretching;
+pub mod swimming;
 pub mod tank_treading;
 pub mod taylor_green;
 
@@ -70,6 +71,11 @@ pub fn registry() -> Vec<Validation> {
             "jeffery",
             "stiff platelet flipping in shear: θ(t) and period vs Jeffery's orbit (§4.5)",
             jeffery::jeffery,
+        ),
+        (
+            "swimming",
+            "bacterial swimming: force- and torque-free swimmer, speed vs Stokes drag, helical path (§4.6)",
+            swimming::swimming,
         ),
     ]
 }
