@@ -187,10 +187,12 @@ fn bad_propulsion_keys_and_values_are_refused_by_key() {
             "torque dipole",
         ),
         (
-            // A wall at x = −5 µm: the bundle behind the body (x < −3.5 µm) reaches it.
+            // A wall at x = −5 µm: the bundle behind the body (x < −3.5 µm) reaches it (the
+            // message says "outside the domain" or "closer than the kernel half-width",
+            // depending on where the last bundle point falls).
             vec!["domain.topology=[\"bounded\", \"periodic\", \"periodic\"]"],
             "cells[0].propulsion.bundle_length",
-            "outside the domain",
+            "shorten the bundle",
         ),
     ];
     for (sets, key, what) in cases {
