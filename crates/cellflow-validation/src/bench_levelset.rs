@@ -1,23 +1,46 @@
 //! Level-set bending benchmark: wall time of one evaluation of the level-set/ENO Helfrich
-//! forces ([`LevelSetBending`], default ENO 5/3, trilinear, smooth-patch surface) for an
-//! Evans–Fung RBC with N = 1000 vertices at h = 0.25 µm and N = 5000 at h = 0.1 µm, on the
-//! current rayon pool, with the band size. Each case is evaluated once to warm up, then
-//! repeated until 1 s (and at least 3 evaluations) have passed; the mean is reported.
+//! forces ([`LevelSetBending`], default ENO 5/3, trilinear, smooth-patch surface, default
+//! band) for Evans–Fung RBC meshes, on the current rayon pool: the cost versus the spacing
+//! `h` and the vertex count `N` ([`CASES`]).
+//!
+//! Each case is evaluated once to warm up (the model keeps its caches between
+//! evaluations), then repeated until `min_seconds` have passed and at least `min_reps`
+//! evaluations were timed; the best and the median time are reported (on a shared machine
+//! the best is the number to compare), with the band nodes at which the distance was
+//! evaluated and the nodes of the level-set box.
 
 use std::time::Instant;
 
 use cellflow_core::levelset::{LevelSetBending, LevelSetBendingParams};
 use cellflow_core::membrane::energy::BendingModel;
 use cellflow_core::membrane::generate::{self, EvansFung};
-use cellflow_core::Vec3;
+use cellflow_core::{Real, Vec3};
 
 use crate::report::Table;
 
-/// Runs the benchmark: `(N, h, band nodes, ms per evaluation, threads)`.
+/// `(N, h in µm)` of [`bench_levelset`]: N = 1000 at h = 0.5, 0.25, 0.125; N = 500, 2000,
+/// 5000 at h = 0.25; N = 5000 at h = 0.1.
+pub const CASES: [(usize, Real); 7] = [
+    (1000, 0.5),
+    (1000, 0.25),
+    (1000, 0.125),
+    (500, 0.25),
+    (2000, 0.25),
+    (5000, 0.25),
+    (5000, 0.1),
+];
+
+/// Runs [`CASES`], each for at least 1 s and 5 evaluations.
 pub fn bench_levelset() -> Table {
+    bench_levelset_cases(&CASES, 1.0, 5)
+}
+
+/// Runs the cases `(N, h)`: per case `N, h (µm), band nodes evaluated, box nodes, best ms,
+/// median ms, evaluations, threads`; a case that cannot be built reports its error.
+pub fn bench_levelset_cases(cases: &[(usize, Real)], min_seconds: f64, min_reps: usize) -> Table {
     let threads = rayon::current_num_threads();
     let mut rows = vec![];
-    for (n, h) in [(1000usize, 0.25), (5000, 0.1)] {
+    for &(n, h) in cases {
         let row = (|| -> Result<Vec<String>, String> {
             let mesh =
                 generate::evans_fung_rbc(n, EvansFung::default()).map_err(|e| e.to_string())?;
@@ -28,21 +51,26 @@ pub fn bench_levelset() -> Table {
             let model =
                 LevelSetBending::new(&mesh, 0.24, 0.0, &params).map_err(|e| e.to_string())?;
             let x = mesh.vertices();
-            let band = model.evaluate(x).map_err(|e| e.to_string())?.band_nodes;
+            let e = model.evaluate(x).map_err(|e| e.to_string())?;
             let mut f = vec![Vec3::ZERO; n];
             model.add_forces(x, &mut f);
             let start = Instant::now();
-            let mut reps = 0usize;
-            while reps < 3 || start.elapsed().as_secs_f64() < 1.0 {
+            let mut times = vec![];
+            while times.len() < min_reps || start.elapsed().as_secs_f64() < min_seconds {
+                let t = Instant::now();
                 model.add_forces(std::hint::black_box(x), &mut f);
-                reps += 1;
+                times.push(t.elapsed().as_secs_f64());
             }
-            let t = start.elapsed().as_secs_f64() / reps as f64;
+            times.sort_by(f64::total_cmp);
+            let median = times[times.len() / 2];
             Ok(vec![
                 n.to_string(),
                 format!("{h}"),
-                band.to_string(),
-                format!("{:.1}", t * 1e3),
+                e.band_nodes.to_string(),
+                e.box_nodes.to_string(),
+                format!("{:.1}", times[0] * 1e3),
+                format!("{:.1}", median * 1e3),
+                times.len().to_string(),
                 threads.to_string(),
             ])
         })();
@@ -50,9 +78,18 @@ pub fn bench_levelset() -> Table {
     }
     Table {
         title: "Level-set bending forces (ENO 5/3, trilinear, smooth patches)".into(),
-        header: ["N", "h (µm)", "band nodes", "ms / evaluation", "threads"]
-            .map(String::from)
-            .to_vec(),
+        header: [
+            "N",
+            "h (µm)",
+            "band nodes evaluated",
+            "box nodes",
+            "best ms",
+            "median ms",
+            "evaluations",
+            "threads",
+        ]
+        .map(String::from)
+        .to_vec(),
         rows,
     }
 }

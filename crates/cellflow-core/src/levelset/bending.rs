@@ -21,20 +21,39 @@
 //!
 //! At every evaluation, from the current vertex positions `x`:
 //!
-//! 1. the signed distance on a narrow band of a Cartesian grid of spacing `h`, with O(1)
-//!    access through a [`BandLookup`]: by default to the smooth surface of quartic vertex
-//!    patches through the vertices ([`NarrowBand::build_smooth_at`],
-//!    [`LevelSetSurface::Smooth`]); optionally, as the paper, the exact distance to the flat
-//!    triangles ([`NarrowBand::build_at`], [`LevelSetSurface::Mesh`]), whose `Δ_Σ H` does
-//!    not converge when `h` is comparable to the edge length ([`super::patch`]);
+//! 1. the signed distance on a narrow band of a Cartesian grid of spacing `h`: by default to
+//!    the smooth surface of quartic vertex patches through the vertices
+//!    ([`LevelSetSurface::Smooth`], the values of [`NarrowBand::build_smooth_at`]);
+//!    optionally, as the paper, the exact distance to the flat triangles
+//!    ([`LevelSetSurface::Mesh`], the values of [`NarrowBand::build_at`]), whose `Δ_Σ H`
+//!    does not converge when `h` is comparable to the edge length ([`super::patch`]);
 //! 2. `n`, `H`, `K` at the grid nodes around the vertices from ENO derivatives of the distance
 //!    (order [`CurvatureParams::order`], the paper: 5), the mean-curvature field `H` on the
 //!    nodes reached by the stencils, and `Δ_Σ H = ΔH − 2H ∂H/∂n − nᵀ(∇²H)n` by ENO of order
-//!    [`CurvatureParams::laplacian_order`] (the paper: 3) — [`SurfaceCurvature`];
+//!    [`CurvatureParams::laplacian_order`] (the paper: 3) — the algorithm of
+//!    [`SurfaceCurvature`](super::SurfaceCurvature);
 //! 3. `n`, `H`, `K`, `Δ_Σ H` interpolated to every vertex (trilinear or tricubic,
 //!    [`CurvatureParams::interpolation`]);
 //! 4. nodal force `Fᵢ = f(xᵢ) Aᵢ`, with `Aᵢ` the barycentric vertex area (one third of the
 //!    areas of the triangles around `i`, as in the Jülicher model).
+//!
+//! # Organisation of an evaluation
+//!
+//! Steps 1–3 run backwards from the vertices, each quantity computed once, on first use
+//! (`super::lazy`): interpolating a vertex asks for `Δ_Σ H` at its cell's nodes, whose ENO
+//! stencils ask for `H` and `∇H`, whose stencils ask for `d` and `∇d`; each is cached per
+//! node on a brick-sparse lattice over the nodes the stencils can reach. The band is
+//! therefore never built: `d` is evaluated only at the band nodes reached (≈ 80 % of
+//! them), its nearest triangle taken from per-node candidate lists (`super::cpt`, the
+//! closest-point transform) instead of a hierarchy traversal. Every node value is the same
+//! floating-point computation as in the band-then-curvature formulation, so the forces are
+//! identical to those of [`NarrowBand::build_smooth_at`] followed by
+//! [`SurfaceCurvature::from_band`](super::SurfaceCurvature::from_band) and
+//! [`interpolate`](super::SurfaceCurvature::interpolate) (checked bit for bit in
+//! `tests/levelset_fast_path.rs`). Parallel over vertices (in Morton order of their
+//! cells), deterministic: no result depends on the thread count or the schedule. The
+//! caches, the seeded-brick table and the candidate lists are kept in the model and reused
+//! by the next evaluation.
 //!
 //! The reported energy is `E ≈ Σᵢ 2k_c (Hᵢ − H₀)² Aᵢ` with the level-set `Hᵢ`. The forces are
 //! **not** the exact gradient of this number (they are a pointwise discretisation of the
@@ -53,14 +72,21 @@
 //! model for simulating motion of cells in fluid flow*, J. Comput. Phys. (2014), §2.1.4 and
 //! §3.3.
 
-use super::curvature::{CurvatureParams, Curvatures, Interpolation, SurfaceCurvature};
+use super::cpt::Candidates;
+use super::curvature::{CurvatureParams, Curvatures, Interpolation};
+use super::distance::SignedDistance;
 use super::eno::{check_order, MAX_ENO_ORDER};
-use super::{mean_edge_length, BandLookup, NarrowBand, NarrowBandParams};
+use super::lazy::{Pipeline, Workspace};
+use super::patch::SmoothSurface;
+use super::{mean_edge_length, BandGrid, BandSource, NarrowBand, NarrowBandParams};
 use crate::error::{BuildError, SolveError};
 use crate::membrane::energy::bending::BendingModel;
 use crate::membrane::geometry::vertex_areas_barycentric;
 use crate::membrane::TriMesh;
 use crate::real::{Real, Vec3};
+
+use std::sync::atomic::AtomicU8;
+use std::sync::Mutex;
 
 /// Fewest grid cells across the thinnest extent of the cell's bounding box.
 const MIN_CELLS_ACROSS: Real = 4.0;
@@ -110,6 +136,54 @@ pub struct LevelSetBending {
     band: usize,
     curvature: CurvatureParams,
     surface: LevelSetSurface,
+    scratch: ScratchSlot,
+}
+
+/// The reusable buffers of an evaluation: the seeded bricks and the node caches.
+#[derive(Debug, Default)]
+struct Scratch {
+    seeded: Vec<AtomicU8>,
+    workspace: Workspace,
+    candidates: Candidates,
+}
+
+/// Scratch kept between evaluations; an evaluation running while another holds it (two
+/// threads sharing one model) works on fresh buffers. Cloning gives an empty slot.
+#[derive(Default)]
+struct ScratchSlot(Mutex<Option<Box<Scratch>>>);
+
+impl std::fmt::Debug for ScratchSlot {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("ScratchSlot { .. }")
+    }
+}
+
+impl Clone for ScratchSlot {
+    fn clone(&self) -> Self {
+        ScratchSlot::default()
+    }
+}
+
+impl ScratchSlot {
+    /// Runs `f` on the kept scratch (or a fresh one) and keeps it for the next call.
+    fn with<R>(&self, f: impl FnOnce(&mut Scratch) -> R) -> R {
+        let kept = self.0.lock().ok().and_then(|mut g| g.take());
+        let mut scratch = kept.unwrap_or_default();
+        let r = f(&mut scratch);
+        if let Ok(mut g) = self.0.lock() {
+            *g = Some(scratch);
+        }
+        r
+    }
+}
+
+/// A band that could not be built, as a solve error.
+fn band_error(e: BuildError) -> SolveError {
+    SolveError::NonFinite {
+        quantity: "level-set band".into(),
+        location: e.to_string(),
+        value: Real::NAN,
+    }
 }
 
 /// Everything one evaluation computes, per vertex.
@@ -121,7 +195,8 @@ pub struct LevelSetEvaluation {
     pub areas: Vec<Real>,
     /// Scalar normal force density at each vertex (pN/µm²), [`force_density`].
     pub density: Vec<Real>,
-    /// Nodes stored in the band.
+    /// Band nodes (`|d| ≤ band·h`) at which the signed distance was evaluated: those the
+    /// ENO stencils of the vertices reached (fewer than the whole band).
     pub band_nodes: usize,
     /// Nodes of the level-set box (not stored).
     pub box_nodes: u64,
@@ -244,6 +319,7 @@ impl LevelSetBending {
             band,
             curvature: c,
             surface: params.surface,
+            scratch: ScratchSlot::default(),
         })
     }
 
@@ -270,6 +346,17 @@ impl LevelSetBending {
     /// [`SolveError::Size`] for a wrong number of positions, [`SolveError::NonFinite`] when
     /// the band cannot be built (non-finite positions, a box too large for the spacing).
     pub fn band_at(&self, x: &[Vec3]) -> Result<NarrowBand, SolveError> {
+        self.check_positions(x)?;
+        let params = self.band_params();
+        match self.surface {
+            LevelSetSurface::Mesh => NarrowBand::build_at(&self.mesh, x, &params),
+            LevelSetSurface::Smooth => NarrowBand::build_smooth_at(&self.mesh, x, &params),
+        }
+        .map_err(band_error)
+    }
+
+    /// [`SolveError::Size`] unless `x` holds one position per vertex.
+    fn check_positions(&self, x: &[Vec3]) -> Result<(), SolveError> {
         if x.len() != self.mesh.vertex_count() {
             return Err(SolveError::Size(format!(
                 "{} positions for a mesh of {} vertices",
@@ -277,21 +364,17 @@ impl LevelSetBending {
                 self.mesh.vertex_count()
             )));
         }
+        Ok(())
+    }
+
+    /// The narrow-band parameters of this model.
+    fn band_params(&self) -> NarrowBandParams {
         let extra = 2 + usize::from(self.curvature.interpolation == Interpolation::Tricubic);
-        let params = NarrowBandParams {
+        NarrowBandParams {
             spacing: Some(self.spacing),
             band: self.band,
             extra_margin: extra,
-        };
-        match self.surface {
-            LevelSetSurface::Mesh => NarrowBand::build_at(&self.mesh, x, &params),
-            LevelSetSurface::Smooth => NarrowBand::build_smooth_at(&self.mesh, x, &params),
         }
-        .map_err(|e| SolveError::NonFinite {
-            quantity: "level-set band".into(),
-            location: e.to_string(),
-            value: Real::NAN,
-        })
     }
 
     /// Curvatures, areas and force densities at the vertices for positions `x`.
@@ -301,49 +384,113 @@ impl LevelSetBending {
     /// vertex whose curvatures could not be interpolated (too few band nodes around it) or
     /// are not finite.
     pub fn evaluate(&self, x: &[Vec3]) -> Result<LevelSetEvaluation, SolveError> {
-        let band = self.band_at(x)?;
-        let lookup = BandLookup::new(&band);
-        let sc =
-            SurfaceCurvature::compute(&lookup, band.origin(), band.spacing(), x, &self.curvature)
-                .map_err(|e| SolveError::NonFinite {
-                quantity: "level-set curvature".into(),
-                location: e.to_string(),
-                value: Real::NAN,
-            })?;
-        let mut curvatures = Vec::with_capacity(x.len());
-        for (i, &p) in x.iter().enumerate() {
-            match sc.interpolate(p) {
-                Some(c) if c.mean.is_finite() && c.gauss.is_finite() && c.lap_mean.is_finite() => {
-                    curvatures.push(c)
+        self.check_positions(x)?;
+        let grid = BandGrid::new(&self.mesh, x, &self.band_params()).map_err(band_error)?;
+        self.scratch.with(|scratch| {
+            let Scratch {
+                seeded,
+                workspace: ws,
+                candidates,
+            } = scratch;
+            grid.seed(&self.mesh, x, seeded);
+            let seeded = &*seeded;
+            ws.prepare(grid.origin, grid.h, x, &self.curvature, &|b| {
+                grid.brick_seeded(seeded, b)
+            });
+            let mesh = &self.mesh;
+            let curvatures = match self.surface {
+                LevelSetSurface::Mesh => {
+                    let sd = SignedDistance::with_positions(mesh, x);
+                    candidates.build(mesh, x, &grid, ws.distance_slots(), &|n| {
+                        ws.distance_slot(n)
+                    });
+                    let (ws, candidates) = (&*ws, &*candidates);
+                    let src = BandSource {
+                        grid,
+                        seeded,
+                        dist: |node: [isize; 3], p: Vec3, r: Real| {
+                            candidates
+                                .closest(ws.distance_slot(node), p, r, mesh, x, &sd)
+                                .map(|c| c.signed_distance)
+                        },
+                    };
+                    self.interpolate_all(ws, &src, x)
                 }
-                other => {
-                    return Err(SolveError::NonFinite {
-                        quantity: "level-set curvature".into(),
-                        location: format!(
-                            "vertex {i} at {p} ({})",
-                            if other.is_none() {
-                                "too few band nodes around it"
-                            } else {
-                                "non-finite value"
-                            }
-                        ),
-                        value: other.map_or(Real::NAN, |c| c.lap_mean),
-                    })
+                LevelSetSurface::Smooth => {
+                    let surface = SmoothSurface::new(mesh, x);
+                    candidates.build(mesh, x, &grid, ws.distance_slots(), &|n| {
+                        ws.distance_slot(n)
+                    });
+
+                    let (ws, candidates) = (&*ws, &*candidates);
+                    let sd = surface.mesh_distance();
+                    let src = BandSource {
+                        grid,
+                        seeded,
+                        dist: |node: [isize; 3], p: Vec3, r: Real| {
+                            candidates
+                                .closest(ws.distance_slot(node), p, r, mesh, x, sd)
+                                .map(|c| surface.signed_distance_from(p, &c))
+                        },
+                    };
+                    self.interpolate_all(ws, &src, x)
+                }
+            };
+            let mut out = Vec::with_capacity(x.len());
+            for (i, (&p, c)) in x.iter().zip(curvatures).enumerate() {
+                match c {
+                    Some(c)
+                        if c.mean.is_finite() && c.gauss.is_finite() && c.lap_mean.is_finite() =>
+                    {
+                        out.push(c)
+                    }
+                    other => {
+                        return Err(SolveError::NonFinite {
+                            quantity: "level-set curvature".into(),
+                            location: format!(
+                                "vertex {i} at {p} ({})",
+                                if other.is_none() {
+                                    "too few band nodes around it"
+                                } else {
+                                    "non-finite value"
+                                }
+                            ),
+                            value: other.map_or(Real::NAN, |c| c.lap_mean),
+                        })
+                    }
                 }
             }
-        }
-        let areas = vertex_areas_barycentric(&self.mesh, x);
-        let density = curvatures
-            .iter()
-            .map(|c| force_density(c, self.modulus, self.spontaneous_curvature))
-            .collect();
-        Ok(LevelSetEvaluation {
-            curvatures,
-            areas,
-            density,
-            band_nodes: band.len(),
-            box_nodes: band.box_node_count(),
+            let areas = vertex_areas_barycentric(&self.mesh, x);
+            let density = out
+                .iter()
+                .map(|c| force_density(c, self.modulus, self.spontaneous_curvature))
+                .collect();
+            Ok(LevelSetEvaluation {
+                curvatures: out,
+                areas,
+                density,
+                band_nodes: ws.distance_nodes(),
+                box_nodes: grid.box_node_count(),
+            })
         })
+    }
+
+    /// The curvatures interpolated to every vertex from the band `src`, computed lazily
+    /// on the prepared `ws` (parallel over vertices).
+    fn interpolate_all<F: Fn([isize; 3], Vec3, Real) -> Option<Real> + Sync>(
+        &self,
+        ws: &Workspace,
+        src: &BandSource<'_, F>,
+        x: &[Vec3],
+    ) -> Vec<Option<Curvatures>> {
+        let pipeline = Pipeline {
+            ws,
+            src,
+            origin: src.grid.origin,
+            h: src.grid.h,
+            params: self.curvature,
+        };
+        pipeline.interpolate_all(x)
     }
 
     /// Adds the nodal forces to `f` and returns the energy; on a failed evaluation adds `NaN`

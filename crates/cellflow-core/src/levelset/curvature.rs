@@ -5,7 +5,8 @@
 //! Conventions: outward normal, `H = (κ₁ + κ₂)/2 > 0` on convex surfaces, `K = κ₁κ₂`.
 //!
 //! 1. At each node, the gradient `g = ∇d` and Hessian `∇²d` by ENO of order
-//!    [`CurvatureParams::order`] (the paper: 5), [`eno_gradient_hessian`]; then
+//!    [`CurvatureParams::order`] (the paper: 5),
+//!    [`eno_gradient_hessian`](super::eno::eno_gradient_hessian); then
 //!
 //!    ```text
 //!    n = g/|g|
@@ -31,11 +32,16 @@
 //!    around it ([`Interpolation::Tricubic`], fourth order); the interpolated normal is
 //!    renormalised.
 //!
-//! Only the nodes that are needed are computed ([`SurfaceCurvature::compute`]): the
-//! interpolation nodes of the query points (step 3), and for step 2 the `H` field on those
-//! nodes' three coordinate planes within `laplacian_order + 1` nodes (the reach of the
-//! ENO stencils, mixed ones included). Cost O(points · (order + 1)² · order²); parallel
-//! over nodes (rayon).
+//! Only the nodes that are needed are computed, each once, lazily (module `lazy`): the
+//! interpolation nodes of the query points (step 3) ask for `Δ_Σ H`, whose ENO stencils ask
+//! for the `H` field and its first derivatives (within `laplacian_order + 1` nodes in the
+//! three coordinate planes through the node), whose stencils ask for `d` and its first
+//! derivatives (within `order + 1` more). Each of these is cached per node on a brick-sparse
+//! lattice, so a mixed derivative `½(D_a[D_b f] + D_b[D_a f])` reads the inner first
+//! derivatives instead of recomputing them, and a node reached by many stencils is computed
+//! once. The results are those of
+//! [`eno_gradient_hessian`](super::eno::eno_gradient_hessian) at every node, bit for bit.
+//! Cost O(nodes reached · order²); parallel over the query points (rayon), deterministic.
 
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
@@ -78,7 +84,8 @@ type NodeMap<V> = HashMap<[isize; 3], V, BuildHasherDefault<NodeHasher>>;
 
 use rayon::prelude::*;
 
-use super::eno::{check_order, eno_gradient_hessian, NodeValues, MAX_ENO_ORDER};
+use super::eno::{check_order, NodeValues, MAX_ENO_ORDER};
+use super::lazy::{cell_of, interpolate_with, Pipeline, Workspace};
 use super::NarrowBand;
 use crate::error::BuildError;
 use crate::real::{Real, Vec3};
@@ -235,6 +242,15 @@ impl SurfaceCurvature {
                 ));
             }
         }
+        let mut ws = Workspace::default();
+        ws.prepare(origin, h, points, params, &|_| true);
+        let pipeline = Pipeline {
+            ws: &ws,
+            src: d,
+            origin,
+            h,
+            params: *params,
+        };
         // Step 3 nodes: the corners of the cells holding the points.
         let (lo, hi) = match params.interpolation {
             Interpolation::Trilinear => (0isize, 1isize),
@@ -252,61 +268,9 @@ impl SurfaceCurvature {
             .collect();
         targets.par_sort_unstable();
         targets.dedup();
-        // Step 2 nodes: the H field on the three coordinate planes through each target.
-        let reach = params.laplacian_order as isize + 1;
-        let mut hnodes: Vec<[isize; 3]> = targets
-            .par_iter()
-            .flat_map_iter(|&t| {
-                (-reach..=reach).flat_map(move |a| {
-                    (-reach..=reach).flat_map(move |b| {
-                        [
-                            [t[0] + a, t[1] + b, t[2]],
-                            [t[0] + a, t[1], t[2] + b],
-                            [t[0], t[1] + a, t[2] + b],
-                        ]
-                    })
-                })
-            })
-            .collect();
-        hnodes.par_sort_unstable();
-        hnodes.dedup();
-        let geometry: NodeMap<(Vec3, Real, Real)> = hnodes
-            .par_iter()
-            .filter_map(|&p| {
-                let (g, m) = eno_gradient_hessian(d, p, h, params.order)?;
-                let (n, hd, kd) = geometry_from_derivatives(g, &m)?;
-                if !params.extend_along_normals {
-                    return Some((p, (n, hd, kd)));
-                }
-                let dist = d.value(p[0], p[1], p[2])?;
-                let disc = (hd * hd - kd).max(0.0).sqrt();
-                let mut kappa = [hd + disc, hd - disc];
-                for k in &mut kappa {
-                    let den = 1.0 - dist * *k;
-                    if !(den > 0.05) {
-                        return Some((p, (n, hd, kd)));
-                    }
-                    *k /= den;
-                }
-                Some((p, (n, 0.5 * (kappa[0] + kappa[1]), kappa[0] * kappa[1])))
-            })
-            .collect();
-        let hfield = |i: isize, j: isize, k: isize| geometry.get(&[i, j, k]).map(|g| g.1);
         let nodes: NodeMap<Curvatures> = targets
             .par_iter()
-            .filter_map(|&p| {
-                let &(normal, mean, gauss) = geometry.get(&p)?;
-                let (gh, mh) = eno_gradient_hessian(&hfield, p, h, params.laplacian_order)?;
-                Some((
-                    p,
-                    Curvatures {
-                        normal,
-                        mean,
-                        gauss,
-                        lap_mean: surface_laplacian(gh, &mh, normal, mean),
-                    },
-                ))
-            })
+            .filter_map(|&p| pipeline.node(p).map(|c| (p, c)))
             .collect();
         Ok(SurfaceCurvature {
             origin,
@@ -351,56 +315,8 @@ impl SurfaceCurvature {
     /// [`Interpolation`] of the parameters (trilinear: the 8 corners of the cell holding `p`;
     /// tricubic: the 4×4×4 nodes around it); `None` if a node is missing.
     pub fn interpolate(&self, p: Vec3) -> Option<Curvatures> {
-        let c = cell_of(self.origin, self.h, p)?;
-        let t = (p - self.origin) / self.h - Vec3::new(c[0] as Real, c[1] as Real, c[2] as Real);
-        let (lo, n, weights): (isize, usize, [[Real; 4]; 3]) = match self.interpolation {
-            Interpolation::Trilinear => (0, 2, [t.x, t.y, t.z].map(|s| [1.0 - s, s, 0.0, 0.0])),
-            Interpolation::Tricubic => (
-                -1,
-                4,
-                [t.x, t.y, t.z].map(|s| {
-                    [
-                        -s * (s - 1.0) * (s - 2.0) / 6.0,
-                        (s + 1.0) * (s - 1.0) * (s - 2.0) / 2.0,
-                        -(s + 1.0) * s * (s - 2.0) / 2.0,
-                        (s + 1.0) * s * (s - 1.0) / 6.0,
-                    ]
-                }),
-            ),
-        };
-        let mut out = Curvatures {
-            normal: Vec3::ZERO,
-            mean: 0.0,
-            gauss: 0.0,
-            lap_mean: 0.0,
-        };
-        for b in 0..n * n * n {
-            let (bx, by, bz) = (b % n, (b / n) % n, b / (n * n));
-            let w = weights[0][bx] * weights[1][by] * weights[2][bz];
-            let q = self.nodes.get(&[
-                c[0] + lo + bx as isize,
-                c[1] + lo + by as isize,
-                c[2] + lo + bz as isize,
-            ])?;
-            out.normal += w * q.normal;
-            out.mean += w * q.mean;
-            out.gauss += w * q.gauss;
-            out.lap_mean += w * q.lap_mean;
-        }
-        out.normal = out.normal.normalize_or_zero();
-        Some(out)
+        interpolate_with(self.origin, self.h, self.interpolation, p, |q| {
+            self.nodes.get(&q).copied()
+        })
     }
-}
-
-/// The cell `(i, j, k)` (lower corner node) holding `p`, or `None` for a non-finite point.
-fn cell_of(origin: Vec3, h: Real, p: Vec3) -> Option<[isize; 3]> {
-    let s = (p - origin) / h;
-    if !s.is_finite() {
-        return None;
-    }
-    Some([
-        s.x.floor() as isize,
-        s.y.floor() as isize,
-        s.z.floor() as isize,
-    ])
 }

@@ -19,7 +19,10 @@
 //!    triangles (median split along the longest axis of the centroids, ≤ 4 triangles per
 //!    leaf, depth ⌈log₂(Nt/4)⌉ + 1). A nearest-triangle query descends the nearer child
 //!    first and prunes every box farther than the best distance found so far (or than a
-//!    given search radius): O(log Nt) per query for points near the surface.
+//!    given search radius): O(log Nt) per query for points near the surface. Among equally
+//!    near triangles a query returns the first it reaches: the nearer child (first on a
+//!    tie) of their lowest common ancestor, `TriangleBvh::visits_first`, so that another
+//!    search that finds all of them can return the same one.
 //! 3. [`SignedDistance`]: the sign from the angle-weighted pseudonormal of the closest
 //!    feature (Bærentzen & Aanæs, *Signed distance computation using the angle weighted
 //!    pseudonormal*, IEEE TVCG 11 (2005) 243–253):
@@ -64,7 +67,7 @@ pub struct TriangleClosest {
 
 /// The closest point `q` and its feature, without the distance.
 #[inline]
-fn closest_point_feature(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> (Vec3, TriangleFeature) {
+pub(crate) fn closest_point_feature(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> (Vec3, TriangleFeature) {
     let ab = b - a;
     let ac = c - a;
     let ap = p - a;
@@ -155,13 +158,14 @@ pub fn closest_point_triangle(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> TriangleClo
 
 /// One node of the flattened hierarchy: a leaf when `count > 0` (triangles
 /// `first..first + count` of the leaf order), else an internal node with children
-/// `first` and `first + 1`.
+/// `first` and `first + 1`, the second holding the leaf-order positions from `split` on.
 #[derive(Debug, Clone, Copy)]
 struct BvhNode {
     lo: Vec3,
     hi: Vec3,
     first: u32,
     count: u32,
+    split: u32,
 }
 
 /// Squared distance from `p` to the axis-aligned box `[lo, hi]` (zero inside).
@@ -189,6 +193,8 @@ pub struct TriangleBvh {
     order: Vec<u32>,
     /// Corners of `order[i]`.
     corners: Vec<[Vec3; 3]>,
+    /// Leaf-order position of each triangle (the inverse of `order`).
+    position: Vec<u32>,
 }
 
 impl TriangleBvh {
@@ -215,14 +221,20 @@ impl TriangleBvh {
                 hi: Vec3::ZERO,
                 first: 0,
                 count: 0,
+                split: 0,
             });
             Self::build_node(&mut nodes, 0, &mut order, 0, &tri_corners, &centroids, 1);
         }
         let corners = order.iter().map(|&t| tri_corners[t as usize]).collect();
+        let mut position = vec![0u32; nt];
+        for (i, &t) in order.iter().enumerate() {
+            position[t as usize] = i as u32;
+        }
         TriangleBvh {
             nodes,
             order,
             corners,
+            position,
         }
     }
 
@@ -274,11 +286,13 @@ impl TriangleBvh {
             hi: Vec3::ZERO,
             first: 0,
             count: 0,
+            split: 0,
         };
         nodes.push(empty);
         nodes.push(empty);
         nodes[node].first = left as u32;
         nodes[node].count = 0;
+        nodes[node].split = (offset + mid) as u32;
         let (l, r) = order.split_at_mut(mid);
         Self::build_node(nodes, left, l, offset, corners, centroids, depth + 1);
         Self::build_node(
@@ -290,6 +304,32 @@ impl TriangleBvh {
             centroids,
             depth + 1,
         );
+    }
+
+    /// Whether a query at `p` reaches triangle `a` before triangle `b` (`a ≠ b`) when both
+    /// are reached: the traversal visits the nearer child (by box distance, the first on a
+    /// tie) of their lowest common ancestor first, and a leaf in leaf order. Both are
+    /// reached when both attain the smallest distance found, so this decides which one
+    /// [`TriangleBvh::nearest_within`] returns among equally near triangles.
+    pub(crate) fn visits_first(&self, p: Vec3, a: u32, b: u32) -> bool {
+        let (pa, pb) = (self.position[a as usize], self.position[b as usize]);
+        let mut node = 0usize;
+        loop {
+            let n = &self.nodes[node];
+            if n.count > 0 {
+                return pa < pb;
+            }
+            let (ra, rb) = (pa >= n.split, pb >= n.split);
+            let l = n.first as usize;
+            if ra == rb {
+                node = l + usize::from(ra);
+                continue;
+            }
+            let dl = box_distance_squared(p, self.nodes[l].lo, self.nodes[l].hi);
+            let dr = box_distance_squared(p, self.nodes[l + 1].lo, self.nodes[l + 1].hi);
+            let left_first = dl <= dr;
+            return if ra { !left_first } else { left_first };
+        }
     }
 
     /// Number of triangles indexed.
@@ -481,6 +521,12 @@ impl SignedDistance {
     /// `radius` from `p` (the search is pruned to that radius).
     pub fn closest_within(&self, p: Vec3, radius: Real) -> Option<MeshClosest> {
         let (t, c) = self.bvh.nearest_within(p, radius)?;
+        Some(self.mesh_closest(p, t, c))
+    }
+
+    /// The [`MeshClosest`] of `p` whose nearest triangle is `t` with closest point `c`:
+    /// the global feature and the sign from its pseudonormal.
+    pub(crate) fn mesh_closest(&self, p: Vec3, t: u32, c: TriangleClosest) -> MeshClosest {
         let tu = t as usize;
         let (feature, normal) = match c.feature {
             TriangleFeature::Face => (MeshFeature::Face(t), self.face_normals[tu]),
@@ -498,12 +544,12 @@ impl SignedDistance {
         } else {
             c.distance
         };
-        Some(MeshClosest {
+        MeshClosest {
             signed_distance,
             point: c.point,
             triangle: t,
             feature,
-        })
+        }
     }
 
     /// The signed distance from `p` to the mesh: negative inside, positive outside.

@@ -45,7 +45,16 @@
 //!
 //! both `D` of the same order `p`, the inner ones evaluated lazily at the nodes the outer
 //! adaptive stencil asks for (O(hᵖ) on smooth data, exact for polynomials of degree ≤ `p`
-//! in each variable).
+//! in each variable). [`eno_mixed`] recomputes the inner derivatives; the curvature pipeline
+//! of [`super::curvature`] caches them per node instead, with the same results.
+//!
+//! # Implementation
+//!
+//! The stencil `[l, r]` holds only available samples, so each level fetches just the two
+//! new end nodes `l − 1` and `r + 1` (each at most once, an end node not taken staying the
+//! next level's candidate), and both divided differences are sums over stored samples with
+//! the weights `(−1)^(k−j) C(k, j)` (exact small integers) in the order `j = 0..=k`,
+//! divided by `k!`.
 
 use crate::real::{Real, Vec3};
 
@@ -104,39 +113,98 @@ pub fn eno_axis(
     order: usize,
     second: bool,
 ) -> Option<[Real; 2]> {
+    eno_line(g, h, order, second)
+}
+
+/// Most levels of an interpolant: `MAX_ENO_ORDER + 1` (the second derivative).
+const MAX_LEVELS: usize = MAX_ENO_ORDER + 1;
+/// Samples of one line: offsets `-MAX_LEVELS..=MAX_LEVELS`.
+const WINDOW: usize = 2 * MAX_LEVELS + 1;
+
+/// `COEF[k][j] = (−1)^(k−j) C(k, j)`: the weights of `Δᵏg(a) = Σ_j COEF[k][j] g(a + j)`.
+/// All are small integers, exact in floating point.
+const COEF: [[Real; MAX_LEVELS + 1]; MAX_LEVELS + 1] = {
+    let mut t = [[0.0; MAX_LEVELS + 1]; MAX_LEVELS + 1];
+    let mut k = 0;
+    while k <= MAX_LEVELS {
+        let mut binom: i64 = 1;
+        let mut j = 0;
+        while j <= k {
+            let sign: i64 = if (k - j) % 2 == 0 { 1 } else { -1 };
+            t[k][j] = (sign * binom) as Real;
+            binom = binom * (k - j) as i64 / (j + 1) as i64;
+            j += 1;
+        }
+        k += 1;
+    }
+    t
+};
+
+/// `FACT[k] = k!` (exact in floating point for `k ≤ MAX_LEVELS`).
+const FACT: [Real; MAX_LEVELS + 1] = {
+    let mut t = [1.0; MAX_LEVELS + 1];
+    let mut f: i64 = 1;
+    let mut k = 1;
+    while k <= MAX_LEVELS {
+        f *= k as i64;
+        t[k] = f as Real;
+        k += 1;
+    }
+    t
+};
+
+/// [`eno_axis`] for any sampler (monomorphised: no dynamic dispatch per sample).
+///
+/// The stencil `[l, r]` only ever holds available samples, so at each level only the two
+/// new end nodes `l − 1` and `r + 1` are fetched (each at most once: an end node not taken
+/// stays the candidate of the next level); both divided differences are then the weighted
+/// sums over the stored samples, in the order `j = 0..=k`, divided by `k!`.
+#[inline]
+pub(crate) fn eno_line(
+    mut g: impl FnMut(isize) -> Option<Real>,
+    h: Real,
+    order: usize,
+    second: bool,
+) -> Option<[Real; 2]> {
     if !check_order(order) {
         return None;
     }
     let levels = order + usize::from(second);
     let reach = levels as isize;
-    // Lazily fetched samples at offsets -reach..=reach.
-    let mut cache: [Option<Option<Real>>; 2 * MAX_ENO_ORDER + 3] = [None; 2 * MAX_ENO_ORDER + 3];
-    let mut sample = |m: isize| -> Option<Real> {
-        let slot = &mut cache[(m + reach) as usize];
-        *slot.get_or_insert_with(|| g(m).filter(|v| v.is_finite()))
-    };
-    sample(0)?;
-    // k-th divided difference (unit spacing) on the contiguous nodes a..=a+k: Δᵏg(a)/k!.
-    let divided = |sample: &mut dyn FnMut(isize) -> Option<Real>, a: isize, k: usize| {
-        let mut acc = 0.0;
-        let mut binom = 1.0;
-        for j in 0..=k {
-            let v = sample(a + j as isize)?;
-            let sign = if (k - j) % 2 == 0 { 1.0 } else { -1.0 };
-            acc += sign * binom * v;
-            binom = binom * (k - j) as Real / (j + 1) as Real;
+    let mut vals = [0.0; WINDOW];
+    let mut fetch = |m: isize, vals: &mut [Real; WINDOW]| -> bool {
+        match g(m).filter(|v| v.is_finite()) {
+            Some(v) => {
+                vals[(m + reach) as usize] = v;
+                true
+            }
+            None => false,
         }
-        let kf: Real = (1..=k).map(|i| i as Real).product();
-        Some(acc / kf)
     };
+    if !fetch(0, &mut vals) {
+        return None;
+    }
     let (mut l, mut r) = (0isize, 0isize);
+    // Availability of the end candidates l − 1 and r + 1, once fetched.
+    let (mut lo, mut hi): (Option<bool>, Option<bool>) = (None, None);
     // Coefficients of x⁰, x¹, x² of ω_k, starting from ω_1 = x − x_0 = x.
     let mut w = [0.0, 1.0, 0.0];
     let (mut d1, mut d2) = (0.0, 0.0);
     let mut degree = 0;
     for k in 1..=levels {
-        let left = divided(&mut sample, l - 1, k);
-        let right = divided(&mut sample, l, k);
+        let lo_ok = *lo.get_or_insert_with(|| fetch(l - 1, &mut vals));
+        let hi_ok = *hi.get_or_insert_with(|| fetch(r + 1, &mut vals));
+        // Δᵏg / k! on l−1..=r (left) and l..=r+1 (right), accumulated in the order j = 0..=k
+        // (an unavailable end node holds a stale finite value; its sum is not used).
+        let c = &COEF[k];
+        let base = (l - 1 + reach) as usize;
+        let (mut al, mut ar) = (0.0, 0.0);
+        for j in 0..=k {
+            al += c[j] * vals[base + j];
+            ar += c[j] * vals[base + 1 + j];
+        }
+        let left = lo_ok.then(|| al / FACT[k]);
+        let right = hi_ok.then(|| ar / FACT[k]);
         let (ck, xnew) = match (left, right) {
             (Some(a), Some(b)) => {
                 if a.abs() < b.abs() || (a.abs() == b.abs() && -l < r) {
@@ -157,8 +225,10 @@ pub fn eno_axis(
         degree = k;
         if xnew < l {
             l = xnew;
+            lo = None;
         } else {
             r = xnew;
+            hi = None;
         }
         // Prepare ω_{k+1} = ω_k · (x − xnew).
         let x = xnew as Real;

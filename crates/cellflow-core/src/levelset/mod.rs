@@ -34,21 +34,34 @@
 //! # Construction, O(band nodes · log Nt)
 //!
 //! 1. Each triangle's bounding box inflated by `band·h` seeds the 4×4×4 bricks of grid
-//!    nodes it overlaps (parallel over triangles; sorted, duplicates removed).
+//!    nodes it overlaps (parallel over triangles, marked in a dense table over the box's
+//!    bricks, `BandGrid::seed`).
 //! 2. Every node of a seeded brick is queried with the hierarchy, pruned to the radius
 //!    `band·h` (parallel over bricks with rayon); nodes with a triangle that close keep
 //!    their exact signed distance. Every band node lies in a seeded brick, since its
 //!    nearest triangle's inflated box contains it.
 //!
 //! The nodes evaluated outnumber the band nodes by about `(4 + 2·band)/(2·band)`.
-//! Transient memory: the seeded brick ids (a few dozen per triangle at `h` ≈ edge length, before deduplication) and
-//! the `(index, value)` pairs of the band — O(Nt + band nodes); nothing scales with the
-//! box volume or with grid × triangles.
+//! Transient memory: one byte per brick of the box (`box nodes / 64`) and the
+//! `(index, value)` pairs of the band — O(box/64 + band nodes); nothing scales with
+//! grid × triangles.
+//!
+//! # The band on demand ([`bending`])
+//!
+//! The bending force does not build the band: the same values — a node is in the band
+//! when it lies in a seeded brick and `|d| ≤ band·h` — are computed lazily at the nodes the
+//! ENO stencils reach (`BandSource`, `lazy`), about 80 % of the band for the default
+//! orders. The nearest triangle of such a node comes from the candidate lists of `cpt`
+//! (scan conversion of the faces', edges' and vertices' characteristic regions, the
+//! closest-point transform), which return exactly the triangle the hierarchy returns, at a
+//! fraction of the cost of a traversal.
 
 pub mod bending;
+mod cpt;
 pub mod curvature;
 pub mod distance;
 pub mod eno;
+mod lazy;
 pub mod patch;
 
 pub use bending::{
@@ -63,6 +76,8 @@ pub use distance::{
     closest_point_triangle, MeshClosest, MeshFeature, SignedDistance, TriangleBvh, TriangleClosest,
     TriangleFeature,
 };
+
+use std::sync::atomic::{AtomicU8, Ordering};
 
 use rayon::prelude::*;
 
@@ -183,78 +198,27 @@ impl NarrowBand {
         params: &NarrowBandParams,
         dist: impl Fn(Vec3, Real) -> Option<Real> + Sync,
     ) -> Result<NarrowBand, BuildError> {
-        let h = params
-            .spacing
-            .unwrap_or_else(|| mean_edge_length_at(mesh, x));
-        if !(h > 0.0) || !h.is_finite() {
-            return Err(BuildError::invalid(
-                "levelset.spacing",
-                format!("must be finite and positive, got {h}"),
-            ));
-        }
-        if params.band == 0 {
-            return Err(BuildError::invalid(
-                "levelset.band",
-                "must be at least 1 cell",
-            ));
-        }
-        let (lo, hi) = x.iter().fold(
-            (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY)),
-            |(lo, hi), &p| (lo.min(p), hi.max(p)),
-        );
-        let margin = (params.band + params.extra_margin) as Real * h;
-        let origin = lo - Vec3::splat(margin);
-        let mut dims = [0usize; 3];
-        for a in 0..3 {
-            let n = ((hi[a] - lo[a] + 2.0 * margin) / h).ceil() + 1.0;
-            if !(n <= MAX_AXIS_NODES as Real) {
-                return Err(BuildError::invalid(
-                    "levelset.spacing",
-                    format!(
-                        "h = {h:.3e} gives {n} nodes along axis {a} (at most {MAX_AXIS_NODES}); \
-                         increase the spacing"
-                    ),
-                ));
-            }
-            dims[a] = n as usize;
-        }
-        let radius = params.band as Real * h;
+        let grid = BandGrid::new(mesh, x, params)?;
+        let BandGrid {
+            origin,
+            h,
+            dims,
+            radius,
+            ..
+        } = grid;
 
         // 1. Seed the bricks overlapped by each triangle's inflated bounding box.
-        let bdims = dims.map(|n| n.div_ceil(BRICK));
-        let node_range = |lo: Real, hi: Real, a: usize| -> (usize, usize) {
-            let i0 = ((lo - origin[a]) / h).ceil().max(0.0) as usize;
-            let i1 = (((hi - origin[a]) / h).floor().max(0.0) as usize).min(dims[a] - 1);
-            (i0.min(dims[a] - 1), i1)
-        };
-        let mut bricks: Vec<u64> = mesh
-            .triangles()
-            .par_iter()
-            .flat_map_iter(|t| {
-                let [a, b, c] = t.map(|v| x[v as usize]);
-                let tlo = a.min(b).min(c) - Vec3::splat(radius);
-                let thi = a.max(b).max(c) + Vec3::splat(radius);
-                let r: [(usize, usize); 3] =
-                    std::array::from_fn(|ax| node_range(tlo[ax], thi[ax], ax));
-                let (bx, by, bz) = (
-                    r[0].0 / BRICK..=r[0].1 / BRICK,
-                    r[1].0 / BRICK..=r[1].1 / BRICK,
-                    r[2].0 / BRICK..=r[2].1 / BRICK,
-                );
-                bz.flat_map(move |k| {
-                    let by = by.clone();
-                    let bx = bx.clone();
-                    by.flat_map(move |j| {
-                        bx.clone()
-                            .map(move |i| (i + bdims[0] * (j + bdims[1] * k)) as u64)
-                    })
-                })
-            })
+        let mut mask = Vec::new();
+        grid.seed(mesh, x, &mut mask);
+        let bricks: Vec<u64> = mask
+            .iter()
+            .enumerate()
+            .filter(|(_, m)| m.load(Ordering::Relaxed) != 0)
+            .map(|(b, _)| b as u64)
             .collect();
-        bricks.par_sort_unstable();
-        bricks.dedup();
 
         // 2. Evaluate every node of the seeded bricks, keep those within the band.
+        let bdims = grid.brick_dims();
         let mut band_nodes: Vec<(u64, Real)> = bricks
             .par_iter()
             .flat_map_iter(|&bid| {
@@ -363,6 +327,180 @@ impl NarrowBand {
             .iter()
             .zip(&self.values)
             .map(|(&i, &d)| (self.node_of(i), d))
+    }
+}
+
+/// The box, spacing and radius of a [`NarrowBand`] (construction step 1's geometry),
+/// shared by the band builders and the lazily evaluated band of the bending force.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct BandGrid {
+    /// Position of node `(0, 0, 0)`.
+    pub(crate) origin: Vec3,
+    /// Spacing.
+    pub(crate) h: Real,
+    /// Nodes per axis.
+    pub(crate) dims: [usize; 3],
+    /// `band·h`.
+    pub(crate) radius: Real,
+}
+
+impl BandGrid {
+    /// The box of the band of `mesh` at `x` with `params` (see [`NarrowBand`]).
+    ///
+    /// # Errors
+    /// As [`NarrowBand::build`].
+    pub(crate) fn new(
+        mesh: &TriMesh,
+        x: &[Vec3],
+        params: &NarrowBandParams,
+    ) -> Result<BandGrid, BuildError> {
+        let h = params
+            .spacing
+            .unwrap_or_else(|| mean_edge_length_at(mesh, x));
+        if !(h > 0.0) || !h.is_finite() {
+            return Err(BuildError::invalid(
+                "levelset.spacing",
+                format!("must be finite and positive, got {h}"),
+            ));
+        }
+        if params.band == 0 {
+            return Err(BuildError::invalid(
+                "levelset.band",
+                "must be at least 1 cell",
+            ));
+        }
+        let (lo, hi) = x.iter().fold(
+            (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY)),
+            |(lo, hi), &p| (lo.min(p), hi.max(p)),
+        );
+        let margin = (params.band + params.extra_margin) as Real * h;
+        let origin = lo - Vec3::splat(margin);
+        let mut dims = [0usize; 3];
+        for a in 0..3 {
+            let n = ((hi[a] - lo[a] + 2.0 * margin) / h).ceil() + 1.0;
+            if !(n <= MAX_AXIS_NODES as Real) {
+                return Err(BuildError::invalid(
+                    "levelset.spacing",
+                    format!(
+                        "h = {h:.3e} gives {n} nodes along axis {a} (at most {MAX_AXIS_NODES}); \
+                         increase the spacing"
+                    ),
+                ));
+            }
+            dims[a] = n as usize;
+        }
+        Ok(BandGrid {
+            origin,
+            h,
+            dims,
+            radius: params.band as Real * h,
+        })
+    }
+
+    /// Bricks of 4³ nodes per axis.
+    pub(crate) fn brick_dims(&self) -> [usize; 3] {
+        self.dims.map(|n| n.div_ceil(BRICK))
+    }
+
+    /// Nodes of the box.
+    pub(crate) fn box_node_count(&self) -> u64 {
+        self.dims.iter().map(|&n| n as u64).product()
+    }
+
+    /// Whether brick `b` (brick indices `floor(node / 4)`) is marked in `seeded`
+    /// (`BandGrid::seed`).
+    #[inline]
+    pub(crate) fn brick_seeded(&self, seeded: &[AtomicU8], b: [isize; 3]) -> bool {
+        let bd = self.brick_dims();
+        if (0..3).any(|a| b[a] < 0 || b[a] as usize >= bd[a]) {
+            return false;
+        }
+        let idx = b[0] as usize + bd[0] * (b[1] as usize + bd[1] * b[2] as usize);
+        seeded[idx].load(Ordering::Relaxed) != 0
+    }
+
+    /// Marks in `mask` (one entry per brick, `i + bx (j + by k)`) the bricks overlapped
+    /// by the bounding box of some triangle of `mesh` at `x` inflated by the radius
+    /// (parallel over triangles).
+    pub(crate) fn seed(&self, mesh: &TriMesh, x: &[Vec3], mask: &mut Vec<AtomicU8>) {
+        let BandGrid {
+            origin,
+            h,
+            dims,
+            radius,
+        } = *self;
+        let bdims = self.brick_dims();
+        let n = bdims[0] * bdims[1] * bdims[2];
+        mask.truncate(n);
+        mask.par_iter_mut()
+            .with_min_len(1 << 14)
+            .for_each(|m| *m.get_mut() = 0);
+        mask.resize_with(n, || AtomicU8::new(0));
+        let node_range = |lo: Real, hi: Real, a: usize| -> (usize, usize) {
+            let i0 = ((lo - origin[a]) / h).ceil().max(0.0) as usize;
+            let i1 = (((hi - origin[a]) / h).floor().max(0.0) as usize).min(dims[a] - 1);
+            (i0.min(dims[a] - 1), i1)
+        };
+        let mask = &*mask;
+        mesh.triangles().par_iter().for_each(|t| {
+            let [a, b, c] = t.map(|v| x[v as usize]);
+            let tlo = a.min(b).min(c) - Vec3::splat(radius);
+            let thi = a.max(b).max(c) + Vec3::splat(radius);
+            let r: [(usize, usize); 3] = std::array::from_fn(|ax| node_range(tlo[ax], thi[ax], ax));
+            for k in r[2].0 / BRICK..=r[2].1 / BRICK {
+                for j in r[1].0 / BRICK..=r[1].1 / BRICK {
+                    for i in r[0].0 / BRICK..=r[0].1 / BRICK {
+                        mask[i + bdims[0] * (j + bdims[1] * k)].store(1, Ordering::Relaxed);
+                    }
+                }
+            }
+        });
+    }
+}
+
+/// The band of a signed distance as [`eno::NodeValues`], evaluated on demand:
+/// `dist(node, p, r)` at a node of a seeded brick (position `p`), kept when `|d| ≤ r` — the
+/// values a [`NarrowBand`] built with the same grid and distance stores, without building
+/// it.
+pub(crate) struct BandSource<'a, F> {
+    pub(crate) grid: BandGrid,
+    /// Seeded bricks (`BandGrid::seed`).
+    pub(crate) seeded: &'a [AtomicU8],
+    pub(crate) dist: F,
+}
+
+impl<F> BandSource<'_, F> {
+    /// Whether brick `b` (brick indices of the box) is seeded.
+    #[inline]
+    pub(crate) fn brick_seeded(&self, b: [isize; 3]) -> bool {
+        self.grid.brick_seeded(self.seeded, b)
+    }
+}
+
+impl<F: Fn([isize; 3], Vec3, Real) -> Option<Real> + Sync> eno::NodeValues for BandSource<'_, F> {
+    #[inline]
+    fn value(&self, i: isize, j: isize, k: isize) -> Option<Real> {
+        let BandGrid {
+            origin,
+            h,
+            dims,
+            radius,
+        } = self.grid;
+        if i < 0
+            || j < 0
+            || k < 0
+            || i as usize >= dims[0]
+            || j as usize >= dims[1]
+            || k as usize >= dims[2]
+        {
+            return None;
+        }
+        let b = BRICK as isize;
+        if !self.brick_seeded([i / b, j / b, k / b]) {
+            return None;
+        }
+        let p = origin + h * Vec3::new(i as Real, j as Real, k as Real);
+        (self.dist)([i, j, k], p, radius).filter(|d| d.abs() <= radius)
     }
 }
 

@@ -38,10 +38,13 @@
 //! with kinks of size `O(e⁴)` in slope. Where Newton fails (a patch too tilted, a point
 //! beyond a focal distance) the mesh distance is used for that corner.
 //!
-//! Cost: O(Nv) fits of 14 unknowns; per query one BVH search and three Newton solves
-//! (≤ 8 steps).
+//! Cost: O(Nv) fits of 14 unknowns (parallel over vertices); per query one nearest-triangle
+//! search (the BVH here; the bending force uses per-node candidate lists that give the same
+//! triangle) and up to three Newton solves (≤ 8 steps).
 
-use super::distance::{MeshFeature, SignedDistance};
+use rayon::prelude::*;
+
+use super::distance::{MeshClosest, MeshFeature, SignedDistance};
 use crate::membrane::TriMesh;
 use crate::real::{Real, Vec3};
 
@@ -65,6 +68,53 @@ const POWERS: [(u8, u8); NC] = [
     (0, 4),
 ];
 
+/// Adds the monomial `c xᴬ yᴮ` and its first and second derivatives (in the scaled
+/// coordinates) to `out = [w, w_x, w_y, w_xx, w_xy, w_yy]`; `px[k] = xᵏ`, `py[k] = yᵏ`,
+/// `c[q][i]` the coefficient of monomial `i` premultiplied for output `q`
+/// ([`Patch::c`]): `out[1] += (c·a)·x^(a−1)·y^b`, the same product as `c·a·x^(a−1)·y^b`
+/// evaluated left to right.
+#[inline(always)]
+fn term<const I: usize, const A: usize, const B: usize, const ALL: bool>(
+    c: &[[Real; NC]; 6],
+    px: &[Real; 5],
+    py: &[Real; 5],
+    out: &mut [Real; 6],
+) {
+    out[0] += c[0][I] * px[A] * py[B];
+    if A >= 1 {
+        out[1] += c[1][I] * px[A.wrapping_sub(1)] * py[B];
+    }
+    if B >= 1 {
+        out[2] += c[2][I] * px[A] * py[B.wrapping_sub(1)];
+    }
+    if !ALL {
+        return;
+    }
+    if A >= 2 {
+        out[3] += c[3][I] * px[A.wrapping_sub(2)] * py[B];
+    }
+    if A >= 1 && B >= 1 {
+        out[4] += c[4][I] * px[A.wrapping_sub(1)] * py[B.wrapping_sub(1)];
+    }
+    if B >= 2 {
+        out[5] += c[5][I] * px[A] * py[B.wrapping_sub(2)];
+    }
+}
+
+/// The derivative tables of [`Patch::c`] from the coefficients `c`.
+fn derivative_coefficients(c: [Real; NC]) -> [[Real; NC]; 6] {
+    let mut t = [c; 6];
+    for (i, &(a, b)) in POWERS.iter().enumerate() {
+        let (af, bf) = (a as Real, b as Real);
+        t[1][i] = c[i] * af;
+        t[2][i] = c[i] * bf;
+        t[3][i] = c[i] * af * (af - 1.0);
+        t[4][i] = c[i] * af * bf;
+        t[5][i] = c[i] * bf * (bf - 1.0);
+    }
+    t
+}
+
 /// One vertex's quartic patch.
 #[derive(Debug, Clone, Copy)]
 struct Patch {
@@ -74,13 +124,18 @@ struct Patch {
     n: Vec3,
     /// `1/s`.
     inv_scale: Real,
-    /// Coefficients in the scaled coordinates.
-    c: [Real; NC],
+    /// Coefficients in the scaled coordinates, and their products with the exponents for
+    /// the derivatives (`c·a`, `c·b`, `c·a·(a−1)`, `c·a·b`, `c·b·(b−1)`, each product formed
+    /// left to right as in the monomial's derivative), see [`term`].
+    c: [[Real; NC]; 6],
 }
 
 impl Patch {
-    /// `w`, `w_u`, `w_v`, `w_uu`, `w_uv`, `w_vv` at `(u, v)` (unscaled).
-    fn eval(&self, u: Real, v: Real) -> [Real; 6] {
+    /// `w`, `w_u`, `w_v`, `w_uu`, `w_uv`, `w_vv` at `(u, v)` (unscaled): the sums over the
+    /// monomials in the order of [`POWERS`], unrolled (one [`term`] per monomial); with
+    /// `ALL = false` only `w`, `w_u`, `w_v` (the others are returned as 0).
+    #[inline]
+    fn eval_with<const ALL: bool>(&self, u: Real, v: Real) -> [Real; 6] {
         let (x, y) = (u * self.inv_scale, v * self.inv_scale);
         let mut px = [1.0; 5];
         let mut py = [1.0; 5];
@@ -89,27 +144,21 @@ impl Patch {
             py[k] = py[k - 1] * y;
         }
         let mut out = [0.0; 6];
-        for (&(a, b), &c) in POWERS.iter().zip(&self.c) {
-            let (a, b) = (a as usize, b as usize);
-            let af = a as Real;
-            let bf = b as Real;
-            out[0] += c * px[a] * py[b];
-            if a >= 1 {
-                out[1] += c * af * px[a - 1] * py[b];
-            }
-            if b >= 1 {
-                out[2] += c * bf * px[a] * py[b - 1];
-            }
-            if a >= 2 {
-                out[3] += c * af * (af - 1.0) * px[a - 2] * py[b];
-            }
-            if a >= 1 && b >= 1 {
-                out[4] += c * af * bf * px[a - 1] * py[b - 1];
-            }
-            if b >= 2 {
-                out[5] += c * bf * (bf - 1.0) * px[a] * py[b - 2];
-            }
-        }
+        let c = &self.c;
+        term::<0, 1, 0, ALL>(c, &px, &py, &mut out);
+        term::<1, 0, 1, ALL>(c, &px, &py, &mut out);
+        term::<2, 2, 0, ALL>(c, &px, &py, &mut out);
+        term::<3, 1, 1, ALL>(c, &px, &py, &mut out);
+        term::<4, 0, 2, ALL>(c, &px, &py, &mut out);
+        term::<5, 3, 0, ALL>(c, &px, &py, &mut out);
+        term::<6, 2, 1, ALL>(c, &px, &py, &mut out);
+        term::<7, 1, 2, ALL>(c, &px, &py, &mut out);
+        term::<8, 0, 3, ALL>(c, &px, &py, &mut out);
+        term::<9, 4, 0, ALL>(c, &px, &py, &mut out);
+        term::<10, 3, 1, ALL>(c, &px, &py, &mut out);
+        term::<11, 2, 2, ALL>(c, &px, &py, &mut out);
+        term::<12, 1, 3, ALL>(c, &px, &py, &mut out);
+        term::<13, 0, 4, ALL>(c, &px, &py, &mut out);
         let s = self.inv_scale;
         [
             out[0],
@@ -119,6 +168,12 @@ impl Patch {
             out[4] * s * s,
             out[5] * s * s,
         ]
+    }
+
+    /// `w`, `w_u`, `w_v`, `w_uu`, `w_uv`, `w_vv` at `(u, v)` (unscaled).
+    #[inline]
+    fn eval(&self, u: Real, v: Real) -> [Real; 6] {
+        self.eval_with::<true>(u, v)
     }
 
     /// Signed distance from `p` to the patch, Newton from the projection of `start`.
@@ -150,7 +205,7 @@ impl Patch {
                 break;
             }
         }
-        let [w, wu, wv, ..] = self.eval(u, v);
+        let [w, wu, wv, ..] = self.eval_with::<false>(u, v);
         let x = self.origin + u * self.t1 + v * self.t2 + w * self.n;
         let normal = self.n - wu * self.t1 - wv * self.t2;
         let d = (p - x).length();
@@ -161,39 +216,45 @@ impl Patch {
     }
 }
 
-/// Least squares `min |A c − b|` by Householder QR; `a` is row-major `m × k`. `None` when
-/// `A` is rank deficient (relative pivot below 1e-10).
-fn least_squares(a: &mut [Real], b: &mut [Real], m: usize, k: usize) -> Option<Vec<Real>> {
-    if m < k {
+/// Least squares `min |A c − b|` by Householder QR; `a` is column-major `m × NC` (column
+/// `j` is `a[j m..(j + 1) m]`). `None` when `A` is rank deficient (relative pivot below
+/// 1e-10).
+fn least_squares(a: &mut [Real], b: &mut [Real], m: usize) -> Option<[Real; NC]> {
+    if m < NC {
         return None;
     }
-    let mut diag = vec![0.0; k];
+    let mut diag = [0.0; NC];
     let scale = a.iter().fold(0.0 as Real, |s, v| s.max(v.abs()));
-    for j in 0..k {
-        let norm = (j..m).map(|i| a[i * k + j].powi(2)).sum::<Real>().sqrt();
+    for j in 0..NC {
+        let (done, rest) = a.split_at_mut((j + 1) * m);
+        let v = &mut done[j * m + j..];
+        let norm = v.iter().map(|x| x.powi(2)).sum::<Real>().sqrt();
         if !(norm > 1e-10 * scale) {
             return None;
         }
-        let alpha = if a[j * k + j] > 0.0 { -norm } else { norm };
-        a[j * k + j] -= alpha;
-        let vnorm2: Real = (j..m).map(|i| a[i * k + j].powi(2)).sum();
-        for col in j + 1..k {
-            let dot: Real = (j..m).map(|i| a[i * k + j] * a[i * k + col]).sum();
+        let alpha = if v[0] > 0.0 { -norm } else { norm };
+        v[0] -= alpha;
+        let v = &*v;
+        let vnorm2: Real = v.iter().map(|x| x.powi(2)).sum();
+        for col in rest.chunks_exact_mut(m) {
+            let col = &mut col[j..];
+            let dot: Real = v.iter().zip(&*col).map(|(x, y)| x * y).sum();
             let f = 2.0 * dot / vnorm2;
-            for i in j..m {
-                a[i * k + col] -= f * a[i * k + j];
+            for (y, x) in col.iter_mut().zip(v) {
+                *y -= f * x;
             }
         }
-        let dot: Real = (j..m).map(|i| a[i * k + j] * b[i]).sum();
+        let bj = &mut b[j..];
+        let dot: Real = v.iter().zip(&*bj).map(|(x, y)| x * y).sum();
         let f = 2.0 * dot / vnorm2;
-        for i in j..m {
-            b[i] -= f * a[i * k + j];
+        for (y, x) in bj.iter_mut().zip(v) {
+            *y -= f * x;
         }
         diag[j] = alpha;
     }
-    let mut c = vec![0.0; k];
-    for j in (0..k).rev() {
-        let s: Real = (j + 1..k).map(|col| a[j * k + col] * c[col]).sum();
+    let mut c = [0.0; NC];
+    for j in (0..NC).rev() {
+        let s: Real = (j + 1..NC).map(|col| a[col * m + j] * c[col]).sum();
         c[j] = (b[j] - s) / diag[j];
     }
     Some(c)
@@ -206,42 +267,55 @@ fn frame(n: Vec3) -> (Vec3, Vec3) {
     (t1, n.cross(t1))
 }
 
+/// Reusable buffers of [`fit`] and the ring search.
+#[derive(Debug, Default)]
+struct FitScratch {
+    /// Ring marks (vertex stamps).
+    mark: Vec<u32>,
+    ring: Vec<u32>,
+    q: Vec<Vec3>,
+    local: Vec<(Real, Real, Real)>,
+    a: Vec<Real>,
+    b: Vec<Real>,
+}
+
 /// Fits the patch of a vertex at `o` with normal guess `n` to the points `q`.
-fn fit(o: Vec3, n: Vec3, q: &[Vec3]) -> Option<Patch> {
+fn fit(o: Vec3, n: Vec3, q: &[Vec3], s: &mut FitScratch) -> Option<Patch> {
     let (t1, t2) = frame(n);
-    let local: Vec<(Real, Real, Real)> = q
-        .iter()
-        .map(|&p| {
-            let r = p - o;
-            (r.dot(t1), r.dot(t2), r.dot(n))
-        })
-        .collect();
-    let s = local
+    s.local.clear();
+    s.local.extend(q.iter().map(|&p| {
+        let r = p - o;
+        (r.dot(t1), r.dot(t2), r.dot(n))
+    }));
+    let sc = s
+        .local
         .iter()
         .map(|&(u, v, _)| (u * u + v * v).sqrt())
         .sum::<Real>()
-        / local.len() as Real;
-    if !(s > 0.0) {
+        / s.local.len() as Real;
+    if !(sc > 0.0) {
         return None;
     }
-    let m = local.len();
-    let mut a = vec![0.0; m * NC];
-    let mut b = vec![0.0; m];
-    for (i, &(u, v, w)) in local.iter().enumerate() {
-        let (x, y) = (u / s, v / s);
+    let m = s.local.len();
+    s.a.clear();
+    s.a.resize(m * NC, 0.0);
+    s.b.clear();
+    s.b.resize(m, 0.0);
+    for (i, &(u, v, w)) in s.local.iter().enumerate() {
+        let (x, y) = (u / sc, v / sc);
         for (j, &(pa, pb)) in POWERS.iter().enumerate() {
-            a[i * NC + j] = x.powi(pa as i32) * y.powi(pb as i32);
+            s.a[j * m + i] = x.powi(pa as i32) * y.powi(pb as i32);
         }
-        b[i] = w;
+        s.b[i] = w;
     }
-    let c = least_squares(&mut a, &mut b, m, NC)?;
+    let c = least_squares(&mut s.a, &mut s.b, m)?;
     Some(Patch {
         origin: o,
         t1,
         t2,
         n,
-        inv_scale: 1.0 / s,
-        c: std::array::from_fn(|j| c[j]),
+        inv_scale: 1.0 / sc,
+        c: derivative_coefficients(c),
     })
 }
 
@@ -275,38 +349,51 @@ impl SmoothSurface {
                 }
             }
         }
-        let mut mark = vec![u32::MAX; nv];
+        // Independent per vertex: parallel, each worker with its own marks and buffers.
         let patches = (0..nv)
-            .map(|i| {
+            .into_par_iter()
+            .with_min_len(32)
+            .map_init(FitScratch::default, |s, i| {
+                if s.mark.len() != nv {
+                    s.mark.clear();
+                    s.mark.resize(nv, u32::MAX);
+                }
                 // Rings around i.
-                let mut ring: Vec<u32> = vec![i as u32];
-                mark[i] = i as u32;
+                s.ring.clear();
+                s.ring.push(i as u32);
+                s.mark[i] = i as u32;
                 let mut start = 0;
                 for depth in 0..3 {
-                    if depth == 2 && ring.len() >= 21 {
+                    if depth == 2 && s.ring.len() >= 21 {
                         break;
                     }
-                    let end = ring.len();
+                    let end = s.ring.len();
                     for r in start..end {
-                        let v = ring[r] as usize;
+                        let v = s.ring[r] as usize;
                         for w in mesh.neighbours(v) {
-                            if mark[w as usize] != i as u32 {
-                                mark[w as usize] = i as u32;
-                                ring.push(w);
+                            if s.mark[w as usize] != i as u32 {
+                                s.mark[w as usize] = i as u32;
+                                s.ring.push(w);
                             }
                         }
                     }
                     start = end;
                 }
-                let q: Vec<Vec3> = ring[1..].iter().map(|&v| x[v as usize]).collect();
+                let mut q = std::mem::take(&mut s.q);
+                q.clear();
+                q.extend(s.ring[1..].iter().map(|&v| x[v as usize]));
                 let n0 = normals[i].normalize_or_zero();
-                if n0 == Vec3::ZERO {
-                    return None;
-                }
-                let p = fit(x[i], n0, &q)?;
-                let [_, wu, wv, ..] = p.eval(0.0, 0.0);
-                let n1 = (p.n - wu * p.t1 - wv * p.t2).normalize_or_zero();
-                fit(x[i], n1, &q).or(Some(p))
+                let patch = if n0 == Vec3::ZERO {
+                    None
+                } else {
+                    fit(x[i], n0, &q, s).and_then(|p| {
+                        let [_, wu, wv, ..] = p.eval_with::<false>(0.0, 0.0);
+                        let n1 = (p.n - wu * p.t1 - wv * p.t2).normalize_or_zero();
+                        fit(x[i], n1, &q, s).or(Some(p))
+                    })
+                };
+                s.q = q;
+                patch
             })
             .collect();
         SmoothSurface {
@@ -321,6 +408,17 @@ impl SmoothSurface {
     /// the mesh is farther than `radius` from `p`.
     pub fn signed_distance_within(&self, p: Vec3, radius: Real) -> Option<Real> {
         let c = self.sd.closest_within(p, radius)?;
+        Some(self.signed_distance_from(p, &c))
+    }
+
+    /// The mesh distance structure (hierarchy and pseudonormals) of the surface.
+    pub(crate) fn mesh_distance(&self) -> &SignedDistance {
+        &self.sd
+    }
+
+    /// The signed distance from `p` to the smooth surface, given the closest point `c` of
+    /// the mesh to `p`.
+    pub(crate) fn signed_distance_from(&self, p: Vec3, c: &MeshClosest) -> Real {
         let tri = self.triangles[c.triangle as usize];
         let [a, b, cc] = tri.map(|v| self.x[v as usize]);
         let lambda: [Real; 3] = match c.feature {
@@ -338,7 +436,7 @@ impl SmoothSurface {
                 .unwrap_or(c.signed_distance);
             d += lambda[k] * dk;
         }
-        Some(d)
+        d
     }
 }
 
