@@ -748,38 +748,28 @@ pub fn swimming(quick: bool) -> Result<Report, String> {
             tr.centre.iter().map(|p| p.dot(w)).collect(),
         )
     };
-    let (pu, pw) = proj(
-        tb,
-        if hx.axis == Vec3::ZERO {
-            Vec3::X
-        } else {
-            hx.axis
-        },
-    );
+    let axis = if hx.axis == Vec3::ZERO {
+        Vec3::X
+    } else {
+        hx.axis
+    };
+    let (pu, pw) = proj(tb, axis);
+    let ax: Vec<f64> = tb.centre.iter().map(|p| p.dot(axis)).collect();
     report.plots.push(Plot {
         title: "Helix run: centroid projected on the plane normal to the helix axis".into(),
         x_label: "µm".into(),
         y_label: "µm".into(),
         log_x: false,
         log_y: false,
-        series: vec![Series::line("centroid", pu, pw)],
+        series: vec![Series::line("centroid", pu.clone(), pw)],
     });
-    let ax: Vec<f64> = tb.centre.iter().map(|p| p.dot(hx.axis)).collect();
-    let (pu2, _) = proj(
-        tb,
-        if hx.axis == Vec3::ZERO {
-            Vec3::X
-        } else {
-            hx.axis
-        },
-    );
     report.plots.push(Plot {
         title: "Helix run: lateral vs axial centroid coordinate".into(),
         x_label: "axial (µm)".into(),
         y_label: "lateral (µm)".into(),
         log_x: false,
         log_y: false,
-        series: vec![Series::line("centroid", ax, pu2)],
+        series: vec![Series::line("centroid", ax, pu)],
     });
     let xs: Vec<f64> = tr.centre.iter().map(|p| p.dot(s.mean_axis)).collect();
     report.plots.push(Plot {
