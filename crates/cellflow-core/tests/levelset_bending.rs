@@ -8,8 +8,12 @@ use cellflow_core::levelset::{
 };
 use cellflow_core::membrane::energy::{BendingModel, JulicherBending};
 use cellflow_core::membrane::generate::{ellipsoid, evans_fung_rbc, sphere};
+use cellflow_core::membrane::geometry;
 use cellflow_core::membrane::{EvansFung, TriMesh};
 use cellflow_core::{Real, Vec3};
+
+mod membrane_common;
+use membrane_common::{ellipsoid_curvatures, smoothed_density};
 
 fn rms(e: impl Iterator<Item = Real>) -> Real {
     let (s, n) = e.fold((0.0, 0usize), |(s, n), v| (s + v * v, n + 1));
@@ -101,9 +105,10 @@ fn spontaneous_curvature_force_matches_energy_derivative() {
 
 /// Level-set vs Jülicher nodal forces on the 1,2,3 ellipsoid and the Evans–Fung RBC, with
 /// `h` = mean edge length: the relative difference `‖F_ls − F_J‖/‖F_J‖` is reported; it is
-/// large (the two are pointwise different discretisations of a fourth-derivative force and
-/// Jülicher's is not pointwise convergent on irregular meshes), so only the agreement of
-/// the net force (≈ 0) and a loose bound are asserted.
+/// large because Jülicher's nodal force density does not converge pointwise on these
+/// irregular meshes (it grows like 1/h, measured in
+/// `both_bending_models_against_the_exact_density_on_the_ellipsoid`, where the two models
+/// are shown to agree in the weak sense). Here only the net force (≈ 0) is asserted.
 #[test]
 fn level_set_and_julicher_forces_compared() {
     let cases = [
@@ -167,6 +172,102 @@ fn level_set_and_julicher_forces_compared() {
         assert!(fl.iter().all(|f| f.is_finite()));
         assert!(net < 0.1, "{name}: net force {net}");
     }
+}
+
+/// Both bending models against the exact normal force density `2k_c(Δ_Σ H + 2H(H² − K))`
+/// at every vertex of a triangulated ellipsoid with semi-axes 3, 2, 1 along x, y, z (the
+/// 1,2,3 ellipsoid with x and z exchanged, so that the generator's two spiral poles, the
+/// least regular places of its meshes, sit at the flattest points rather than at the most
+/// curved tips), N = 2000, 8000, 32 000, level-set spacing = mean edge length.
+/// Exact values from `ellipsoid_curvatures` (checked against the 8 tabulated points of
+/// `validation/data/ellipsoid_a1_b2_c3_curvatures.csv` in `membrane_bending.rs`).
+///
+/// Norms relative to the RMS of the exact density: *nodal* RMS over the vertices of
+/// `Fᵢ·nᵢ/Aᵢ − f(xᵢ)` (n the mesh vertex normal); *weak*: the Gaussian average (σ = 0.12)
+/// of the nodal forces, `Σ wⱼ Fⱼ·nⱼ/Σ wⱼ Aⱼ`, minus the same average of the exact forces
+/// `f(xⱼ)Aⱼ`, RMS over 200 vertices — the consistency of the forces against a fixed smooth
+/// test function.
+///
+/// Measured (release): level-set nodal 0.913, 0.263, 0.061 (max 13.8, 4.9, 1.3, errors at
+/// the x-tips, radius 1/3), Jülicher nodal 1.46, 5.46, 9.95 (no pointwise convergence:
+/// grows like 1/h), weak: Jülicher 0.130, 0.031, 0.011, level set 0.448, 0.137, 0.032,
+/// level set − Jülicher 0.426, 0.135, 0.032. So the level-set density converges pointwise
+/// and both models converge, and agree, in the weak sense.
+#[test]
+fn both_bending_models_against_the_exact_density_on_the_ellipsoid() {
+    let kc = 1.0;
+    let sigma = 0.12;
+    let swap = |p: Vec3| Vec3::new(p.z, p.y, p.x);
+    let (mut nodal_ls, mut nodal_j, mut max_ls) = (vec![], vec![], vec![]);
+    let (mut weak_ls, mut weak_j, mut weak_diff, mut hs) = (vec![], vec![], vec![], vec![]);
+    for n in [2000usize, 8000, 32_000] {
+        let mesh = ellipsoid(n, 3.0, 2.0, 1.0).unwrap();
+        let x = mesh.vertices();
+        let h = cellflow_core::levelset::mean_edge_length(&mesh);
+        let mut fj = vec![Vec3::ZERO; n];
+        JulicherBending::new(&mesh, kc, 0.0).add_forces(x, &mut fj);
+        let ev = model(&mesh, h, 0.0, LevelSetSurface::Smooth)
+            .evaluate(x)
+            .unwrap();
+        let area = geometry::vertex_areas_barycentric(&mesh, x);
+        let normal = geometry::vertex_normals(&mesh, x);
+        let exact: Vec<Real> = x
+            .iter()
+            .map(|&p| {
+                let (hh, kk, lap) = ellipsoid_curvatures(swap(p));
+                2.0 * kc * (lap + 2.0 * hh * (hh * hh - kk))
+            })
+            .collect();
+        let dj: Vec<Real> = (0..n).map(|i| fj[i].dot(normal[i]) / area[i]).collect();
+        let dl: Vec<Real> = (0..n)
+            .map(|i| ev.density[i] * ev.curvatures[i].normal.dot(normal[i]))
+            .collect();
+        let scale = rms(exact.iter().copied());
+        nodal_ls.push(rms((0..n).map(|i| dl[i] - exact[i])) / scale);
+        nodal_j.push(rms((0..n).map(|i| dj[i] - exact[i])) / scale);
+        max_ls.push(
+            (0..n)
+                .map(|i| (dl[i] - exact[i]).abs())
+                .fold(0.0, Real::max)
+                / scale,
+        );
+        let as_forces =
+            |d: &[Real]| -> Vec<Vec3> { (0..n).map(|i| normal[i] * (d[i] * area[i])).collect() };
+        let (fjn, fln, fen) = (as_forces(&dj), as_forces(&dl), as_forces(&exact));
+        let (mut ej, mut el, mut ed) = (vec![], vec![], vec![]);
+        for i in (0..n).step_by(n / 200) {
+            let avg = |f: &[Vec3]| smoothed_density(x, f, &area, x[i], sigma).dot(normal[i]);
+            let (a, b, c) = (avg(&fjn), avg(&fln), avg(&fen));
+            ej.push(a - c);
+            el.push(b - c);
+            ed.push(b - a);
+        }
+        weak_j.push(rms(ej.into_iter()) / scale);
+        weak_ls.push(rms(el.into_iter()) / scale);
+        weak_diff.push(rms(ed.into_iter()) / scale);
+        hs.push(h);
+    }
+    println!("h {hs:.4?}");
+    println!("nodal relative RMS error: level set {nodal_ls:.3?} (max {max_ls:.2?}), Jülicher {nodal_j:.3?}");
+    println!(
+        "weak (σ = {sigma}): Jülicher {weak_j:.3?}, level set {weak_ls:.3?}, level set − Jülicher {weak_diff:.3?}"
+    );
+    for (name, e) in [
+        ("level-set nodal", &nodal_ls),
+        ("level-set max", &max_ls),
+        ("Jülicher weak", &weak_j),
+        ("level-set weak", &weak_ls),
+        ("level set − Jülicher weak", &weak_diff),
+    ] {
+        let p = orders(e, &hs);
+        println!("observed orders, {name}: {p:.2?}");
+        for q in p {
+            assert!(q >= 1.0, "{name}: order {q}, errors {e:?}");
+        }
+    }
+    assert!(nodal_ls[2] < 0.1 && weak_diff[2] < 0.05);
+    // Jülicher's nodal density does not converge pointwise on these meshes.
+    assert!(nodal_j[2] > 2.0 * nodal_j[0], "{nodal_j:?}");
 }
 
 /// Pointwise force density `2k_c(Δ_Σ H + 2H(H² − K))` at the 8 tabulated ellipsoid points

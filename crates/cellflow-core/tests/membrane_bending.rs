@@ -5,6 +5,8 @@
 
 mod membrane_common;
 
+use membrane_common::{ellipsoid_curvatures, smoothed_density};
+
 use cellflow_core::membrane::energy::bending::JulicherBending;
 use cellflow_core::membrane::energy::EnergyTerm;
 use cellflow_core::membrane::generate;
@@ -190,61 +192,125 @@ fn ellipsoid_bending_force_density_converges_to_the_analytic_value() {
     assert!(order > 0.5, "order {order}");
 }
 
-/// Gaussian-kernel average of the nodal force density: `Σ wᵢ Fᵢ / Σ wᵢ Aᵢ`,
-/// `wᵢ = exp(−|xᵢ − q|²/(2σ²))`. It converges to the continuum density at `q` (bias O(σ²))
-/// whenever the discrete forces are consistent in the weak sense.
-fn smoothed_density(x: &[Vec3], f: &[Vec3], area: &[Real], q: Vec3, sigma: Real) -> Vec3 {
-    let (mut s, mut w) = (Vec3::ZERO, 0.0);
-    for i in 0..x.len() {
-        let d2 = (x[i] - q).length_squared();
-        if d2 < 25.0 * sigma * sigma {
-            let k = (-d2 / (2.0 * sigma * sigma)).exp();
-            s += k * f[i];
-            w += k * area[i];
+/// The icosahedron refined `level` times by midpoint subdivision, new vertices pushed
+/// onto the unit sphere (10·4^level + 2 vertices; valence 6 except the 12 original ones).
+fn icosphere(level: usize) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+    use std::collections::HashMap;
+    let t = (1.0 + 5.0_f64.sqrt()) / 2.0;
+    let mut v: Vec<Vec3> = [
+        (-1.0, t, 0.0),
+        (1.0, t, 0.0),
+        (-1.0, -t, 0.0),
+        (1.0, -t, 0.0),
+        (0.0, -1.0, t),
+        (0.0, 1.0, t),
+        (0.0, -1.0, -t),
+        (0.0, 1.0, -t),
+        (t, 0.0, -1.0),
+        (t, 0.0, 1.0),
+        (-t, 0.0, -1.0),
+        (-t, 0.0, 1.0),
+    ]
+    .iter()
+    .map(|&(x, y, z)| Vec3::new(x, y, z).normalize())
+    .collect();
+    let mut f: Vec<[u32; 3]> = vec![
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
+    ];
+    for _ in 0..level {
+        let mut mid: HashMap<(u32, u32), u32> = HashMap::new();
+        let mut refined = Vec::with_capacity(4 * f.len());
+        for &[a, b, c] in &f {
+            let mut m = |i: u32, j: u32| -> u32 {
+                *mid.entry((i.min(j), i.max(j))).or_insert_with(|| {
+                    v.push(((v[i as usize] + v[j as usize]) * 0.5).normalize());
+                    (v.len() - 1) as u32
+                })
+            };
+            let (ab, bc, ca) = (m(a, b), m(b, c), m(c, a));
+            refined.extend_from_slice(&[[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
         }
+        f = refined;
     }
-    s / w
+    (v, f)
 }
 
-/// Exact H, K and Δ_Σ H on the ellipsoid a, b, c = 1, 2, 3 at the surface point `p`
-/// (formulas.md §6; Δ_Σ H by nested central differences of the Laplace–Beltrami operator in
-/// the (u, v) parametrisation, step 1e-3, accurate to ~1e-6).
-fn ellipsoid_curvatures(p: Vec3) -> (Real, Real, Real) {
-    let (a, b, c): (Real, Real, Real) = (1.0, 2.0, 3.0);
-    let u = (p.y / b).atan2(p.x / a);
-    let v = (p.z / c).clamp(-1.0, 1.0).acos();
-    let denom = |u: Real, v: Real| {
-        a * a * b * b * v.cos().powi(2)
-            + c * c * (b * b * u.cos().powi(2) + a * a * u.sin().powi(2)) * v.sin().powi(2)
-    };
-    let h = |u: Real, v: Real| {
-        a * b
-            * c
-            * (3.0 * (a * a + b * b)
-                + 2.0 * c * c
-                + (a * a + b * b - 2.0 * c * c) * (2.0 * v).cos()
-                - 2.0 * (a * a - b * b) * (2.0 * u).cos() * v.sin().powi(2))
-            / (8.0 * denom(u, v).powf(1.5))
-    };
-    let k = a * a * b * b * c * c / denom(u, v).powi(2);
-    let metric = |u: Real, v: Real| {
-        let ru = Vec3::new(-a * u.sin() * v.sin(), b * u.cos() * v.sin(), 0.0);
-        let rv = Vec3::new(a * u.cos() * v.cos(), b * u.sin() * v.cos(), -c * v.sin());
-        (ru.dot(ru), ru.dot(rv), rv.dot(rv))
-    };
-    let d = 1e-3;
-    // Flux components √g g^{ij} ∂_j H at a point.
-    let flux = |u: Real, v: Real| {
-        let (e, f, g) = metric(u, v);
-        let det = e * g - f * f;
-        let sq = det.sqrt();
-        let hu = (h(u + d, v) - h(u - d, v)) / (2.0 * d);
-        let hv = (h(u, v + d) - h(u, v - d)) / (2.0 * d);
-        (sq * (g * hu - f * hv) / det, sq * (-f * hu + e * hv) / det)
-    };
-    let (e, f, g) = metric(u, v);
-    let sq = (e * g - f * f).sqrt();
-    let div = (flux(u + d, v).0 - flux(u - d, v).0) / (2.0 * d)
-        + (flux(u, v + d).1 - flux(u, v - d).1) / (2.0 * d);
-    (h(u, v), k, div / sq)
+/// Report (no assertion; `cargo test --release -p cellflow-core --test membrane_bending
+/// subdivided -- --ignored --nocapture`): the Jülicher nodal force density at the 8
+/// tabulated points on the 1,2,3 ellipsoid meshed by a subdivided icosahedron mapped
+/// affinely (valence 6 away from 12 vertices), interpolated barycentrically from the
+/// triangle containing the point. Measured: no pointwise convergence on these semi-regular
+/// meshes either — six values wander by O(1) between levels and two grow like h⁻²
+/// (−2.4, 31, 170, 729, 2962 for exact −15.0; 0.006, −0.67, −3.3, −14, −57 for exact 0.22
+/// at levels 3 … 7). The consistent notion for this model is weak convergence
+/// (`ellipsoid_bending_force_density_converges_to_the_analytic_value`).
+#[test]
+#[ignore]
+fn julicher_density_on_subdivided_icosahedra_report() {
+    use cellflow_core::membrane::TriMesh;
+    let kc = 1.0;
+    let pts: Vec<Vec<Real>> = CURVATURES
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.starts_with('u'))
+        .map(|l| l.split(',').map(|s| s.trim().parse().unwrap()).collect())
+        .collect();
+    let r = Vec3::new(1.0, 2.0, 3.0);
+    for level in 3..=7 {
+        let (u, f) = icosphere(level);
+        let x: Vec<Vec3> = u.iter().map(|p| *p * r).collect();
+        let mesh = TriMesh::new(x.clone(), f.clone()).unwrap();
+        let mut fo = vec![Vec3::ZERO; x.len()];
+        JulicherBending::new(&mesh, kc, 0.0).add_forces(&x, &mut fo);
+        let area = geometry::vertex_areas_barycentric(&mesh, &x);
+        let normal = geometry::vertex_normals(&mesh, &x);
+        let dens: Vec<Real> = (0..x.len())
+            .map(|i| fo[i].dot(normal[i]) / area[i])
+            .collect();
+        let h = (geometry::area(&mesh, &x) / x.len() as Real).sqrt();
+        let mut line = String::new();
+        for p in &pts {
+            let exact = 2.0 * kc * (p[7] + 2.0 * p[5] * (p[5] * p[5] - p[6]));
+            let uq = (Vec3::new(p[2], p[3], p[4]) / r).normalize();
+            // The sphere-mesh triangle pierced by the ray through uq (brute force).
+            let value = f.iter().find_map(|t| {
+                let (a, b, c) = (u[t[0] as usize], u[t[1] as usize], u[t[2] as usize]);
+                let n = (b - a).cross(c - a);
+                let s = n.dot(a) / n.dot(uq);
+                let q = uq * s;
+                let w = [
+                    (b - q).cross(c - q).dot(n),
+                    (c - q).cross(a - q).dot(n),
+                    (a - q).cross(b - q).dot(n),
+                ];
+                (s > 0.0 && w.iter().all(|&w| w >= -1e-14)).then(|| {
+                    (0..3).map(|k| w[k] * dens[t[k] as usize]).sum::<Real>()
+                        / w.iter().sum::<Real>()
+                })
+            });
+            line += &format!(" {:.3}/{exact:.3}", value.unwrap_or(Real::NAN));
+        }
+        println!(
+            "level {level}, N = {}, h = {h:.4}: [simulated/exact]{line}",
+            x.len()
+        );
+    }
 }

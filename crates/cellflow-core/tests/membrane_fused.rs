@@ -299,6 +299,45 @@ fn parallel_path_is_bitwise_identical_to_the_serial_path() {
     }
 }
 
+/// The AVX2 instance of the kernel (taken where the CPU has AVX2) and the portable one
+/// give the same bits, serial and parallel, for every term combination.
+#[test]
+fn avx2_instance_is_bitwise_identical_to_the_portable_kernel() {
+    let probe = MembraneModel::from_mesh(&rbc(300), &single_term(all_cases()[0].1, 0.0)).unwrap();
+    if !probe.uses_wide_vectors() {
+        eprintln!("this CPU has no AVX2: only the portable instance exists here");
+        return;
+    }
+    for (n, seed, min_par) in [(300usize, 6u64, usize::MAX), (6000, 7, 0)] {
+        let mesh = rbc(n);
+        let l0 = ReferenceState::from_mesh(&mesh).mean_rest_length();
+        let x = perturbed(mesh.vertices(), 0.1 * l0, seed);
+        for (name, terms, h0) in all_cases() {
+            let params = single_term(terms, h0);
+            let wide = MembraneModel::from_mesh(&mesh, &params)
+                .unwrap()
+                .with_parallel_min_vertices(min_par);
+            let portable = MembraneModel::from_mesh(&mesh, &params)
+                .unwrap()
+                .with_parallel_min_vertices(min_par)
+                .with_wide_vectors(false);
+            assert!(wide.uses_wide_vectors() && !portable.uses_wide_vectors());
+            let (fw, ew) = forces_in_pool(&wide, &x, 2);
+            let (fp, ep) = forces_in_pool(&portable, &x, 2);
+            assert_eq!(
+                ew.to_bits(),
+                ep.to_bits(),
+                "N = {n} {name}: energies differ"
+            );
+            assert!(
+                bits(&fw) == bits(&fp),
+                "N = {n} {name}: forces differ by {:e}",
+                max_rel_diff(&fw, &fp)
+            );
+        }
+    }
+}
+
 #[test]
 fn blocked_sum_is_the_fixed_block_order() {
     let v: Vec<Real> = (0..1000).map(|i| 1.0 / (1.0 + i as Real)).collect();
@@ -359,5 +398,17 @@ fn time_fused_kernel() {
             });
         }
         time("total", &mut |f| model.forces(std::hint::black_box(&x), f));
+        let portable = MembraneModel::from_mesh(
+            &mesh,
+            &cellflow_core::membrane::MembraneParameters::default(),
+        )
+        .unwrap()
+        .with_wide_vectors(false);
+        for _ in 0..3 {
+            time("total", &mut |f| model.forces(std::hint::black_box(&x), f));
+            time("total without AVX2", &mut |f| {
+                portable.forces(std::hint::black_box(&x), f)
+            });
+        }
     });
 }

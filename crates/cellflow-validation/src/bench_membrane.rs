@@ -11,7 +11,9 @@
 //! ([`MembraneModel::add_term_forces`]); `total` is all forces through the fused kernel
 //! ([`cellflow_core::membrane::forces`]). On the 1-thread pool the kernel runs serially; on
 //! the current pool it runs rayon-parallel from
-//! [`MembraneModel::parallel_min_vertices`] vertices on (bitwise-identical forces).
+//! [`MembraneModel::parallel_min_vertices`] vertices on (bitwise-identical forces). On a
+//! CPU with AVX2 the kernel takes its AVX2 instance; the row `total, without AVX2` times
+//! the portable instance ([`MembraneModel::with_wide_vectors`]`(false)`, same results).
 
 use std::time::Instant;
 
@@ -77,8 +79,25 @@ pub fn bench_membrane() -> Table {
         let mut entries: Vec<(&str, Option<Term>)> =
             Term::ALL.iter().map(|t| (t.name(), Some(*t))).collect();
         entries.push(("total", None));
-        for (name, term) in entries {
-            let (t1, tp) = measure(term);
+        let mut timings: Vec<(&str, (f64, f64))> = entries
+            .into_iter()
+            .map(|(name, term)| (name, measure(term)))
+            .collect();
+        if model.uses_wide_vectors() {
+            // The same kernel without its AVX2 instance (the portable x86-64 code).
+            if let Ok(portable) = MembraneModel::from_mesh(&mesh, &MembraneParameters::default())
+                .map(|m| m.with_wide_vectors(false))
+            {
+                let mut run = || portable.forces(std::hint::black_box(&x), &mut f);
+                let t1 = match &single {
+                    Some(pool) => pool.install(|| time_per_eval(&mut run)),
+                    None => time_per_eval(&mut run),
+                };
+                let tp = time_per_eval(&mut run);
+                timings.push(("total, without AVX2", (t1, tp)));
+            }
+        }
+        for (name, (t1, tp)) in timings {
             rows.push(vec![
                 n.to_string(),
                 name.to_string(),

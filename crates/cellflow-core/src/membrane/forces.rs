@@ -349,10 +349,23 @@ pub(crate) struct ForceKernel {
     scratch: Mutex<Scratch>,
     partition: Mutex<Option<Arc<Partition>>>,
     parallel_min_vertices: usize,
+    wide: bool,
 }
 
 /// Default vertex count from which the parallel path is taken.
 pub const DEFAULT_PARALLEL_MIN_VERTICES: usize = 4000;
+
+/// True if this CPU executes AVX2 (always false off x86-64).
+fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     match m.lock() {
@@ -552,7 +565,18 @@ impl ForceKernel {
             scratch: Mutex::new(Scratch::default()),
             partition: Mutex::new(None),
             parallel_min_vertices: DEFAULT_PARALLEL_MIN_VERTICES,
+            wide: true,
         }
+    }
+
+    /// Whether the AVX2 instance of the passes is used where the CPU has it (default on).
+    pub(crate) fn set_wide_vectors(&mut self, on: bool) {
+        self.wide = on;
+    }
+
+    /// True if [`Self::run`] takes the AVX2 instance on this CPU.
+    pub(crate) fn uses_wide_vectors(&self) -> bool {
+        self.wide && has_avx2()
     }
 
     pub(crate) fn set_parallel_min_vertices(&mut self, n: usize) {
@@ -608,7 +632,42 @@ impl ForceKernel {
         self.run(terms, x, f, energy, &mut g)
     }
 
+    /// Dispatch to the AVX2 instance of [`Self::run_passes`] where the CPU supports it.
+    /// Both instances perform the same IEEE operations in the same order (Rust never
+    /// contracts `a * b + c` into a fused multiply–add, and no reduction is reordered), so
+    /// they give bitwise-identical results; the wider registers only let more independent
+    /// edges share one instruction. Tested in `tests/membrane_fused.rs`.
     fn run(
+        &self,
+        terms: &Terms,
+        x: &[Vec3],
+        f: Option<&mut [Vec3]>,
+        energy: bool,
+        s: &mut Scratch,
+    ) -> Energies {
+        #[cfg(target_arch = "x86_64")]
+        if self.uses_wide_vectors() {
+            // SAFETY: `has_avx2` checked at run time that this CPU executes AVX2.
+            return unsafe { self.run_avx2(terms, x, f, energy, s) };
+        }
+        self.run_passes(terms, x, f, energy, s)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn run_avx2(
+        &self,
+        terms: &Terms,
+        x: &[Vec3],
+        f: Option<&mut [Vec3]>,
+        energy: bool,
+        s: &mut Scratch,
+    ) -> Energies {
+        self.run_passes(terms, x, f, energy, s)
+    }
+
+    #[inline(always)]
+    fn run_passes(
         &self,
         terms: &Terms,
         x: &[Vec3],

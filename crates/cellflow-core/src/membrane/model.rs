@@ -220,6 +220,19 @@ impl MembraneModel {
         self.kernel.parallel_min_vertices()
     }
 
+    /// Allows (default) or forbids the AVX2 instance of the fused kernel, taken on CPUs
+    /// that have AVX2. Results do not depend on it (same operations in the same order, no
+    /// fused multiply–add): the switch exists for the test of that claim and for timing.
+    pub fn with_wide_vectors(mut self, on: bool) -> Self {
+        self.kernel.set_wide_vectors(on);
+        self
+    }
+
+    /// True if force evaluations take the AVX2 instance of the kernel on this CPU.
+    pub fn uses_wide_vectors(&self) -> bool {
+        self.kernel.uses_wide_vectors()
+    }
+
     /// The fused kernel's terms: all built-in ones that are on, or only `only`.
     fn kernel_terms(&self, only: Option<Term>) -> Terms<'_> {
         let on = |t: Term| only.is_none_or(|o| o == t);
