@@ -97,3 +97,95 @@ fn minimiser_and_damped_dynamics_reach_the_same_equilibrium() {
         "the minimiser is not faster"
     );
 }
+
+/// The frozen-force fixed point with an energy-derived "explicit" force: half of the
+/// Jülicher bending is implicit (in the model), the other half is fed in from outside as
+/// `G`; the fixed point must reach the minimiser's equilibrium of the model with the whole
+/// bending term. The rigid-motion projection removes nothing from a consistent force.
+#[test]
+fn explicit_force_fixed_point_equals_the_minimiser_with_the_same_force_as_energy() {
+    use cellflow_core::membrane::energy::{BendingModel, JulicherBending};
+    use cellflow_core::membrane::equilibrium::{
+        minimise_with_explicit_force, ExplicitForceOptions,
+    };
+    let n = 500;
+    let mesh = generate::evans_fung_rbc(n, EvansFung::default()).unwrap();
+    // Bending made strong (k_c = 0.5 pN·µm, 6× a red cell's) so that the fixed point has
+    // something to iterate on.
+    let kc = 0.5;
+    let params = |kc: Real| MembraneParameters {
+        shear_modulus: 6.3,
+        bending_modulus: kc,
+        local_area_modulus: 3.0,
+        global_area_modulus: 50.0,
+        volume_modulus: 50.0,
+        ..MembraneParameters::default()
+    };
+    let full = MembraneModel::from_mesh(&mesh, &params(kc)).unwrap();
+    let half = MembraneModel::from_mesh(&mesh, &params(0.5 * kc)).unwrap();
+    let other_half = JulicherBending::new(&mesh, 0.5 * kc, 0.0);
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| mesh.vertices()[a].x.total_cmp(&mesh.vertices()[b].x));
+    let k = 25;
+    let mut load = vec![Vec3::ZERO; n];
+    for &i in &order[..k] {
+        load[i].x = -100.0 / k as Real;
+    }
+    for &i in &order[n - k..] {
+        load[i].x = 100.0 / k as Real;
+    }
+    let mut xm = mesh.vertices().to_vec();
+    let rm = minimise(
+        &full,
+        &load,
+        &mut xm,
+        &MinimiserOptions {
+            force_tolerance: 1e-8,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let mut xp = mesh.vertices().to_vec();
+    let rp = minimise_with_explicit_force(
+        &half,
+        |x: &[Vec3], g: &mut [Vec3]| -> Result<(), std::fmt::Error> {
+            g.iter_mut().for_each(|v| *v = Vec3::ZERO);
+            BendingModel::add_forces(&other_half, x, g);
+            Ok(())
+        },
+        &load,
+        &mut xp,
+        &ExplicitForceOptions {
+            inner: MinimiserOptions {
+                force_tolerance: 1e-9,
+                ..Default::default()
+            },
+            force_tolerance: 1e-7,
+            max_outer: 100,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    eprintln!("minimiser: {rm:?}\nfixed point: {rp:?}");
+    assert!(rm.converged && rp.converged, "{rp:?}");
+    assert!(rp.outer >= 2, "the fixed point iterated: {rp:?}");
+    assert!(
+        rp.removed_force < 1e-9 && rp.removed_torque < 1e-9,
+        "{rp:?}"
+    );
+    // Same loads, same start, both converged: compare modulo the rigid motions.
+    let cm: Vec3 = xm.iter().copied().sum::<Vec3>() / n as Real;
+    let cp: Vec3 = xp.iter().copied().sum::<Vec3>() / n as Real;
+    let diff = xm
+        .iter()
+        .zip(&xp)
+        .map(|(a, b)| {
+            let (p, q) = (*a - cm, *b - cp);
+            (p.x - q.x)
+                .abs()
+                .max(((p.y * p.y + p.z * p.z).sqrt() - (q.y * q.y + q.z * q.z).sqrt()).abs())
+        })
+        .fold(0.0, Real::max);
+    eprintln!("max position difference (modulo rigid motions): {diff:.3e} µm");
+    assert!(diff < 1e-6, "{diff}");
+}

@@ -12,6 +12,17 @@
 //! axes of the positions projected on the y–z plane; the smaller one is the thickness and is
 //! never picked up), as in tRBC-UQ.
 //!
+//! With the level-set/ENO bending force (paper Algorithm 1, [`cellflow_core::levelset`]),
+//! which is not the gradient of an energy, the equilibrium `F_el + G_ls + Fᵉˣᵗ = 0` is found
+//! by [`cellflow_core::membrane::equilibrium::minimise_with_explicit_force`] with the
+//! Jülicher bending of the same modulus kept implicit as a surrogate (in the minimised
+//! energy) and only the difference `G_ls − F_J` frozen per outer iteration: the two forces
+//! agree in the weak sense (`tests/levelset_bending.rs`), so the frozen part is small and
+//! the fixed point contracts ([`stretch_curve_with`], [`StretchBending::LevelSet`]). It is
+//! not part of the report: the level set needs the membrane's two sheets several grid
+//! spacings apart, and the pulled ends of the stretched cell are ≈ 1 µm thick, so it fails
+//! from the first load on (measured in `level_set_stretching_fails_at_the_thin_pulled_ends`).
+//!
 //! Reference: `validation/data/mills2004_fig8_korali_digitised.csv` (13 forces, 0–192.7 pN,
 //! means and error-bar ends). Acceptance: for N ≥ 500 every simulated diameter within the
 //! experimental error bars, with one physical parameter set for all N (N = 100 is reported,
@@ -19,7 +30,11 @@
 
 use std::time::Instant;
 
-use cellflow_core::membrane::equilibrium::{minimise, MinimiserOptions};
+use cellflow_core::levelset::{LevelSetBending, LevelSetBendingParams};
+use cellflow_core::membrane::energy::{BendingModel, JulicherBending};
+use cellflow_core::membrane::equilibrium::{
+    minimise, minimise_with_explicit_force, ExplicitForceOptions, MinimiserOptions,
+};
 use cellflow_core::membrane::generate::{self, EvansFung};
 use cellflow_core::membrane::params::{Terms, BOLTZMANN, JOULE};
 use cellflow_core::membrane::{MembraneModel, MembraneParameters};
@@ -102,6 +117,27 @@ pub struct StretchPoint {
     pub residual: Real,
     /// Whether the minimiser converged.
     pub converged: bool,
+    /// Level-set bending evaluations (0 with Jülicher bending).
+    pub level_set_evaluations: usize,
+}
+
+/// Vertex counts at which the level-set bending is run: on coarser meshes the force is not
+/// usable on the Evans–Fung cell. Measured at the reference shape (k_c = 8e-20 J, largest
+/// nodal Jülicher force 0.06–0.07 pN): with the default spacing (mean edge, 0.56 / 0.40 µm
+/// at N = 500 / 1000) the ENO stencils at the 0.81 µm thick dimple reach the opposite sheet
+/// (largest level-set force 1.66 / 0.81 pN, at the dimple centre); with h = 0.25 µm, finer
+/// than the edges, the ENO resolves the blending of the smooth patches instead (5.4 / 0.22
+/// pN, at the rim); at N = 2000 (h = mean edge 0.28 µm) the largest is 0.015 pN.
+pub const LEVEL_SET_MIN_VERTICES: usize = 2000;
+
+/// The bending force of a stretching run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StretchBending {
+    /// Jülicher's discrete Helfrich energy (exact gradient; plain L-BFGS).
+    Julicher,
+    /// The level-set/ENO force (default level-set parameters: spacing = mean edge; use
+    /// N ≥ [`LEVEL_SET_MIN_VERTICES`]).
+    LevelSet,
 }
 
 /// Axial (along x) and transverse (in-plane, perpendicular to x) diameters of `x`.
@@ -142,6 +178,39 @@ pub fn stretch_curve(
     parameters: &MembraneParameters,
     forces: &[Real],
 ) -> Result<(Vec<StretchPoint>, serde_json::Value, Real), String> {
+    stretch_curve_with(n, parameters, forces, StretchBending::Julicher)
+}
+
+/// [`stretch_curve`] with the chosen bending force.
+pub fn stretch_curve_with(
+    n: usize,
+    parameters: &MembraneParameters,
+    forces: &[Real],
+    bending: StretchBending,
+) -> Result<(Vec<StretchPoint>, serde_json::Value, Real), String> {
+    match bending {
+        StretchBending::Julicher => stretch_curve_impl(n, parameters, forces, None),
+        StretchBending::LevelSet => stretch_curve_with_spacing(n, parameters, forces, None),
+    }
+}
+
+/// The stretching curve with level-set bending at the given level-set spacing (µm;
+/// `None`: the mean edge length).
+pub fn stretch_curve_with_spacing(
+    n: usize,
+    parameters: &MembraneParameters,
+    forces: &[Real],
+    spacing: Option<Real>,
+) -> Result<(Vec<StretchPoint>, serde_json::Value, Real), String> {
+    stretch_curve_impl(n, parameters, forces, Some(spacing))
+}
+
+fn stretch_curve_impl(
+    n: usize,
+    parameters: &MembraneParameters,
+    forces: &[Real],
+    level_set_spacing: Option<Option<Real>>,
+) -> Result<(Vec<StretchPoint>, serde_json::Value, Real), String> {
     let start = Instant::now();
     let mesh = generate::evans_fung_rbc(n, EvansFung::default()).map_err(|e| e.to_string())?;
     let model = MembraneModel::from_mesh(&mesh, parameters).map_err(|e| e.to_string())?;
@@ -167,6 +236,27 @@ pub fn stretch_curve(
     let mut x = mesh.vertices().to_vec();
     let mut load = vec![Vec3::ZERO; n];
     let mut out = Vec::with_capacity(forces.len());
+    let level_set = match level_set_spacing {
+        None => None,
+        Some(spacing) => Some((
+            LevelSetBending::new(
+                &mesh,
+                parameters.bending_modulus,
+                parameters.spontaneous_curvature,
+                &LevelSetBendingParams {
+                    spacing,
+                    ..LevelSetBendingParams::default()
+                },
+            )
+            .map_err(|e| e.to_string())?,
+            JulicherBending::new(
+                &mesh,
+                parameters.bending_modulus,
+                parameters.spontaneous_curvature,
+            ),
+        )),
+    };
+    let mut scratch = vec![Vec3::ZERO; n];
     for &f in forces {
         let per = f / k as Real;
         load.iter_mut().for_each(|v| *v = Vec3::ZERO);
@@ -182,16 +272,63 @@ pub fn stretch_curve(
             initial_step: 1e-3,
             memory: 12,
         };
-        let rep = minimise(&model, &load, &mut x, &opts).map_err(|e| e.to_string())?;
-        let (axial, transverse) = diameters(&x);
-        out.push(StretchPoint {
-            force: f,
-            axial,
-            transverse,
-            iterations: rep.iterations,
-            residual: rep.residual,
-            converged: rep.converged,
-        });
+        let point = match &level_set {
+            None => {
+                let rep = minimise(&model, &load, &mut x, &opts).map_err(|e| e.to_string())?;
+                let (axial, transverse) = diameters(&x);
+                StretchPoint {
+                    force: f,
+                    axial,
+                    transverse,
+                    iterations: rep.iterations,
+                    residual: rep.residual,
+                    converged: rep.converged,
+                    level_set_evaluations: 0,
+                }
+            }
+            Some((ls, julicher)) => {
+                // G = F_ls − F_J: the Jülicher part stays implicit in `model`.
+                let explicit = |x: &[Vec3], g: &mut [Vec3]| {
+                    let ev = ls.evaluate(x)?;
+                    for (i, gi) in g.iter_mut().enumerate() {
+                        *gi = ev.force(i);
+                    }
+                    scratch.iter_mut().for_each(|v| *v = Vec3::ZERO);
+                    julicher.add_forces(x, &mut scratch);
+                    for (gi, fj) in g.iter_mut().zip(&scratch) {
+                        *gi -= *fj;
+                    }
+                    Ok::<(), cellflow_core::SolveError>(())
+                };
+                let rep = minimise_with_explicit_force(
+                    &model,
+                    explicit,
+                    &load,
+                    &mut x,
+                    &ExplicitForceOptions {
+                        inner: MinimiserOptions {
+                            force_tolerance: 1e-5,
+                            ..opts
+                        },
+                        force_tolerance: opts.force_tolerance,
+                        max_outer: 300,
+                        relaxation: 1.0,
+                    },
+                )
+                .map_err(|e| format!("N = {n}, F = {f} pN: {e}"))?;
+                let (axial, transverse) = diameters(&x);
+                StretchPoint {
+                    force: f,
+                    axial,
+                    transverse,
+                    iterations: rep.inner_iterations,
+                    residual: rep.residual,
+                    converged: rep.converged,
+                    level_set_evaluations: rep.outer + 1,
+                }
+            }
+        };
+        out.push(point);
     }
     Ok((out, summary, start.elapsed().as_secs_f64()))
 }
@@ -420,6 +557,9 @@ mod tests {
     #[test]
     fn quick_stretching_passes() {
         let r = stretching(true);
+        for n in &r.notes {
+            eprintln!("note: {n}");
+        }
         for t in &r.tables {
             eprintln!("{}", t.title);
             for row in &t.rows {
@@ -450,5 +590,31 @@ mod tests {
             eprintln!("wrote {written:?}");
         }
         assert!(r.passed(), "failures: {:?}", r.failures());
+    }
+
+    /// The level-set bending in the stretching protocol (`cargo test --release -p
+    /// cellflow-validation level_set_stretching -- --ignored --nocapture`, ≈ 8 min):
+    /// N = 2000, level-set spacing 0.2 µm, forces 0, 38.4, 108.9, 192.7 pN. Measured: the
+    /// unloaded equilibrium converges, then at 38.4 pN the level set fails at outer
+    /// iteration 15 ("too few band nodes", vertex at x = 5.33 µm): the stretched cell's ends
+    /// are ≈ 1.0 µm thick (Jülicher equilibrium at 38 pN, N = 2000), 5 h, and the ENO
+    /// stencils of one sheet reach the other. With the default spacing (the mean edge,
+    /// 0.28 µm) it fails at outer iteration 1. The test asserts that the failure is the
+    /// level set's, reported with the vertex, not a panic or a silent wrong curve.
+    #[test]
+    #[ignore]
+    fn level_set_stretching_fails_at_the_thin_pulled_ends() {
+        let params = stretching_parameters();
+        let r = stretch_curve_with_spacing(2000, &params, &[0.0, 38.365, 108.9, 192.7], Some(0.2));
+        eprintln!("{r:?}");
+        match r {
+            Err(e) => assert!(e.contains("level-set") && e.contains("vertex"), "{e}"),
+            Ok((curve, _, _)) => {
+                for p in &curve {
+                    eprintln!("{p:?}");
+                }
+                assert!(curve.iter().all(|p| p.converged));
+            }
+        }
     }
 }

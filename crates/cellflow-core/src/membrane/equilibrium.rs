@@ -22,6 +22,31 @@
 //! [`damped_dynamics`] integrates the damped equations (semi-implicit Euler:
 //! `v ← (v + Δt (F + Fᵉˣᵗ)/m)/(1 + γΔt/m)`, `x ← x + Δt v`) to the same rest state; it is
 //! the slow reference the minimiser is checked against (`tests/membrane_equilibrium.rs`).
+//!
+//! [`minimise_with_explicit_force`] adds a force `G(x)` that is **not** the gradient of an
+//! energy (the level-set/ENO bending force of [`crate::levelset`]) and seeks
+//! `F(x) + G(x) + Fᵉˣᵗ = 0` by the fixed-point (Picard) iteration on the frozen force
+//!
+//! ```text
+//! x_{k+1} = argmin_x  E(x) − Σᵢ (Fᵢᵉˣᵗ + Ĝᵢ,k)·xᵢ ,      Ĝ_{k+1} = (1 − β) Ĝ_k + β P G(x_{k+1})
+//! ```
+//!
+//! each inner problem by [`minimise`] warm-started from `x_k`. It converges when `G` is soft
+//! compared with the elastic terms of `E` (contraction factor ≈ ‖∂G‖/λ_min(∂²E) on the
+//! non-rigid modes — true for bending at the moduli of a red cell, where the springs carry
+//! the load). Linearised, the relaxed update of the frozen force is
+//! `δĜ ← [(1 − β) − β K_G K_E⁻¹] δĜ`, so with `λ` the largest eigenvalue of `K_G K_E⁻¹`
+//! (bending stiffness grows like k⁴ at mesh wavenumber k, the springs' like k²) it converges
+//! for `β < 2/(1 + λ)`: `β` starts at the given value and is halved whenever an outer
+//! iteration increases the residual (down to 1/64; the final value is reported). `P` removes from `G` its net force and its net
+//! torque about the centroid (`Ĝᵢ = Gᵢ − Ḡ − ω × (xᵢ − x̄)` with `I ω = Σ (xᵢ − x̄) × Gᵢ`,
+//! `I = Σ (|r|² 1 − r rᵀ)`): `E` has no stiffness against rigid motions, so a discretisation
+//! error of `G` with a small net force or torque would otherwise translate or spin the
+//! cell without bound; a consistent `G` has neither. Convergence is declared on the true
+//! residual `maxᵢ |Fᵢ(x) + Ĝᵢ(x) + Fᵢᵉˣᵗ| ≤ force_tolerance` with `Ĝ` evaluated at the
+//! final positions. Checked against [`minimise`] with an energy-derived `G` (the Jülicher
+//! force fed in as "explicit") in `tests/membrane_equilibrium.rs`.
+//!
 //! Units: µm, pN, pN·µm.
 
 use thiserror::Error;
@@ -262,6 +287,185 @@ pub fn minimise(
         potential: phi,
         converged: residual <= options.force_tolerance,
     })
+}
+
+/// Options of [`minimise_with_explicit_force`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ExplicitForceOptions {
+    /// Options of each inner [`minimise`] (its `force_tolerance` should be below the outer
+    /// one).
+    pub inner: MinimiserOptions,
+    /// Outer (fixed-point) iteration limit.
+    pub max_outer: usize,
+    /// Convergence: `maxᵢ |Fᵢ(x) + Ĝᵢ(x) + Fᵢᵉˣᵗ| ≤ force_tolerance` (pN).
+    pub force_tolerance: Real,
+    /// Relaxation β ∈ (0, 1] of the frozen force.
+    pub relaxation: Real,
+}
+
+impl Default for ExplicitForceOptions {
+    fn default() -> Self {
+        ExplicitForceOptions {
+            inner: MinimiserOptions {
+                force_tolerance: 1e-5,
+                ..MinimiserOptions::default()
+            },
+            max_outer: 200,
+            force_tolerance: 1e-4,
+            relaxation: 1.0,
+        }
+    }
+}
+
+/// What [`minimise_with_explicit_force`] did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ExplicitForceReport {
+    /// Outer iterations (evaluations of `G` minus one).
+    pub outer: usize,
+    /// Inner L-BFGS iterations, summed.
+    pub inner_iterations: usize,
+    /// Evaluations of `E` and `F`, summed.
+    pub evaluations: usize,
+    /// Final `maxᵢ |Fᵢ(x) + Ĝᵢ(x) + Fᵢᵉˣᵗ|` (pN).
+    pub residual: Real,
+    /// Largest vertex displacement of the last outer iteration (µm).
+    pub last_displacement: Real,
+    /// Relaxation β in use at the end.
+    pub relaxation: Real,
+    /// Net force `|ΣG|` removed by the projection at the final state (pN).
+    pub removed_force: Real,
+    /// Net torque `|Σ r × G|` removed at the final state (pN·µm).
+    pub removed_torque: Real,
+    /// Whether the tolerance was reached.
+    pub converged: bool,
+}
+
+/// Why [`minimise_with_explicit_force`] failed.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ExplicitForceError<E: std::error::Error + 'static> {
+    /// The inner minimisation could not start.
+    #[error(transparent)]
+    Equilibrium(#[from] EquilibriumError),
+    /// The explicit force could not be evaluated.
+    #[error("the explicit force failed at outer iteration {iteration}: {source}")]
+    Force {
+        /// Outer iteration.
+        iteration: usize,
+        /// The force's error.
+        source: E,
+    },
+}
+
+/// Removes the net force and the net torque about the centroid from `g` (overwritten) and
+/// returns their magnitudes `(|ΣG|, |Σ r × G|)`.
+pub fn remove_rigid_components(x: &[Vec3], g: &mut [Vec3]) -> (Real, Real) {
+    let n = x.len().max(1) as Real;
+    let centre = x.iter().copied().sum::<Vec3>() / n;
+    let net: Vec3 = g.iter().copied().sum();
+    let mean = net / n;
+    let mut torque = Vec3::ZERO;
+    let mut inertia = glam::DMat3::ZERO;
+    for (xi, gi) in x.iter().zip(g.iter()) {
+        let r = *xi - centre;
+        torque += r.cross(*gi - mean);
+        inertia += glam::DMat3::from_diagonal(Vec3::splat(r.length_squared()))
+            - glam::DMat3::from_cols(r * r.x, r * r.y, r * r.z);
+    }
+    let omega = if inertia.determinant().abs() > 0.0 {
+        inertia.inverse() * torque
+    } else {
+        Vec3::ZERO
+    };
+    for (xi, gi) in x.iter().zip(g.iter_mut()) {
+        *gi -= mean + omega.cross(*xi - centre);
+    }
+    (net.length(), torque.length())
+}
+
+/// Static equilibrium `F(x) + Ĝ(x) + Fᵉˣᵗ = 0` with the explicit (non-variational) force
+/// `G`, by the frozen-force fixed-point iteration of the module header, from the positions
+/// in `x` (overwritten by the result). `explicit(x, g)` **overwrites** `g` with `G(x)` (pN,
+/// nodal). Non-convergence within `max_outer` is reported, not an error.
+pub fn minimise_with_explicit_force<E, G>(
+    model: &MembraneModel,
+    mut explicit: G,
+    load: &[Vec3],
+    x: &mut [Vec3],
+    options: &ExplicitForceOptions,
+) -> Result<ExplicitForceReport, ExplicitForceError<E>>
+where
+    E: std::error::Error + 'static,
+    G: FnMut(&[Vec3], &mut [Vec3]) -> Result<(), E>,
+{
+    check(model, load, x)?;
+    let n = x.len();
+    let mut beta = options.relaxation.clamp(1.0 / 64.0, 1.0);
+    let mut g = vec![Vec3::ZERO; n];
+    let mut g_new = vec![Vec3::ZERO; n];
+    let mut total = vec![Vec3::ZERO; n];
+    let mut f = vec![Vec3::ZERO; n];
+    let mut x_prev = x.to_vec();
+    explicit(x, &mut g).map_err(|source| ExplicitForceError::Force {
+        iteration: 0,
+        source,
+    })?;
+    let (mut removed_force, mut removed_torque) = remove_rigid_components(x, &mut g);
+    let mut report = ExplicitForceReport {
+        outer: 0,
+        inner_iterations: 0,
+        evaluations: 0,
+        residual: Real::INFINITY,
+        last_displacement: 0.0,
+        relaxation: beta,
+        removed_force,
+        removed_torque,
+        converged: false,
+    };
+    let residual = |x: &[Vec3], g: &[Vec3], f: &mut [Vec3]| -> Real {
+        model.forces(x, f);
+        f.iter()
+            .zip(g)
+            .zip(load)
+            .map(|((fi, gi), li)| (*fi + *gi + *li).length())
+            .fold(0.0, Real::max)
+    };
+    report.residual = residual(x, &g, &mut f);
+    while report.residual > options.force_tolerance && report.outer < options.max_outer {
+        report.outer += 1;
+        for ((t, li), gi) in total.iter_mut().zip(load).zip(&g) {
+            *t = *li + *gi;
+        }
+        x_prev.copy_from_slice(x);
+        let inner = minimise(model, &total, x, &options.inner)?;
+        report.inner_iterations += inner.iterations;
+        report.evaluations += inner.evaluations;
+        explicit(x, &mut g_new).map_err(|source| ExplicitForceError::Force {
+            iteration: report.outer,
+            source,
+        })?;
+        (removed_force, removed_torque) = remove_rigid_components(x, &mut g_new);
+        let previous = report.residual;
+        report.residual = residual(x, &g_new, &mut f);
+        if report.residual > previous && beta > 1.0 / 64.0 {
+            beta *= 0.5;
+        }
+        report.relaxation = beta;
+        for (gi, gn) in g.iter_mut().zip(&g_new) {
+            *gi = (1.0 - beta) * *gi + beta * *gn;
+        }
+        report.last_displacement = x
+            .iter()
+            .zip(&x_prev)
+            .map(|(a, b)| (*a - *b).length())
+            .fold(0.0, Real::max);
+        report.removed_force = removed_force;
+        report.removed_torque = removed_torque;
+        if !report.residual.is_finite() {
+            break;
+        }
+    }
+    report.converged = report.residual <= options.force_tolerance;
+    Ok(report)
 }
 
 /// Options of [`damped_dynamics`].
