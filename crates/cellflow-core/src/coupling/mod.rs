@@ -15,6 +15,7 @@
 
 pub mod cell;
 pub mod forcing;
+pub mod health;
 pub mod kernel;
 pub mod newton;
 pub mod precond;
