@@ -331,8 +331,8 @@ impl Checkpoint {
     /// Refuses a checkpoint of another kind of run, grid, cell or vertex count, or case.
     ///
     /// `case` is the resolved case text of the run that wants to continue. The cases may
-    /// differ only in `time.end`, `time.steps` (to extend a run) and the `[output]` table;
-    /// any other difference is named with both values.
+    /// differ only in `time.end`, `time.steps` (to extend a run), the `[output]` table and
+    /// the `[health]` table (to continue a failed run with rollback); any other difference is named with both values.
     pub fn check_compatible(
         &self,
         kind: Kind,
@@ -372,7 +372,7 @@ impl Checkpoint {
         let diffs = case_differences(&h.case, case).map_err(|e| self.corrupt(e))?;
         if !diffs.is_empty() {
             return Err(self.incompatible(format!(
-                "the case differs ({}); only time.end, time.steps and [output] may change on a restart",
+                "the case differs ({}); only time.end, time.steps, [output] and [health] may change on a restart",
                 diffs.join("; ")
             )));
         }
@@ -669,7 +669,12 @@ impl<'a> Reader<'a> {
 
 /// Keys that may change between a checkpoint and the run that continues it.
 fn may_change(key: &str) -> bool {
-    key == "time.end" || key == "time.steps" || key == "output" || key.starts_with("output.")
+    key == "time.end"
+        || key == "time.steps"
+        || key == "output"
+        || key.starts_with("output.")
+        || key == "health"
+        || key.starts_with("health.")
 }
 
 fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, String)>) {
@@ -694,7 +699,7 @@ fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, String)>) {
 }
 
 /// The dotted keys whose values differ between two resolved case texts (`time.end`,
-/// `time.steps` and `output.*` excluded), each as `key: checkpoint V, this case W`.
+/// `time.steps`, `output.*` and `health.*` excluded), each as `key: checkpoint V, this case W`.
 pub fn case_differences(checkpoint: &str, current: &str) -> Result<Vec<String>, String> {
     let parse = |t: &str, what: &str| -> Result<Vec<(String, String)>, String> {
         let v: toml::Table = t

@@ -364,6 +364,9 @@ pub struct CaseFile {
     /// `[[cells]]`.
     #[serde(default)]
     pub cells: Vec<crate::cells::CellSpec>,
+    /// `[health]` (checks of coupled runs, see [`crate::health`]).
+    #[serde(default)]
+    pub health: crate::health::HealthSection,
 }
 
 /// The resolved, dimensionless set-up of a case, ready to build a solver.
@@ -397,6 +400,8 @@ pub struct ResolvedCase {
     pub coupling: cellflow_core::coupling::CouplingParams,
     /// The cells, built and placed.
     pub cells: Vec<crate::cells::ResolvedCell>,
+    /// Health checks of a coupled run (`[health]`).
+    pub health: crate::health::HealthSettings,
 }
 
 /// Dimensionless numbers of a case.
@@ -865,6 +870,7 @@ fn resolve(
         return Err(cerr(file, "output.checkpoint_keep", "must be at least 1"));
     }
     checkpoint_interval_of(&case.output, file, dimless, ts)?;
+    let health = crate::health::resolve_health(&case.health, file, dimless, ts, dt, t.max_cfl)?;
     let derived = Derived {
         reynolds,
         cfl,
@@ -898,6 +904,7 @@ fn resolve(
         return Err(cerr(file, "cells", "cells need a 3D domain (no flat axis)"));
     }
     Ok(ResolvedCase {
+        health,
         coupling,
         cells,
         grid,
@@ -922,6 +929,12 @@ pub fn resolved_toml(case: &ResolvedCase) -> String {
 
 /// The case-file reference: `(key, unit or type, default, meaning)` for every key.
 pub fn reference() -> Vec<(&'static str, &'static str, &'static str, &'static str)> {
+    let mut rows = core_reference();
+    rows.extend(crate::health::reference());
+    rows
+}
+
+fn core_reference() -> Vec<(&'static str, &'static str, &'static str, &'static str)> {
     vec![
         (
             "case.name",

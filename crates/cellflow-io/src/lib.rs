@@ -7,6 +7,7 @@ pub mod cell_output;
 pub mod cells;
 pub mod checkpoint;
 pub mod config;
+pub mod health;
 pub mod mesh_format;
 pub mod run_output;
 pub mod solver;
