@@ -10,6 +10,7 @@ use cellflow_io::cells::BendingName;
 use cellflow_io::config::{ResolvedCase, UnitSystem};
 use cellflow_io::run_output::OutputScales;
 
+use crate::health::Guard;
 use crate::restart::Start;
 
 /// Output scales of a case (solver units → µm, µm/s, Pa, s; identity if dimensionless).
@@ -168,29 +169,17 @@ pub fn run(
     let mut checkpoints = begin.checkpoints(rc, path, &dir)?;
     let every_f = rc.file.output.fields_every;
     let every_d = rc.file.output.diagnostics_every.max(1);
-    let hmin = min_spacing(&rc.grid);
+    // Health checks (failed step, non-finite values, CFL, triangles, volume and area) and
+    // the reaction to a failure: crate::health.
+    let mut guard = Guard::new(rc, &solver, &state, &dir, begin)?;
     for n in begin.first_step() + 1..=rc.steps {
-        let stats = match solver.step(&mut state, rc.dt) {
+        let stats = match guard.step(&mut solver, &mut state, n) {
             Ok(s) => s,
-            Err(e) => {
+            Err(issue) => {
                 bar.abandon();
-                return Err(format!(
-                    "step {n} (t = {:.6e}): {e}; the run stopped, outputs up to the previous output step are in {}",
-                    state.fluid.time,
-                    dir.display()
-                ));
+                return guard.fail(&issue, &solver, &state, &dir, scales, force_unit_pn);
             }
         };
-        let cfl = stats.fluid.max_velocity * rc.dt / hmin;
-        if cfl > 2.0 * rc.file.time.max_cfl {
-            bar.abandon();
-            let (c, idx, pos, v) =
-                cellflow_core::fluid::stepper::locate_max_velocity(&rc.grid, &state.fluid.u);
-            return Err(format!(
-                "step {n} (t = {:.6e}): unstable, CFL {cfl:.3} > 2 x time.max_cfl; largest velocity {c} = {v:.4e} at face {idx:?}, position ({:.4}, {:.4}, {:.4}); outputs up to the previous output step are in {}",
-                state.fluid.time, pos.x, pos.y, pos.z, dir.display()
-            ));
-        }
         bar.set_message(format!(
             "slip {:.1e}  Newton {}  evals {}",
             stats.slip, stats.newton_iterations, stats.residual_evaluations
@@ -203,9 +192,16 @@ pub fn run(
             run.fields(solver.fluid(), &state.fluid)?;
             cells_out.write(&solver, &state)?;
         }
-        if let Some(code) = checkpoints
-            .after_coupled_step(n, rc.steps, &state, &rc.grid, &cells_out, start, &bar)?
-        {
+        if let Some(code) = checkpoints.after_coupled_step(
+            n,
+            rc.steps,
+            &state,
+            &rc.grid,
+            &cells_out,
+            &|| guard.checkpoint_arrays(),
+            start,
+            &bar,
+        )? {
             return Ok(code);
         }
         bar.inc(1);

@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod coupled_run;
+mod health;
 mod mesh_cmd;
 mod restart;
 

@@ -236,6 +236,15 @@ impl Start {
         }
     }
 
+    /// A named array of the checkpoint the run continues from (`None` for a fresh run or
+    /// a checkpoint without it).
+    pub fn checkpoint_array(&self, name: &str) -> Option<&[f64]> {
+        match self {
+            Start::Resume(r) => r.ckpt.get(name),
+            _ => None,
+        }
+    }
+
     /// The start of the run's wall clock (moved back by the seconds already run).
     pub fn clock(&self) -> Instant {
         let now = Instant::now();
@@ -372,7 +381,8 @@ impl Checkpoints {
         self.save(&c, stop, last, bar)
     }
 
-    /// As [`Self::after_fluid_step`], for a coupled run (with the cell writer's state).
+    /// As [`Self::after_fluid_step`], for a coupled run (with the cell writer's state and
+    /// the `extra` named arrays, e.g. the health guard's).
     #[allow(clippy::too_many_arguments)]
     pub fn after_coupled_step(
         &mut self,
@@ -381,6 +391,7 @@ impl Checkpoints {
         state: &CoupledState,
         grid: &cellflow_core::grid::Grid,
         cells_out: &CellOutput,
+        extra: &dyn Fn() -> Vec<(&'static str, Vec<f64>)>,
         clock: Instant,
         bar: &indicatif::ProgressBar,
     ) -> Result<Option<ExitCode>, String> {
@@ -390,7 +401,7 @@ impl Checkpoints {
         }
         let mut c =
             Checkpoint::of_coupled(state, grid, self.dt, &self.case, self.case_dir.as_deref());
-        for (name, v) in cells_out.checkpoint_arrays() {
+        for (name, v) in cells_out.checkpoint_arrays().into_iter().chain(extra()) {
             c.push(name, v);
         }
         c.push("run.wall_s", vec![clock.elapsed().as_secs_f64()]);
