@@ -44,7 +44,9 @@
 //!
 //! Array names: `fluid.time`, `fluid.u.{x,y,z}`, `fluid.p`, `fluid.advection_prev.{x,y,z}`,
 //! `coupled.dt_prev`, `cells.<c>.{x,x_prev,lambda,lambda_prev}` (3 per vertex, xyz
-//! interleaved), `run.dt`, `run.wall_s`, `output.*`. Readers ignore arrays they do not know.
+//! interleaved), `run.dt`, `run.wall_s`, `output.*`, and for coupled runs the health
+//! guard's `health.level` (halvings of the step in use) and `health.streak` (good steps at
+//! that level). Readers ignore arrays they do not know.
 //!
 //! Reading checks, in order: the magic, the version (a different version is refused
 //! naming both), the checksum (corruption and truncation), then the structure; every
