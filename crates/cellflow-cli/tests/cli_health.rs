@@ -240,9 +240,39 @@ fn halve_dt_rolls_back_and_completes_on_a_smaller_step() {
         .parse()
         .unwrap();
     assert!((time - 1.2).abs() < 1e-12, "end time {time}");
-    // The final checkpoint carries the level (so a continued run keeps the step).
+    // The final checkpoint carries the level, so a run stopped at step 20 and continued
+    // keeps the halved step and ends bit-identical to the uninterrupted one.
     let c = Checkpoint::read(&ckpt(&out, 40)).unwrap();
     assert!(c.get("health.level").unwrap()[0] >= 1.0);
+    let half = d.join("half");
+    let o = run(
+        &case,
+        &half,
+        &["health.on_failure=\"halve-dt\"", "time.steps=20"],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let o = cellflow(&[
+        "run",
+        &case.display().to_string(),
+        "--restart",
+        &half.display().to_string(),
+        "--set",
+        "health.on_failure=\"halve-dt\"",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let c2 = Checkpoint::read(&ckpt(&half, 40)).unwrap();
+    for (name, v) in c.arrays().filter(|(n, _)| *n != "run.wall_s") {
+        let w = c2.get(name).unwrap_or_else(|| panic!("{name} missing"));
+        assert_eq!(v.len(), w.len(), "{name}");
+        assert!(
+            v.iter().zip(w).all(|(a, b)| a.to_bits() == b.to_bits()),
+            "{name} differs after the restart"
+        );
+    }
+    assert_eq!(
+        std::fs::read_to_string(out.join("health.csv")).unwrap(),
+        std::fs::read_to_string(half.join("health.csv")).unwrap()
+    );
     let _ = std::fs::remove_dir_all(&d);
 }
 
