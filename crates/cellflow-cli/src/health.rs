@@ -32,6 +32,27 @@ use crate::restart::Start;
 /// Exit status of a run stopped by a failed health check.
 pub const HEALTH_FAILURE: u8 = 3;
 
+/// The `cellflow check` line of the health settings of a case with cells.
+pub fn describe(rc: &ResolvedCase) -> Option<String> {
+    if rc.cells.is_empty() {
+        return None;
+    }
+    let h = &rc.health;
+    let l = &h.limits;
+    let mut s = format!(
+        "# health           a step fails above CFL {}, |V/V0 - 1| > {}, |A/A0 - 1| > {}, a triangle below {} of its rest area or turned over, non-finite values, a failed solid step; on failure: ",
+        l.cfl_limit, l.max_volume_drift, l.max_area_drift, l.min_triangle_area_ratio
+    );
+    match h.on_failure {
+        OnFailure::Stop => s.push_str("stop (dump, exit 3)"),
+        OnFailure::HalveDt => s.push_str(&format!(
+            "halve dt (at most {} rollbacks per step, dt >= {:.4e}, doubled again after {} good steps)",
+            h.max_retries, h.min_dt, h.restore_after
+        )),
+    }
+    Some(s)
+}
+
 /// The health checks and the rollback state of a coupled run.
 pub struct Guard {
     monitor: HealthMonitor,

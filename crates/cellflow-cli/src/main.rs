@@ -141,6 +141,9 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             print!("{}", cellflow_io::config::resolved_toml(&rc));
             print_derived(&rc);
             coupled_run::print_cells(&rc);
+            if let Some(line) = health::describe(&rc) {
+                println!("{line}");
+            }
             if !rc.cells.is_empty() {
                 // Build the coupled solver too: refuses impossible set-ups before a run.
                 coupled_run::build_solver(&rc, &case)?;
