@@ -6,7 +6,8 @@
 //! 1e-3). With `on_failure = "stop"` the run must stop with the diagnosis, exit status 3,
 //! a dump and its last good checkpoint intact and resumable; with `"halve-dt"` it must
 //! complete after rolling back, on a smaller step. A volume bound below the drift of a
-//! stable run must stop it naming the cell.
+//! stable run must stop it naming the cell; a DLM solid step allowed one Newton iteration
+//! must stop it naming the vertex.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -325,5 +326,38 @@ fn bad_health_keys_are_refused_by_name() {
         assert!(!o.status.success(), "{set} accepted");
         assert!(text(&o).contains(want), "{set}: {}", text(&o));
     }
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn newton_non_convergence_stops_naming_the_vertex() {
+    let d = tmp("newton");
+    let case = d.join("stiff.toml");
+    std::fs::write(&case, STIFF).unwrap();
+    let out = d.join("run");
+    // DLM with one Newton iteration allowed: the first solid step cannot reach 1e-7 h.
+    let o = run(
+        &case,
+        &out,
+        &[
+            "coupling.scheme=\"dlm\"",
+            "coupling.max_newton=1",
+            "cells.0.membrane.shear_modulus=2.0",
+        ],
+    );
+    let msg = text(&o);
+    assert_eq!(o.status.code(), Some(3), "{msg}");
+    assert!(msg.contains("health check failed at step 1"), "{msg}");
+    assert!(msg.contains("newton: cell 0: solid step"), "{msg}");
+    assert!(msg.contains("largest residual at vertex"), "{msg}");
+    assert!(msg.contains("no checkpoint was written"), "{msg}");
+    let rows = health_rows(&out);
+    assert_eq!(rows.len(), 1, "{rows:?}");
+    assert_eq!(
+        &rows[0][2..7],
+        ["failure", "0", "3.000000e-2", "newton", "0"]
+    );
+    assert!(!rows[0][7].is_empty(), "vertex: {rows:?}");
+    assert!(out.join("failure/step_00000001/cell0.vtp").is_file());
     let _ = std::fs::remove_dir_all(&d);
 }

@@ -3,7 +3,7 @@
 //! ([`cellflow_core::coupling::health`]).
 //!
 //! * `health.csv` — one row per event: `step, time, event, level, dt, issue, cell, vertex,
-//!   triangle, value, limit`; `event` is `rollback` (the step is retried from the last
+//!   triangle, value, limit` (empty where not applicable); `event` is `rollback` (the step is retried from the last
 //!   good state at the next level, `dt` the new sub-step), `restore` (after
 //!   `health.restore_after` good steps the level drops by one) or `failure` (the run
 //!   stopped); `level` is the number of halvings (`dt = time.dt / 2^level`). Cut at a
@@ -266,9 +266,16 @@ impl HealthLog {
         level: u32,
         dt: Real,
     ) -> Result<(), String> {
+        let num = |v: Real| {
+            if v.is_nan() {
+                String::new()
+            } else {
+                format!("{v:.6e}")
+            }
+        };
         writeln!(
             self.csv,
-            "{},{:.12e},{event},{level},{:.6e},{},{},{},{},{:.6e},{:.6e}",
+            "{},{:.12e},{event},{level},{:.6e},{},{},{},{},{},{}",
             issue.step,
             issue.time,
             dt,
@@ -276,8 +283,8 @@ impl HealthLog {
             opt(issue.cell),
             opt(issue.vertex),
             opt(issue.triangle),
-            issue.value,
-            issue.limit
+            num(issue.value),
+            num(issue.limit)
         )
         .and_then(|_| self.csv.flush())
         .map_err(|e| io(&self.path, e))
