@@ -236,6 +236,10 @@ struct CellMonitor {
     rest_volume: Real,
     /// Normals `n_t` after the last accepted step (unnormalised).
     normals: Vec<Vec3>,
+    /// Normals of the state being checked (swapped in when it is accepted).
+    pending: Vec<Vec3>,
+    /// Volume drift, area drift and smallest area ratio of the state being checked.
+    measured: [Real; 3],
     volume: History,
     area: History,
     min_ratio: History,
@@ -318,6 +322,8 @@ impl HealthMonitor {
                 rest_area: surface_area(&triangles, x),
                 rest_volume,
                 normals: vec![Vec3::ZERO; triangles.len()],
+                pending: vec![Vec3::ZERO; triangles.len()],
+                measured: [0.0; 3],
                 rest_areas,
                 triangles,
                 volume: History::default(),
@@ -350,6 +356,7 @@ impl HealthMonitor {
         self.cfl = other.cfl;
         for (a, b) in self.cells.iter_mut().zip(&other.cells) {
             a.normals.copy_from_slice(&b.normals);
+            a.measured = b.measured;
             a.volume = b.volume;
             a.area = b.area;
             a.min_ratio = b.min_ratio;
@@ -467,7 +474,7 @@ impl HealthMonitor {
             ));
         }
         let l = self.limits;
-        for (c, m) in self.cells.iter().enumerate() {
+        for (c, m) in self.cells.iter_mut().enumerate() {
             if m.triangles.is_empty() {
                 continue;
             }
@@ -476,6 +483,7 @@ impl HealthMonitor {
             let (mut worst, mut worst_t) = (Real::INFINITY, 0);
             for (t, tri) in m.triangles.iter().enumerate() {
                 let n = normal(tri, x);
+                m.pending[t] = n;
                 if n.dot(m.normals[t]) < 0.0 {
                     return Err(issue(
                         IssueKind::InvertedTriangle,
@@ -537,27 +545,15 @@ impl HealthMonitor {
                     m.area.to_vec(),
                 ));
             }
+            m.measured = [dv, da, worst];
         }
         // Accepted: record.
         self.cfl.push(cfl);
-        for (c, m) in self.cells.iter_mut().enumerate() {
-            if m.triangles.is_empty() {
-                continue;
-            }
-            let x = &state.cells[c].x;
-            let mut worst = Real::INFINITY;
-            let (mut vol, mut area) = (0.0, 0.0);
-            for (t, tri) in m.triangles.iter().enumerate() {
-                let n = normal(tri, x);
-                m.normals[t] = n;
-                let a = 0.5 * n.length();
-                area += a;
-                let [p, q, r] = tri.map(|v| x[v as usize]);
-                vol += p.dot(q.cross(r));
-                worst = worst.min(a / m.rest_areas[t]);
-            }
-            m.volume.push(vol / 6.0 / m.rest_volume - 1.0);
-            m.area.push(area / m.rest_area - 1.0);
+        for m in self.cells.iter_mut().filter(|m| !m.triangles.is_empty()) {
+            std::mem::swap(&mut m.normals, &mut m.pending);
+            let [dv, da, worst] = m.measured;
+            m.volume.push(dv);
+            m.area.push(da);
             m.min_ratio.push(worst);
         }
         Ok(())
