@@ -11,9 +11,11 @@
 //!   adapter of a physical [`crate::membrane::model::MembraneModel`];
 //! * [`forcing`]: the active-forcing hook (extra membrane and fluid point forces per step)
 //!   and the force- and torque-free bacterial propulsion model;
+//! * [`contact`]: short-range cell–cell and cell–wall repulsion through cell lists;
 //! * [`stepper`]: the coupled step — DLM-IE (default), the paper's literal scheme, explicit IB.
 
 pub mod cell;
+pub mod contact;
 pub mod forcing;
 pub mod kernel;
 pub mod newton;
@@ -22,6 +24,7 @@ pub mod stepper;
 pub mod transfer;
 
 pub use cell::{CellMechanics, ScaledMembrane};
+pub use contact::{Contact, ContactParams, ContactStats};
 pub use forcing::{ActiveForcing, BodyFrame, Propulsion, PropulsionParams};
 pub use kernel::Kernel;
 pub use newton::{NewtonKrylov, NewtonOptions, NewtonStats};

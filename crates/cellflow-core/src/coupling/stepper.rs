@@ -46,12 +46,19 @@
 //! `Δt (ΣF^a + Σg)` per step: zero for a force-free swimmer. [`CoupledStepStats::net_force`]
 //! and [`CoupledStepStats::net_torque`] report the force and torque handed to the fluid.
 //!
+//! **Contact** ([`CoupledSolver::set_contact`], [`super::contact`]): the cell–cell and
+//! cell–wall repulsion `F^c(Xⁿ)` of all cells, evaluated once per step at `Xⁿ` before the
+//! spreading and treated exactly like an active nodal force: explicit IB spreads
+//! `F(Xⁿ) + F^a + F^c`; the DLM schemes add `F^c` to `F(X)` in the solid equation (held at
+//! its `Xⁿ` value). Its cell–cell part adds no net force; the wall part is the walls' push.
+//!
 //! **Slip monitor** (every scheme): `‖Uⁿ⁺¹ − I(Xⁿ⁺¹)uⁿ⁺¹‖ / ‖Uⁿ⁺¹‖` (RMS over the vertices
 //! of all cells), `U = (Xⁿ⁺¹ − Xⁿ)/Δt`; choose Δt so it stays ≤ 1 %.
 
 use std::time::Instant;
 
 use super::cell::CellMechanics;
+use super::contact::{Contact, ContactStats};
 use super::forcing::ActiveForcing;
 use super::kernel::Kernel;
 use super::newton::{Identity, NewtonFailure, NewtonKrylov, NewtonOptions, Preconditioner};
@@ -243,6 +250,10 @@ pub struct CoupledStepStats {
     pub net_force: Vec3,
     /// Their torque about the origin (solver units).
     pub net_torque: Vec3,
+    /// The contact repulsion at `Xⁿ` (default, all zero, without contact).
+    pub contact: ContactStats,
+    /// Wall-clock seconds of the contact evaluation (part of `seconds[2]`).
+    pub contact_seconds: Real,
 }
 
 /// Why a coupled step failed.
@@ -347,6 +358,7 @@ pub struct CoupledSolver {
     /// Whether `forcing` may hold non-zero values (after a failed step).
     forcing_dirty: bool,
     work: Vec<Work>,
+    contact: Option<Contact>,
 }
 
 fn max_disp(a: &[Vec3], b: &[Vec3], h: Real) -> (usize, Real) {
@@ -410,6 +422,7 @@ impl CoupledSolver {
             h,
             newton: NewtonKrylov::new(params.newton),
             work,
+            contact: None,
         })
     }
 
@@ -458,6 +471,26 @@ impl CoupledSolver {
         self.forcings[c] = forcing;
         Ok(())
     }
+    /// Sets the cell–cell and cell–wall repulsion (`None` removes it). Call before
+    /// [`CoupledSolver::initial_state`], whose DLM multiplier includes it. Errors: a
+    /// repulsion built on a grid box different from the fluid's.
+    pub fn set_contact(&mut self, contact: Option<Contact>) -> Result<(), BuildError> {
+        if let Some(c) = &contact {
+            let g = self.fluid.grid();
+            if c.box_of() != (g.origin(), g.lengths()) {
+                return Err(BuildError::invalid(
+                    "contact",
+                    "built for a different domain box than the fluid's",
+                ));
+            }
+        }
+        self.contact = contact;
+        Ok(())
+    }
+    /// The repulsion, if any.
+    pub fn contact(&self) -> Option<&Contact> {
+        self.contact.as_ref()
+    }
     /// The active forcing of cell `c`, if any.
     pub fn forcing(&self, c: usize) -> Option<&dyn ActiveForcing> {
         self.forcings.get(c).and_then(|f| f.as_deref())
@@ -485,6 +518,19 @@ impl CoupledSolver {
                 self.cells.len()
             )));
         }
+        for (c, x) in positions.iter().enumerate() {
+            if x.len() != self.cells[c].vertex_count() {
+                return Err(CouplingError::State(format!(
+                    "cell {c}: {} positions for {} vertices",
+                    x.len(),
+                    self.cells[c].vertex_count()
+                )));
+            }
+        }
+        let mut contact = self.contact.clone();
+        if let Some(ct) = contact.as_mut() {
+            ct.evaluate(positions.iter().map(|x| x.as_slice()));
+        }
         let mut cells = Vec::with_capacity(positions.len());
         for (c, x) in positions.into_iter().enumerate() {
             if x.len() != self.cells[c].vertex_count() {
@@ -497,7 +543,10 @@ impl CoupledSolver {
             self.transfer
                 .check_positions(&x)
                 .map_err(|error| CouplingError::Placement { cell: c, error })?;
-            let mut f = vec![Vec3::ZERO; x.len()];
+            let mut f = match &contact {
+                Some(ct) => ct.forces(c).to_vec(),
+                None => vec![Vec3::ZERO; x.len()],
+            };
             self.cells[c].add_forces(&x, &mut f);
             if let Some(fa) = &self.forcings[c] {
                 let mut pts = vec![Vec3::ZERO; fa.point_count()];
@@ -549,6 +598,11 @@ impl CoupledSolver {
             self.forcing.clear();
         }
         self.forcing_dirty = true;
+        if let Some(ct) = self.contact.as_mut() {
+            let tc = Instant::now();
+            stats.contact = ct.evaluate(state.cells.iter().map(|c| c.x.as_slice()));
+            stats.contact_seconds = tc.elapsed().as_secs_f64();
+        }
         for (c, cs) in state.cells.iter().enumerate() {
             let w = &mut self.work[c];
             let n = cs.x.len();
@@ -580,6 +634,18 @@ impl CoupledSolver {
             } else {
                 false
             };
+            // Contact at Xⁿ: the same treatment as the active nodal forces.
+            if let Some(ct) = &self.contact {
+                let fc = ct.forces(c);
+                for (a, f) in w.active.iter_mut().zip(fc) {
+                    *a += *f;
+                }
+                if scheme == CouplingScheme::Ib {
+                    for (l, f) in w.lambda_star.iter_mut().zip(fc) {
+                        *l += *f;
+                    }
+                }
+            }
             if let Some(k) = w.lambda_star.iter().position(|v| !v.is_finite()) {
                 return Err(CouplingError::NonFinite {
                     cell: c,

@@ -1,0 +1,483 @@
+//! Short-range repulsion between cells and between cells and walls, so that membranes of
+//! different cells never interpenetrate.
+//!
+//! **Potential.** For two vertices `i`, `j` of *different* cells at distance
+//! `r = |x_i − x_j|` (minimum image across periodic axes), and for a vertex at distance
+//! `d` from a wall (the two planes bounding each `Bounded` axis), with strength `ε`
+//! (energy) and cutoff `r_c` (length), both in solver units:
+//!
+//! ```text
+//! U(r) = ε (1 − r/r_c)²                     r < r_c,   0 otherwise
+//! E    = Σ_{pairs i<j, cell(i) ≠ cell(j)} U(|x_i − x_j|)  +  Σ_i Σ_walls U(d_i)
+//! F_i  = −∂E/∂x_i = Σ_j (2ε/r_c)(1 − r_ij/r_c) (x_i − x_j)/r_ij  +  Σ_walls (2ε/r_c)(1 − d_i/r_c) n_w
+//! ```
+//!
+//! `n_w` is the wall's unit normal pointing into the fluid (`+e_a` at the low wall of axis
+//! `a`, `−e_a` at the high one); a vertex on or behind a wall (`d ≤ 0`) gets the largest
+//! force `2ε/r_c`. The pair force is central and exactly antisymmetric (`F_ij = −F_ji`
+//! bit for bit, both evaluated from the same `r`), so the cell–cell part conserves total
+//! momentum and angular momentum; the wall part is the force the walls exert. `U` is C¹:
+//! force and energy vanish continuously at `r_c`. The force is bounded (`≤ 2ε/r_c` per
+//! pair), which keeps explicit coupling stable; choose `ε` so that `ε/r_c` exceeds the
+//! membrane forces pressing the cells together (see `docs/guide.md`). Coincident vertices
+//! (`r = 0`) exert no force (no direction).
+//!
+//! **Neighbour search.** Cell lists: the domain box is cut into uniform bins of side
+//! `≥ r_c` per axis (coarser when there would be more bins than vertices), every vertex is
+//! put in its bin by a counting sort (periodic coordinates wrapped into the box), and each
+//! vertex visits the 27 neighbouring bins (wrapped on periodic axes, each bin once). Cost
+//! `O(N)` for `N` vertices at bounded density. All buffers live in [`Contact`] and grow only
+//! when `N` grows: an evaluation allocates nothing after the first.
+//!
+//! **Determinism.** Forces are *gathered*: each vertex sums its own pair forces in a fixed
+//! order (bins in index order, vertices within a bin in global order), independent of how
+//! the vertices are split among threads; energies and counts are reduced serially. Results
+//! are bitwise identical for any number of rayon threads.
+
+use rayon::prelude::*;
+
+use crate::error::BuildError;
+use crate::grid::{Grid, Topology};
+use crate::real::{Real, Vec3};
+
+/// Parameters of the repulsion, solver units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactParams {
+    /// Strength `ε ≥ 0` (energy).
+    pub strength: Real,
+    /// Cutoff `r_c > 0` (length).
+    pub cutoff: Real,
+    /// Whether vertices are also repelled by the walls of bounded axes.
+    pub walls: bool,
+}
+
+/// What one evaluation found.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ContactStats {
+    /// Vertex pairs of different cells closer than `r_c` (each pair once).
+    pub pairs: usize,
+    /// Vertices closer than `r_c` to a wall.
+    pub wall_vertices: usize,
+    /// Smallest distance between vertices of different cells found within `r_c`
+    /// (`+∞` if no pair is that close).
+    pub min_distance: Real,
+    /// Contact energy `E` (solver units).
+    pub energy: Real,
+}
+
+/// Cell-list repulsion evaluator with reusable buffers.
+#[derive(Debug, Clone)]
+pub struct Contact {
+    params: ContactParams,
+    origin: [Real; 3],
+    length: [Real; 3],
+    periodic: [bool; 3],
+    bounded: [bool; 3],
+    // Per evaluation (reused).
+    offsets: Vec<usize>,
+    nb: [usize; 3],
+    bin_size: [Real; 3],
+    pos: Vec<Vec3>,
+    owner: Vec<u32>,
+    bin_of: Vec<u32>,
+    bin_start: Vec<u32>,
+    sorted: Vec<u32>,
+    spos: Vec<Vec3>,
+    sowner: Vec<u32>,
+    sout: Vec<(Vec3, Real, Real, u32, u32)>,
+    force: Vec<Vec3>,
+}
+
+/// Vertices per parallel task.
+const CHUNK: usize = 512;
+
+impl Contact {
+    /// A repulsion on `grid`'s box. Errors: `strength` negative or not finite, `cutoff` not
+    /// positive, a flat axis, a periodic axis shorter than `2 r_c` (the minimum image would
+    /// not be unique).
+    pub fn new(grid: &Grid, params: ContactParams) -> Result<Contact, BuildError> {
+        if !(params.strength.is_finite() && params.strength >= 0.0) {
+            return Err(BuildError::invalid(
+                "contact.strength",
+                format!("must be finite and ≥ 0, got {}", params.strength),
+            ));
+        }
+        if !(params.cutoff.is_finite() && params.cutoff > 0.0) {
+            return Err(BuildError::invalid(
+                "contact.cutoff",
+                format!("must be positive, got {}", params.cutoff),
+            ));
+        }
+        let topo = grid.topology();
+        let length = grid.lengths();
+        if topo.contains(&Topology::Flat) {
+            return Err(BuildError::invalid(
+                "contact",
+                "needs a 3D grid (no flat axis)",
+            ));
+        }
+        for a in 0..3 {
+            if topo[a] == Topology::Periodic && length[a] < 2.0 * params.cutoff {
+                return Err(BuildError::invalid(
+                    "contact.cutoff",
+                    format!(
+                        "{} is more than half the periodic length {} along {}",
+                        params.cutoff,
+                        length[a],
+                        ["x", "y", "z"][a]
+                    ),
+                ));
+            }
+        }
+        Ok(Contact {
+            params,
+            origin: grid.origin(),
+            length,
+            periodic: topo.map(|t| t == Topology::Periodic),
+            bounded: topo.map(|t| t == Topology::Bounded),
+            offsets: Vec::new(),
+            nb: [1; 3],
+            bin_size: length,
+            pos: Vec::new(),
+            owner: Vec::new(),
+            bin_of: Vec::new(),
+            bin_start: Vec::new(),
+            sorted: Vec::new(),
+            spos: Vec::new(),
+            sowner: Vec::new(),
+            sout: Vec::new(),
+            force: Vec::new(),
+        })
+    }
+
+    /// The domain box it was built for: `(origin, lengths)`.
+    pub fn box_of(&self) -> ([Real; 3], [Real; 3]) {
+        (self.origin, self.length)
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &ContactParams {
+        &self.params
+    }
+
+    /// Pair (or wall) energy `U(r)`.
+    #[inline]
+    pub fn pair_energy(&self, r: Real) -> Real {
+        let rc = self.params.cutoff;
+        if r < rc {
+            let s = 1.0 - r / rc;
+            self.params.strength * s * s
+        } else {
+            0.0
+        }
+    }
+
+    /// `−U'(r)`, the repulsive force magnitude at distance `r`.
+    #[inline]
+    fn pair_force(&self, r: Real) -> Real {
+        let rc = self.params.cutoff;
+        if r < rc {
+            2.0 * self.params.strength / rc * (1.0 - r / rc)
+        } else {
+            0.0
+        }
+    }
+
+    /// Minimum-image displacement `a − b`.
+    #[inline]
+    fn separation(&self, a: Vec3, b: Vec3) -> Vec3 {
+        let mut d = (a - b).to_array();
+        for k in 0..3 {
+            if self.periodic[k] {
+                let l = self.length[k];
+                if d[k] > 0.5 * l {
+                    d[k] -= l;
+                } else if d[k] < -0.5 * l {
+                    d[k] += l;
+                }
+            }
+        }
+        Vec3::from_array(d)
+    }
+
+    /// Evaluates the repulsion at the positions of every cell (`cells` yields each cell's
+    /// vertex positions, in the solver's cell order). **Overwrites** the stored nodal
+    /// forces (solver force units), read them with [`Contact::forces`]. Allocates only when
+    /// the total vertex count or cell count grows.
+    pub fn evaluate<'a, I>(&mut self, cells: I) -> ContactStats
+    where
+        I: IntoIterator<Item = &'a [Vec3]>,
+    {
+        // Flatten with owners; positions wrapped into the box on periodic axes.
+        self.offsets.clear();
+        self.offsets.push(0);
+        self.pos.clear();
+        self.owner.clear();
+        for (c, x) in cells.into_iter().enumerate() {
+            for p in x {
+                let mut q = p.to_array();
+                for a in 0..3 {
+                    if self.periodic[a] {
+                        let l = self.length[a];
+                        let mut t = (q[a] - self.origin[a]).rem_euclid(l);
+                        if t >= l {
+                            t = 0.0;
+                        }
+                        q[a] = self.origin[a] + t;
+                    }
+                }
+                self.pos.push(Vec3::from_array(q));
+                self.owner.push(c as u32);
+            }
+            self.offsets.push(self.pos.len());
+        }
+        let n = self.pos.len();
+        self.choose_bins(n);
+        let nbins = self.nb[0] * self.nb[1] * self.nb[2];
+        // Counting sort into bins.
+        self.bin_start.clear();
+        self.bin_start.resize(nbins + 1, 0);
+        self.bin_of.clear();
+        for i in 0..n {
+            let b = self.bin_index(self.pos[i]);
+            self.bin_of.push(b as u32);
+            self.bin_start[b + 1] += 1;
+        }
+        for b in 0..nbins {
+            self.bin_start[b + 1] += self.bin_start[b];
+        }
+        self.sorted.clear();
+        self.sorted.resize(n, 0);
+        // Fill with a moving cursor per bin (use bin_start shifted, then restore).
+        for i in 0..n {
+            let b = self.bin_of[i] as usize;
+            let slot = self.bin_start[b] as usize;
+            self.sorted[slot] = i as u32;
+            self.bin_start[b] += 1;
+        }
+        for b in (1..=nbins).rev() {
+            self.bin_start[b] = self.bin_start[b - 1];
+        }
+        self.bin_start[0] = 0;
+        self.spos.clear();
+        self.sowner.clear();
+        for &i in &self.sorted {
+            self.spos.push(self.pos[i as usize]);
+            self.sowner.push(self.owner[i as usize]);
+        }
+        // Gather per vertex, in parallel over chunks of the bin order.
+        self.sout.clear();
+        self.sout.resize(n, (Vec3::ZERO, 0.0, Real::INFINITY, 0, 0));
+        let mut sout = std::mem::take(&mut self.sout);
+        {
+            let this = &*self;
+            sout.par_chunks_mut(CHUNK)
+                .enumerate()
+                .for_each(|(ch, out)| {
+                    for (k, o) in out.iter_mut().enumerate() {
+                        *o = this.gather(ch * CHUNK + k);
+                    }
+                });
+        }
+        self.sout = sout;
+        // Scatter to global order; serial reductions (fixed order).
+        self.force.clear();
+        self.force.resize(n, Vec3::ZERO);
+        let mut stats = ContactStats {
+            min_distance: Real::INFINITY,
+            ..Default::default()
+        };
+        let mut pair_count = 0usize;
+        for (s, &(f, e, dmin, np, nw)) in self.sout.iter().enumerate() {
+            self.force[self.sorted[s] as usize] = f;
+            stats.energy += e;
+            stats.min_distance = stats.min_distance.min(dmin);
+            pair_count += np as usize;
+            stats.wall_vertices += nw as usize;
+        }
+        stats.pairs = pair_count / 2;
+        stats
+    }
+
+    /// Nodal contact forces of cell `c` from the last [`Contact::evaluate`].
+    pub fn forces(&self, c: usize) -> &[Vec3] {
+        &self.force[self.offsets[c]..self.offsets[c + 1]]
+    }
+
+    /// Nodal contact forces of all cells, concatenated in cell order.
+    pub fn all_forces(&self) -> &[Vec3] {
+        &self.force
+    }
+
+    fn choose_bins(&mut self, n: usize) {
+        let rc = self.params.cutoff;
+        let vol: Real = self.length.iter().product();
+        // Not more bins than vertices (at least one bin): side ≥ (V/N)^(1/3).
+        let s = rc.max((vol / n.max(1) as Real).cbrt());
+        for a in 0..3 {
+            let nb = ((self.length[a] / s).floor() as usize).max(1);
+            self.nb[a] = nb;
+            self.bin_size[a] = self.length[a] / nb as Real;
+        }
+    }
+
+    #[inline]
+    fn bin_coords(&self, p: Vec3) -> [usize; 3] {
+        let q = p.to_array();
+        let mut b = [0usize; 3];
+        for a in 0..3 {
+            let t = ((q[a] - self.origin[a]) / self.bin_size[a]).floor();
+            b[a] = if t <= 0.0 {
+                0
+            } else {
+                (t as usize).min(self.nb[a] - 1)
+            };
+        }
+        b
+    }
+
+    #[inline]
+    fn bin_index(&self, p: Vec3) -> usize {
+        let b = self.bin_coords(p);
+        (b[2] * self.nb[1] + b[1]) * self.nb[0] + b[0]
+    }
+
+    /// Neighbouring bin coordinates along axis `a` of bin `b` (each once), count.
+    #[inline]
+    fn neighbours(&self, a: usize, b: usize) -> ([usize; 3], usize) {
+        let nb = self.nb[a];
+        let mut out = [0usize; 3];
+        let mut m = 0;
+        for d in [-1isize, 0, 1] {
+            let c = b as isize + d;
+            let c = if self.periodic[a] {
+                c.rem_euclid(nb as isize) as usize
+            } else if c < 0 || c >= nb as isize {
+                continue;
+            } else {
+                c as usize
+            };
+            if !out[..m].contains(&c) {
+                out[m] = c;
+                m += 1;
+            }
+        }
+        // Fixed (ascending) order regardless of wrapping.
+        out[..m].sort_unstable();
+        (out, m)
+    }
+
+    /// Force, half the pair energy plus wall energy, closest other-cell distance, pair
+    /// count, wall flag for the vertex at sorted slot `s`.
+    fn gather(&self, s: usize) -> (Vec3, Real, Real, u32, u32) {
+        let p = self.spos[s];
+        let me = self.sowner[s];
+        let rc = self.params.cutoff;
+        let rc2 = rc * rc;
+        let b = self.bin_coords(p);
+        let (nx, mx) = self.neighbours(0, b[0]);
+        let (ny, my) = self.neighbours(1, b[1]);
+        let (nz, mz) = self.neighbours(2, b[2]);
+        let mut f = Vec3::ZERO;
+        let mut e = 0.0;
+        let mut dmin = Real::INFINITY;
+        let mut count = 0u32;
+        for &bz in &nz[..mz] {
+            for &by in &ny[..my] {
+                for &bx in &nx[..mx] {
+                    let bin = (bz * self.nb[1] + by) * self.nb[0] + bx;
+                    let lo = self.bin_start[bin] as usize;
+                    let hi = self.bin_start[bin + 1] as usize;
+                    for t in lo..hi {
+                        if self.sowner[t] == me {
+                            continue;
+                        }
+                        let d = self.separation(p, self.spos[t]);
+                        let r2 = d.length_squared();
+                        if r2 >= rc2 {
+                            continue;
+                        }
+                        let r = r2.sqrt();
+                        count += 1;
+                        dmin = dmin.min(r);
+                        e += 0.5 * self.pair_energy(r);
+                        if r > 0.0 {
+                            f += (self.pair_force(r) / r) * d;
+                        }
+                    }
+                }
+            }
+        }
+        let mut walls = 0u32;
+        if self.params.walls {
+            let q = p.to_array();
+            let mut fw = [0.0; 3];
+            for a in 0..3 {
+                if !self.bounded[a] {
+                    continue;
+                }
+                let lo = (q[a] - self.origin[a]).max(0.0);
+                let hi = (self.origin[a] + self.length[a] - q[a]).max(0.0);
+                if lo < rc {
+                    fw[a] += self.pair_force(lo);
+                    e += self.pair_energy(lo);
+                    walls = 1;
+                }
+                if hi < rc {
+                    fw[a] -= self.pair_force(hi);
+                    e += self.pair_energy(hi);
+                    walls = 1;
+                }
+            }
+            f += Vec3::from_array(fw);
+        }
+        (f, e, dmin, count, walls)
+    }
+
+    /// Reference evaluation by all pairs (`O(N²)`, for tests): **overwrites** `forces`
+    /// (concatenated in cell order) and returns the energy. Same potential, minimum image
+    /// and walls as [`Contact::evaluate`].
+    pub fn brute_force(&self, cells: &[&[Vec3]], forces: &mut Vec<Vec3>) -> Real {
+        let mut pos = Vec::new();
+        let mut owner = Vec::new();
+        for (c, x) in cells.iter().enumerate() {
+            pos.extend_from_slice(x);
+            owner.extend(std::iter::repeat_n(c, x.len()));
+        }
+        forces.clear();
+        forces.resize(pos.len(), Vec3::ZERO);
+        let mut e = 0.0;
+        for i in 0..pos.len() {
+            for j in i + 1..pos.len() {
+                if owner[i] == owner[j] {
+                    continue;
+                }
+                let d = self.separation(pos[i], pos[j]);
+                let r = d.length();
+                if r < self.params.cutoff {
+                    e += self.pair_energy(r);
+                    if r > 0.0 {
+                        let fij = (self.pair_force(r) / r) * d;
+                        forces[i] += fij;
+                        forces[j] -= fij;
+                    }
+                }
+            }
+            if self.params.walls {
+                for a in 0..3 {
+                    if !self.bounded[a] {
+                        continue;
+                    }
+                    let q = pos[i].to_array();
+                    let lo = (q[a] - self.origin[a]).max(0.0);
+                    let hi = (self.origin[a] + self.length[a] - q[a]).max(0.0);
+                    let mut fw = [0.0; 3];
+                    fw[a] = self.pair_force(lo) - self.pair_force(hi);
+                    forces[i] += Vec3::from_array(fw);
+                    e += self.pair_energy(lo) + self.pair_energy(hi);
+                }
+            }
+        }
+        e
+    }
+}
