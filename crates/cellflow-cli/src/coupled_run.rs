@@ -83,7 +83,18 @@ pub fn print_cells(rc: &ResolvedCase) {
     } else {
         [" um", " um^2", " um^3", " pN/um", " pN*um", " pN"]
     };
+    let explicit = rc.file.cells.len();
     for (i, cell) in rc.cells.iter().enumerate() {
+        if i > explicit {
+            // Packed cells share one shape and membrane: the first stands for all.
+            continue;
+        }
+        if i == explicit && rc.packing.is_some() {
+            println!(
+                "# cells {i}..{}      packed (shape and membrane of cell {i}):",
+                rc.cells.len() - 1
+            );
+        }
         match MembraneModel::from_mesh(&cell.mesh, &cell.parameters) {
             Ok(m) => {
                 let s = m.summary();
@@ -124,6 +135,45 @@ pub fn print_cells(rc: &ResolvedCase) {
             }
             Err(e) => println!("# cell {i}: cannot build the membrane model: {e}"),
         }
+    }
+    if let Some(p) = &rc.packing {
+        println!(
+            "# packing          {} cells, volume fraction {:.4}{}, min vertex distance {:.4}{lu} (gap {:.4}{lu}), seed {}, {} attempts",
+            p.count,
+            p.achieved_fraction,
+            p.requested_fraction
+                .map(|f| format!(" (requested {f:.4})"))
+                .unwrap_or_default(),
+            p.min_distance,
+            p.gap,
+            p.seed,
+            p.attempts
+        );
+    }
+    match &rc.contact {
+        Some(c) => {
+            let h = rc.grid.h();
+            let h = (h[0] * h[1] * h[2]).cbrt();
+            let lu_m = if dimless { 1.0 } else { rc.length_scale * 1e6 };
+            let e_m = c.strength
+                * rc.cells
+                    .first()
+                    .map(|c| c.force_unit * c.length_unit)
+                    .unwrap_or(1.0);
+            println!(
+                "# contact          U = ε (1 − r/r_c)²: ε = {:.4e}{eu} ({:.4e} solver), r_c = {:.4}{lu} ({:.3} h), largest force 2ε/r_c = {:.4e}{fu}, walls {}",
+                e_m,
+                c.strength,
+                c.cutoff * lu_m,
+                c.cutoff / h,
+                2.0 * e_m / (c.cutoff * lu_m),
+                c.walls
+            );
+        }
+        None if rc.cells.len() > 1 => {
+            println!("# contact          none: cells may interpenetrate (add a [contact] section)")
+        }
+        None => {}
     }
 }
 

@@ -26,9 +26,10 @@
 use std::path::Path;
 
 use cellflow_core::coupling::{
-    ActiveForcing, CouplingParams, CouplingScheme, Kernel, Propulsion, PropulsionParams, Transfer,
+    ActiveForcing, Contact, ContactParams, CouplingParams, CouplingScheme, Kernel, Propulsion,
+    PropulsionParams, Transfer,
 };
-use cellflow_core::grid::Grid;
+use cellflow_core::grid::{Grid, Topology};
 use cellflow_core::membrane::generate::{self, EvansFung};
 use cellflow_core::membrane::params::Terms;
 use cellflow_core::membrane::{MembraneParameters, TriMesh};
@@ -36,6 +37,7 @@ use cellflow_core::{Real, Vec3};
 use serde::{Deserialize, Serialize};
 
 use crate::config::{cerr, ConfigError, Quantity};
+use crate::packing::{min_cell_distance, pack, PackError, PackRequest};
 use crate::units::Dim;
 
 /// `[coupling]`: how cells are coupled to the fluid.
@@ -216,6 +218,84 @@ pub struct PropulsionSpec {
     pub tilt: Option<f64>,
 }
 
+/// `[contact]`: short-range repulsion between cells and from the walls
+/// ([`cellflow_core::coupling::contact`]): `U(r) = ε (1 − r/r_c)²` for `r < r_c`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContactSection {
+    /// Strength ε (energy, e.g. "1e-19 J" or "0.1 pN*um").
+    pub strength: Quantity,
+    /// Cutoff r_c (length; default one grid spacing).
+    #[serde(default)]
+    pub cutoff: Option<Quantity>,
+    /// Also repel vertices from the walls of bounded axes (default true).
+    #[serde(default)]
+    pub walls: Option<bool>,
+}
+
+/// `[packing]`: place many copies of one shape at random, without overlap; the packed cells
+/// follow the `[[cells]]` entries.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PackingSection {
+    /// Number of cells (or `volume_fraction`).
+    #[serde(default)]
+    pub count: Option<usize>,
+    /// Target volume fraction of the box, in (0, 1) (or `count`).
+    #[serde(default)]
+    pub volume_fraction: Option<f64>,
+    /// The shape (default rbc).
+    #[serde(default)]
+    pub shape: Option<ShapeName>,
+    /// Vertex count per cell (default 1000).
+    #[serde(default)]
+    pub vertices: Option<usize>,
+    /// Diameter (rbc, sphere, oblate-spheroid).
+    #[serde(default)]
+    pub diameter: Option<Quantity>,
+    /// Semi-axes (ellipsoid).
+    #[serde(default)]
+    pub semi_axes: Option<[Quantity; 3]>,
+    /// Minor/major axis ratio (oblate-spheroid).
+    #[serde(default)]
+    pub aspect: Option<f64>,
+    /// Mesh file (shape = "mesh").
+    #[serde(default)]
+    pub mesh: Option<String>,
+    /// Seed of the random positions and orientations (default 1).
+    #[serde(default)]
+    pub seed: Option<u64>,
+    /// Smallest vertex distance between cells (length; default the contact cutoff, else
+    /// one grid spacing).
+    #[serde(default)]
+    pub min_gap: Option<Quantity>,
+    /// Placement attempts per cell before giving up (default 2000).
+    #[serde(default)]
+    pub attempts: Option<usize>,
+    /// Membrane parameters of every packed cell.
+    #[serde(default)]
+    pub membrane: MembraneSpec,
+}
+
+/// What a `[packing]` section produced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PackingReport {
+    /// Cells placed.
+    pub count: usize,
+    /// Requested volume fraction (`None` when a count was asked).
+    pub requested_fraction: Option<Real>,
+    /// Volume fraction of the packed cells.
+    pub achieved_fraction: Real,
+    /// Smallest vertex distance between packed cells.
+    pub min_distance: Real,
+    /// The vertex gap enforced.
+    pub gap: Real,
+    /// Placement attempts.
+    pub attempts: usize,
+    /// Seed.
+    pub seed: u64,
+}
+
 /// A cell ready to build: its mesh (membrane units: µm, or solver units if dimensionless),
 /// the stress-free reference (the mesh itself), parameters, and the solver-unit positions.
 #[derive(Debug, Clone)]
@@ -345,91 +425,16 @@ pub fn resolve_cells(
     let force_unit = if dimless { 1.0 } else { force_scale_n * 1e12 };
     let transfer = Transfer::new(grid, coupling.kernel);
     let mut out = Vec::with_capacity(cells.len());
+    // The last generated mesh (packed cells share one shape: generate it once).
+    let mut cache: Option<(CellSpec, TriMesh)> = None;
     for (ci, c) in cells.iter().enumerate() {
         let key = |k: &str| format!("cells[{ci}].{k}");
-        let nv = c.vertices.unwrap_or(1000);
-        if c.shape != ShapeName::Mesh && !(12..=2_000_000).contains(&nv) {
-            return Err(cerr(
-                file,
-                &key("vertices"),
-                format!("must lie in 12..=2000000, got {nv}"),
-            ));
-        }
-        let len = |q: &Option<Quantity>, k: &str| -> Result<Option<f64>, ConfigError> {
-            Ok(opt_si(q, file, &key(k), Dim::LENGTH, dimless)?.map(|v| v * to_membrane_len))
-        };
-        let positive = |v: f64, k: &str| -> Result<f64, ConfigError> {
-            if v.is_finite() && v > 0.0 {
-                Ok(v)
-            } else {
-                Err(cerr(file, &key(k), format!("must be positive, got {v}")))
-            }
-        };
-        let gen = |r: Result<TriMesh, generate::GenerateError>| {
-            r.map_err(|e| cerr(file, &key("shape"), e.to_string()))
-        };
-        let mesh = match c.shape {
-            ShapeName::Rbc => {
-                let mut ef = EvansFung::default();
-                if let Some(d) = len(&c.diameter, "diameter")? {
-                    ef.diameter = positive(d, "diameter")?;
-                }
-                gen(generate::evans_fung_rbc(nv, ef))?
-            }
-            ShapeName::Sphere => {
-                let d = len(&c.diameter, "diameter")?
-                    .ok_or_else(|| cerr(file, &key("diameter"), "required for a sphere"))?;
-                gen(generate::sphere(nv, 0.5 * positive(d, "diameter")?))?
-            }
-            ShapeName::Ellipsoid => {
-                let q = c
-                    .semi_axes
-                    .as_ref()
-                    .ok_or_else(|| cerr(file, &key("semi_axes"), "required for an ellipsoid"))?;
-                let mut s = [0.0; 3];
-                for a in 0..3 {
-                    s[a] = positive(
-                        q[a].si(file, &key(&format!("semi_axes[{a}]")), Dim::LENGTH, dimless)?
-                            * to_membrane_len,
-                        "semi_axes",
-                    )?;
-                }
-                gen(generate::ellipsoid(nv, s[0], s[1], s[2]))?
-            }
-            ShapeName::OblateSpheroid => {
-                let d = len(&c.diameter, "diameter")?.ok_or_else(|| {
-                    cerr(file, &key("diameter"), "required for an oblate spheroid")
-                })?;
-                let aspect = c
-                    .aspect
-                    .ok_or_else(|| cerr(file, &key("aspect"), "required for an oblate spheroid"))?;
-                if !(aspect > 0.0 && aspect <= 1.0) {
-                    return Err(cerr(
-                        file,
-                        &key("aspect"),
-                        format!("must lie in (0, 1], got {aspect}"),
-                    ));
-                }
-                gen(generate::oblate_spheroid(
-                    nv,
-                    0.5 * positive(d, "diameter")?,
-                    aspect,
-                ))?
-            }
-            ShapeName::Mesh => {
-                let name = c
-                    .mesh
-                    .as_ref()
-                    .ok_or_else(|| cerr(file, &key("mesh"), "required for shape = \"mesh\""))?;
-                let path = match case_dir {
-                    Some(d) => d.join(name),
-                    None => Path::new(name).to_path_buf(),
-                };
-                let raw = crate::mesh_format::read_mesh(&path)
-                    .map_err(|e| cerr(file, &key("mesh"), e.to_string()))?;
-                let v: Vec<Vec3> = raw.vertices.iter().map(|p| Vec3::from_array(*p)).collect();
-                TriMesh::new(v, raw.triangles)
-                    .map_err(|e| cerr(file, &key("mesh"), format!("{}: {e}", path.display())))?
+        let mesh = match &cache {
+            Some((prev, m)) if same_shape(prev, c) => m.clone(),
+            _ => {
+                let m = generate_mesh(c, ci, file, case_dir, dimless)?;
+                cache = Some((c.clone(), m.clone()));
+                m
             }
         };
         // Place: rotate about the mesh centroid, then move the centroid to `center`.
@@ -607,6 +612,114 @@ pub fn resolve_cells(
     Ok(out)
 }
 
+/// Whether two entries generate the same mesh (before placement).
+fn same_shape(a: &CellSpec, b: &CellSpec) -> bool {
+    a.shape == b.shape
+        && a.vertices == b.vertices
+        && a.diameter == b.diameter
+        && a.semi_axes == b.semi_axes
+        && a.aspect == b.aspect
+        && a.mesh == b.mesh
+        && a.shape != ShapeName::Mesh
+}
+
+/// The unplaced mesh of entry `ci` in membrane units (µm, or solver units if dimensionless).
+fn generate_mesh(
+    c: &CellSpec,
+    ci: usize,
+    file: &str,
+    case_dir: Option<&Path>,
+    dimless: bool,
+) -> Result<TriMesh, ConfigError> {
+    let to_membrane_len = if dimless { 1.0 } else { 1e6 };
+    let key = |k: &str| format!("cells[{ci}].{k}");
+    let nv = c.vertices.unwrap_or(1000);
+    if c.shape != ShapeName::Mesh && !(12..=2_000_000).contains(&nv) {
+        return Err(cerr(
+            file,
+            &key("vertices"),
+            format!("must lie in 12..=2000000, got {nv}"),
+        ));
+    }
+    let len = |q: &Option<Quantity>, k: &str| -> Result<Option<f64>, ConfigError> {
+        Ok(opt_si(q, file, &key(k), Dim::LENGTH, dimless)?.map(|v| v * to_membrane_len))
+    };
+    let positive = |v: f64, k: &str| -> Result<f64, ConfigError> {
+        if v.is_finite() && v > 0.0 {
+            Ok(v)
+        } else {
+            Err(cerr(file, &key(k), format!("must be positive, got {v}")))
+        }
+    };
+    let gen = |r: Result<TriMesh, generate::GenerateError>| {
+        r.map_err(|e| cerr(file, &key("shape"), e.to_string()))
+    };
+    let mesh = match c.shape {
+        ShapeName::Rbc => {
+            let mut ef = EvansFung::default();
+            if let Some(d) = len(&c.diameter, "diameter")? {
+                ef.diameter = positive(d, "diameter")?;
+            }
+            gen(generate::evans_fung_rbc(nv, ef))?
+        }
+        ShapeName::Sphere => {
+            let d = len(&c.diameter, "diameter")?
+                .ok_or_else(|| cerr(file, &key("diameter"), "required for a sphere"))?;
+            gen(generate::sphere(nv, 0.5 * positive(d, "diameter")?))?
+        }
+        ShapeName::Ellipsoid => {
+            let q = c
+                .semi_axes
+                .as_ref()
+                .ok_or_else(|| cerr(file, &key("semi_axes"), "required for an ellipsoid"))?;
+            let mut s = [0.0; 3];
+            for a in 0..3 {
+                s[a] = positive(
+                    q[a].si(file, &key(&format!("semi_axes[{a}]")), Dim::LENGTH, dimless)?
+                        * to_membrane_len,
+                    "semi_axes",
+                )?;
+            }
+            gen(generate::ellipsoid(nv, s[0], s[1], s[2]))?
+        }
+        ShapeName::OblateSpheroid => {
+            let d = len(&c.diameter, "diameter")?
+                .ok_or_else(|| cerr(file, &key("diameter"), "required for an oblate spheroid"))?;
+            let aspect = c
+                .aspect
+                .ok_or_else(|| cerr(file, &key("aspect"), "required for an oblate spheroid"))?;
+            if !(aspect > 0.0 && aspect <= 1.0) {
+                return Err(cerr(
+                    file,
+                    &key("aspect"),
+                    format!("must lie in (0, 1], got {aspect}"),
+                ));
+            }
+            gen(generate::oblate_spheroid(
+                nv,
+                0.5 * positive(d, "diameter")?,
+                aspect,
+            ))?
+        }
+        ShapeName::Mesh => {
+            let name = c
+                .mesh
+                .as_ref()
+                .ok_or_else(|| cerr(file, &key("mesh"), "required for shape = \"mesh\""))?;
+            let path = match case_dir {
+                Some(d) => d.join(name),
+                None => Path::new(name).to_path_buf(),
+            };
+            let raw = crate::mesh_format::read_mesh(&path)
+                .map_err(|e| cerr(file, &key("mesh"), e.to_string()))?;
+            let v: Vec<Vec3> = raw.vertices.iter().map(|p| Vec3::from_array(*p)).collect();
+            TriMesh::new(v, raw.triangles)
+                .map_err(|e| cerr(file, &key("mesh"), format!("{}: {e}", path.display())))?
+        }
+    };
+    Ok(mesh)
+}
+
 /// What [`resolve_propulsion`] needs from the cell loop.
 struct PropulsionContext<'a> {
     file: &'a str,
@@ -736,4 +849,228 @@ fn resolve_propulsion(
         )
     })?;
     Ok(params)
+}
+
+/// Resolves `[contact]` into solver units: strength in `force_unit · length_unit`
+/// (membrane units pN·µm), cutoff in `length_unit` (default one grid spacing).
+pub fn resolve_contact(
+    c: &ContactSection,
+    file: &str,
+    dimless: bool,
+    length_scale: Real,
+    force_scale_n: Real,
+    grid: &Grid,
+) -> Result<ContactParams, ConfigError> {
+    let e = c
+        .strength
+        .si(file, "contact.strength", Dim::ENERGY, dimless)?;
+    let strength = if dimless {
+        e
+    } else {
+        e / (force_scale_n * length_scale)
+    };
+    if !(strength.is_finite() && strength >= 0.0) {
+        return Err(cerr(
+            file,
+            "contact.strength",
+            format!("must be finite and ≥ 0, got {e}"),
+        ));
+    }
+    let hs = grid.h();
+    let h = (hs[0] * hs[1] * hs[2]).cbrt();
+    let cutoff = match &c.cutoff {
+        Some(q) => {
+            let v = q.si(file, "contact.cutoff", Dim::LENGTH, dimless)?;
+            if dimless {
+                v
+            } else {
+                v / length_scale
+            }
+        }
+        None => h,
+    };
+    if !(cutoff.is_finite() && cutoff > 0.0) {
+        return Err(cerr(
+            file,
+            "contact.cutoff",
+            format!("must be positive, got {cutoff}"),
+        ));
+    }
+    let params = ContactParams {
+        strength,
+        cutoff,
+        walls: c.walls.unwrap_or(true),
+    };
+    Contact::new(grid, params).map_err(|e| cerr(file, "contact", e.to_string()))?;
+    Ok(params)
+}
+
+/// Expands `[packing]` into `[[cells]]` entries placed without overlap (after `fixed`, the
+/// resolved explicit cells), and reports what it achieved. Errors name `packing.*` keys; a
+/// packing that cannot reach its count or fraction says what it reached.
+#[allow(clippy::too_many_arguments)]
+pub fn expand_packing(
+    p: &PackingSection,
+    file: &str,
+    case_dir: Option<&Path>,
+    dimless: bool,
+    length_scale: Real,
+    grid: &Grid,
+    coupling: &CouplingParams,
+    contact: Option<&ContactParams>,
+    fixed: &[ResolvedCell],
+) -> Result<(Vec<CellSpec>, PackingReport), ConfigError> {
+    let to_membrane_len = if dimless { 1.0 } else { 1e6 };
+    let length_unit = if dimless { 1.0 } else { length_scale * 1e6 };
+    let num = |v: Real| -> Quantity {
+        if dimless {
+            Quantity::Number(v)
+        } else {
+            Quantity::Text(format!("{:e} m", v / to_membrane_len))
+        }
+    };
+    let spec = CellSpec {
+        shape: p.shape.unwrap_or(ShapeName::Rbc),
+        vertices: p.vertices,
+        diameter: p.diameter.clone(),
+        semi_axes: p.semi_axes.clone(),
+        aspect: p.aspect,
+        mesh: p.mesh.clone(),
+        center: [
+            Quantity::Number(0.0),
+            Quantity::Number(0.0),
+            Quantity::Number(0.0),
+        ],
+        rotation: None,
+        membrane: p.membrane.clone(),
+        propulsion: None,
+    };
+    let mesh = generate_mesh(&spec, fixed.len(), file, case_dir, dimless)
+        .map_err(|e| cerr(file, "packing", e.msg))?;
+    let x = mesh.vertices();
+    // Membrane units from here on (µm or solver units).
+    let volume = cellflow_core::coupling::cell::enclosed_volume(mesh.triangles(), x).abs();
+    let mut edge_sum = 0.0;
+    for t in mesh.triangles() {
+        for k in 0..3 {
+            edge_sum += (x[t[k] as usize] - x[t[(k + 1) % 3] as usize]).length();
+        }
+    }
+    let mean_edge = edge_sum / (3 * mesh.triangles().len()).max(1) as Real;
+    let lengths = grid.lengths().map(|l| l * length_unit);
+    let origin = grid.origin().map(|o| o * length_unit);
+    let box_volume: Real = lengths.iter().product();
+    let (count, requested) = match (p.count, p.volume_fraction) {
+        (Some(_), Some(_)) => {
+            return Err(cerr(
+                file,
+                "packing",
+                "give either packing.count or packing.volume_fraction, not both",
+            ))
+        }
+        (Some(n), None) => {
+            if n == 0 || n > 1_000_000 {
+                return Err(cerr(file, "packing.count", "must lie in 1..=1000000"));
+            }
+            (n, None)
+        }
+        (None, Some(f)) => {
+            if !(f > 0.0 && f < 1.0) {
+                return Err(cerr(
+                    file,
+                    "packing.volume_fraction",
+                    format!("must lie in (0, 1), got {f}"),
+                ));
+            }
+            let n = (f * box_volume / volume).round().max(1.0);
+            if n > 1e6 {
+                return Err(cerr(
+                    file,
+                    "packing.volume_fraction",
+                    format!("{n} cells is more than a packing may place (10⁶)"),
+                ));
+            }
+            (n as usize, Some(f))
+        }
+        (None, None) => {
+            return Err(cerr(
+                file,
+                "packing",
+                "give packing.count or packing.volume_fraction",
+            ))
+        }
+    };
+    let hs = grid.h();
+    let h = (hs[0] * hs[1] * hs[2]).cbrt() * length_unit;
+    let min_gap = match &p.min_gap {
+        Some(q) => q.si(file, "packing.min_gap", Dim::LENGTH, dimless)? * to_membrane_len,
+        None => contact.map(|c| c.cutoff * length_unit).unwrap_or(h),
+    };
+    let transfer = Transfer::new(grid, coupling.kernel);
+    let topo = grid.topology();
+    let clear = transfer.wall_clearance();
+    let request = PackRequest {
+        origin,
+        lengths,
+        periodic: topo.map(|t| t == Topology::Periodic),
+        // A hair more than the placement check asks, so rounding never refuses a cell.
+        clearance: [0, 1, 2].map(|a| clear[a] * length_unit * (1.0 + 1e-9) + 1e-12),
+        count,
+        min_gap,
+        seed: p.seed.unwrap_or(1),
+        attempts_per_cell: p.attempts.unwrap_or(2000),
+    };
+    let fixed_x: Vec<Vec<Vec3>> = fixed
+        .iter()
+        .map(|c| c.positions.iter().map(|v| *v * length_unit).collect())
+        .collect();
+    let frac = |n: usize| n as Real * volume / box_volume;
+    let packed = pack(x, mean_edge, &fixed_x, &request).map_err(|e| {
+        let msg = match &e {
+            PackError::Jammed { placed, .. } => format!(
+                "{e} (requested volume fraction {}, reached {:.4})",
+                requested.unwrap_or_else(|| frac(count)),
+                frac(*placed)
+            ),
+            PackError::Invalid(_) => e.to_string(),
+        };
+        cerr(
+            file,
+            if requested.is_some() {
+                "packing.volume_fraction"
+            } else {
+                "packing.count"
+            },
+            msg,
+        )
+    })?;
+    let min_distance = min_cell_distance(
+        &packed.positions,
+        origin,
+        lengths,
+        request.periodic,
+        4.0 * packed.gap,
+    );
+    let cells = packed
+        .centers
+        .iter()
+        .zip(&packed.rotations)
+        .map(|(c, r)| CellSpec {
+            center: [num(c.x), num(c.y), num(c.z)],
+            rotation: Some(*r),
+            ..spec.clone()
+        })
+        .collect();
+    Ok((
+        cells,
+        PackingReport {
+            count,
+            requested_fraction: requested,
+            achieved_fraction: frac(count),
+            min_distance,
+            gap: packed.gap,
+            attempts: packed.attempts,
+            seed: request.seed,
+        },
+    ))
 }

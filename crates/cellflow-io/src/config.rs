@@ -364,6 +364,12 @@ pub struct CaseFile {
     /// `[[cells]]`.
     #[serde(default)]
     pub cells: Vec<crate::cells::CellSpec>,
+    /// `[contact]`: cell–cell and cell–wall repulsion (none without the section).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub contact: Option<crate::cells::ContactSection>,
+    /// `[packing]`: many cells placed at random without overlap, after `[[cells]]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub packing: Option<crate::cells::PackingSection>,
 }
 
 /// The resolved, dimensionless set-up of a case, ready to build a solver.
@@ -395,8 +401,12 @@ pub struct ResolvedCase {
     pub warnings: Vec<String>,
     /// Coupling parameters (meaningful when `cells` is not empty).
     pub coupling: cellflow_core::coupling::CouplingParams,
-    /// The cells, built and placed.
+    /// The cells, built and placed (`[[cells]]`, then the packed ones).
     pub cells: Vec<crate::cells::ResolvedCell>,
+    /// The repulsion in solver units, if `[contact]` is given.
+    pub contact: Option<cellflow_core::coupling::ContactParams>,
+    /// What `[packing]` placed, if given.
+    pub packing: Option<crate::cells::PackingReport>,
 }
 
 /// Dimensionless numbers of a case.
@@ -873,16 +883,64 @@ fn resolve(
         time_scale: ts,
     };
     let coupling = crate::cells::resolve_coupling(&case.coupling, file)?;
-    let cells = crate::cells::resolve_cells(
+    let force_scale_n = density * uc * uc * lc * lc;
+    let mut cells = crate::cells::resolve_cells(
         &case.cells,
         file,
         case_dir,
         dimless,
         lc,
-        density * uc * uc * lc * lc,
+        force_scale_n,
         &grid,
         &coupling,
     )?;
+    let contact = match &case.contact {
+        Some(c) => Some(crate::cells::resolve_contact(
+            c,
+            file,
+            dimless,
+            lc,
+            force_scale_n,
+            &grid,
+        )?),
+        None => None,
+    };
+    let packing = match &case.packing {
+        Some(p) => {
+            if grid.topology().contains(&Topology::Flat) {
+                return Err(cerr(
+                    file,
+                    "packing",
+                    "cells need a 3D domain (no flat axis)",
+                ));
+            }
+            let (specs, report) = crate::cells::expand_packing(
+                p,
+                file,
+                case_dir,
+                dimless,
+                lc,
+                &grid,
+                &coupling,
+                contact.as_ref(),
+                &cells,
+            )?;
+            let packed = crate::cells::resolve_cells(
+                &specs,
+                file,
+                case_dir,
+                dimless,
+                lc,
+                force_scale_n,
+                &grid,
+                &coupling,
+            )
+            .map_err(|e| cerr(file, "packing", format!("{}{}", e.key, e.msg)))?;
+            cells.extend(packed);
+            Some(report)
+        }
+        None => None,
+    };
     if cells
         .iter()
         .any(|c| c.bending == crate::cells::BendingName::LevelSet)
@@ -900,6 +958,8 @@ fn resolve(
     Ok(ResolvedCase {
         coupling,
         cells,
+        contact,
+        packing,
         grid,
         boundaries: bc,
         params,
@@ -1251,6 +1311,73 @@ pub fn reference() -> Vec<(&'static str, &'static str, &'static str, &'static st
             "degrees in (−90, 90)",
             "0",
             "tilt of the propulsion axis d from the body's major axis τ (towards a body-fixed side vertex)",
+        ),
+        (
+            "contact.strength",
+            "energy",
+            "required (with [contact])",
+            "repulsion strength ε of U(r) = ε (1 − r/r_c)² between vertices of different cells (and from walls) closer than r_c; largest force 2ε/r_c",
+        ),
+        (
+            "contact.cutoff",
+            "length",
+            "1 h",
+            "repulsion range r_c (at least the mean membrane edge length; see docs/guide.md)",
+        ),
+        (
+            "contact.walls",
+            "bool",
+            "true",
+            "also repel vertices from the walls of bounded axes",
+        ),
+        (
+            "packing.count",
+            "int",
+            "— (or volume_fraction)",
+            "number of cells placed at random without overlap (after the [[cells]] entries)",
+        ),
+        (
+            "packing.volume_fraction",
+            "number in (0, 1)",
+            "— (or count)",
+            "target volume fraction of the box; the count is the nearest integer; fails naming the fraction reached if it cannot pack",
+        ),
+        (
+            "packing.shape",
+            "rbc | sphere | ellipsoid | oblate-spheroid | mesh",
+            "rbc",
+            "shape of every packed cell",
+        ),
+        ("packing.vertices", "int", "1000", "vertex count per packed cell"),
+        (
+            "packing.diameter / semi_axes / aspect / mesh",
+            "as cells[]",
+            "as cells[]",
+            "shape parameters, as in [[cells]]",
+        ),
+        (
+            "packing.seed",
+            "int",
+            "1",
+            "seed of the random positions and orientations (same seed, same packing)",
+        ),
+        (
+            "packing.min_gap",
+            "length",
+            "contact.cutoff, else 1 h",
+            "smallest vertex distance between packed cells (raised to 1.2 mean edge lengths so surfaces cannot cross between vertices)",
+        ),
+        (
+            "packing.attempts",
+            "int",
+            "2000",
+            "random placement attempts per cell before the packing is refused",
+        ),
+        (
+            "packing.membrane.*",
+            "as cells[].membrane",
+            "as cells[].membrane",
+            "membrane parameters of every packed cell",
         ),
     ]
 }

@@ -8,6 +8,7 @@ pub mod cells;
 pub mod checkpoint;
 pub mod config;
 pub mod mesh_format;
+pub mod packing;
 pub mod run_output;
 pub mod solver;
 pub mod units;

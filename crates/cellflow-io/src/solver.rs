@@ -1,11 +1,12 @@
 //! Building the coupled solver and its initial state from a resolved case with cells: the
 //! membrane model of each `[[cells]]` entry (with the level-set bending model where asked),
 //! scaled to solver units, the fluid solver, the coupling, and each swimming cell's
-//! propulsion ([`cellflow_core::coupling::Propulsion`]). Shared by `cellflow run` and
+//! propulsion ([`cellflow_core::coupling::Propulsion`]), and the `[contact]` repulsion
+//! ([`cellflow_core::coupling::Contact`]). Shared by `cellflow run` and
 //! the flow-case validations, so both run exactly what a case file says.
 
 use cellflow_core::coupling::{
-    CellMechanics, CoupledSolver, CoupledState, Propulsion, ScaledMembrane,
+    CellMechanics, Contact, CoupledSolver, CoupledState, Propulsion, ScaledMembrane,
 };
 use cellflow_core::fluid::FluidSolver;
 use cellflow_core::levelset::bending::{LevelSetBending, LevelSetBendingParams};
@@ -46,6 +47,12 @@ pub fn build_coupled_solver(rc: &ResolvedCase) -> Result<CoupledSolver, String> 
                 .set_forcing(i, Some(Box::new(prop)))
                 .map_err(|e| format!("cells[{i}].propulsion: {e}"))?;
         }
+    }
+    if let Some(p) = rc.contact {
+        let ct = Contact::new(&rc.grid, p).map_err(|e| format!("contact: {e}"))?;
+        solver
+            .set_contact(Some(ct))
+            .map_err(|e| format!("contact: {e}"))?;
     }
     Ok(solver)
 }
