@@ -65,10 +65,21 @@ enum Command {
     },
     /// Timing runs: `fluid` (projection step and solvers), `membrane` (membrane forces),
     /// `levelset` (level-set bending), `coupling` (spreading/interpolation, coupled step),
-    /// `tank-treading` (one step of the paper's tank-treading case at 80³, its split).
+    /// `tank-treading` (one step of the paper's tank-treading case at 80³, its split),
+    /// `many-cells` (the cell part of an IB step with many RBCs, split).
     Bench {
-        /// What to time: fluid, membrane, levelset, coupling or tank-treading.
+        /// What to time: fluid, membrane, levelset, coupling, tank-treading or many-cells.
         name: String,
+        /// RBC counts for `many-cells` (each in a 63 µm box, larger where random packing
+        /// cannot reach the count: at most 15 % volume fraction).
+        #[arg(long, value_delimiter = ',', default_value = "1,8,64,400,800")]
+        cells: Vec<usize>,
+        /// Cells per side of the grid for `many-cells`.
+        #[arg(long, default_value_t = 128)]
+        grid: usize,
+        /// Vertices per RBC for `many-cells`.
+        #[arg(long, default_value_t = 500)]
+        vertices: usize,
         /// Grid sizes (cells per side) for `fluid`.
         #[arg(long, value_delimiter = ',', default_value = "64,128")]
         sizes: Vec<usize>,
@@ -146,7 +157,14 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Bench { name, sizes, reps } => match name.as_str() {
+        Command::Bench {
+            name,
+            sizes,
+            reps,
+            cells,
+            grid,
+            vertices,
+        } => match name.as_str() {
             "fluid" => {
                 let (table, _) = cellflow_validation::bench_fluid::bench_fluid(&sizes, reps)?;
                 print_table(&table);
@@ -169,8 +187,21 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                 print_table(&cellflow_validation::bench_flowcases::bench_tank_treading(reps)?);
                 Ok(ExitCode::SUCCESS)
             }
+            "many-cells" => {
+                use cellflow_validation::bench_many_cells::{bench_many_cells, ManyCellsRun};
+                // 94 µm³ per RBC; random packing jams near 16 %.
+                let runs: Vec<ManyCellsRun> = cells
+                    .iter()
+                    .map(|&c| ManyCellsRun {
+                        cells: c,
+                        side_um: 63.0_f64.max((c as f64 * 94.0 / 0.15).cbrt().ceil()),
+                    })
+                    .collect();
+                print_table(&bench_many_cells(&runs, grid, vertices, reps)?);
+                Ok(ExitCode::SUCCESS)
+            }
             other => Err(format!(
-                "unknown benchmark '{other}' (known: fluid, membrane, levelset, coupling, tank-treading)"
+                "unknown benchmark '{other}' (known: fluid, membrane, levelset, coupling, tank-treading, many-cells)"
             )),
         },
         Command::Validate {

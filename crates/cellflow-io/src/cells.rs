@@ -272,9 +272,23 @@ pub struct PackingSection {
     /// Placement attempts per cell before giving up (default 2000).
     #[serde(default)]
     pub attempts: Option<usize>,
+    /// `random` (default) or `aligned`: every cell keeps the generated shape's orientation
+    /// (denser packings; an RBC's axis is z).
+    #[serde(default)]
+    pub orientation: Option<Orientation>,
     /// Membrane parameters of every packed cell.
     #[serde(default)]
     pub membrane: MembraneSpec,
+}
+
+/// Orientation of packed cells.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Orientation {
+    /// Uniformly random.
+    Random,
+    /// The generated shape's orientation for every cell.
+    Aligned,
 }
 
 /// What a `[packing]` section produced.
@@ -1019,6 +1033,7 @@ pub fn expand_packing(
         min_gap,
         seed: p.seed.unwrap_or(1),
         attempts_per_cell: p.attempts.unwrap_or(2000),
+        random_orientation: p.orientation != Some(Orientation::Aligned),
     };
     let fixed_x: Vec<Vec<Vec3>> = fixed
         .iter()

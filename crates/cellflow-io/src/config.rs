@@ -1374,6 +1374,12 @@ pub fn reference() -> Vec<(&'static str, &'static str, &'static str, &'static st
             "random placement attempts per cell before the packing is refused",
         ),
         (
+            "packing.orientation",
+            "random | aligned",
+            "random",
+            "uniformly random orientations, or every cell as generated (packs denser: random discs jam near 16 %)",
+        ),
+        (
             "packing.membrane.*",
             "as cells[].membrane",
             "as cells[].membrane",

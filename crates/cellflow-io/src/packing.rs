@@ -1,7 +1,8 @@
 //! Packing many copies of one cell shape into a box without overlap: random sequential
 //! addition with seeded, deterministic positions and orientations.
 //!
-//! Each new cell gets a uniformly random orientation (a uniform unit quaternion) and a
+//! Each new cell gets a uniformly random orientation (a uniform unit quaternion; or the
+//! template's own, [`PackRequest::random_orientation`]) and a
 //! uniformly random centre among those that keep every vertex at least `clearance[a]` from
 //! the walls of each bounded axis `a` (the placement rule of `[[cells]]`: the delta kernel's
 //! half-width). It is accepted when no vertex comes closer than the gap `g` to a vertex of
@@ -41,6 +42,9 @@ pub struct PackRequest {
     pub seed: u64,
     /// Placement attempts allowed per cell before giving up.
     pub attempts_per_cell: usize,
+    /// Random orientations (otherwise every cell keeps the template's orientation, which
+    /// packs denser: random sequential addition of randomly oriented discs jams early).
+    pub random_orientation: bool,
 }
 
 /// A packing: centres (of the template's centroid) and rotations.
@@ -298,7 +302,11 @@ pub fn pack(
         let mut placed = false;
         for _ in 0..r.attempts_per_cell.max(1) {
             out.attempts += 1;
-            let (rows, deg) = random_rotation(&mut rng);
+            let (rows, deg) = if r.random_orientation {
+                random_rotation(&mut rng)
+            } else {
+                ([Vec3::X, Vec3::Y, Vec3::Z], [0.0; 3])
+            };
             let mut lo = [Real::INFINITY; 3];
             let mut hi = [Real::NEG_INFINITY; 3];
             for (q, p) in cand.iter_mut().zip(&local) {

@@ -147,6 +147,7 @@ fn pack_places_spheres_in_a_periodic_box_without_overlap() {
         min_gap: 0.2,
         seed: 5,
         attempts_per_cell: 5000,
+        random_orientation: true,
     };
     let p = pack(&template, 0.25, &[], &req).unwrap();
     let d = min_cell_distance(&p.positions, req.origin, req.lengths, req.periodic, 2.0);

@@ -9,6 +9,7 @@ pub mod bench_coupling;
 pub mod bench_flowcases;
 pub mod bench_fluid;
 pub mod bench_levelset;
+pub mod bench_many_cells;
 pub mod bench_membrane;
 pub mod channel;
 pub mod coupling;

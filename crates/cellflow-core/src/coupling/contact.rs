@@ -23,7 +23,7 @@
 //! (`r = 0`) exert no force (no direction).
 //!
 //! **Neighbour search.** Cell lists: the domain box is cut into uniform bins of side
-//! `≥ r_c` per axis (coarser when there would be more bins than vertices), every vertex is
+//! `≥ r_c` per axis (coarser when there would be more than 8 bins per vertex), every vertex is
 //! put in its bin by a counting sort (periodic coordinates wrapped into the box), and each
 //! vertex visits the 27 neighbouring bins (wrapped on periodic axes, each bin once). Cost
 //! `O(N)` for `N` vertices at bounded density. All buffers live in [`Contact`] and grow only
@@ -312,8 +312,9 @@ impl Contact {
     fn choose_bins(&mut self, n: usize) {
         let rc = self.params.cutoff;
         let vol: Real = self.length.iter().product();
-        // Not more bins than vertices (at least one bin): side ≥ (V/N)^(1/3).
-        let s = rc.max((vol / n.max(1) as Real).cbrt());
+        // Side r_c, but not more than 8 bins per vertex (the prefix sum over empty bins
+        // would dominate for few vertices in a large box): side ≥ (V/8N)^(1/3).
+        let s = rc.max((vol / (8 * n.max(1)) as Real).cbrt());
         for a in 0..3 {
             let nb = ((self.length[a] / s).floor() as usize).max(1);
             self.nb[a] = nb;

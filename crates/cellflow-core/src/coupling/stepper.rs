@@ -57,6 +57,8 @@
 
 use std::time::Instant;
 
+use rayon::prelude::*;
+
 use super::cell::CellMechanics;
 use super::contact::{Contact, ContactStats};
 use super::forcing::ActiveForcing;
@@ -341,6 +343,10 @@ struct Work {
     points: Vec<Vec3>,
     point_forces: Vec<Vec3>,
     st_points: Stencils,
+    /// A placement failure found in the parallel per-cell passes (reported in cell order).
+    located: Option<PlacementError>,
+    /// Per-cell slip sums `(Σ|U − Iu|², Σ|U|²)` of the last step.
+    slip: (Real, Real),
 }
 
 /// The coupled solver: a fluid solver, the transfer operators and the cells' mechanics.
@@ -603,15 +609,31 @@ impl CoupledSolver {
             stats.contact = ct.evaluate(state.cells.iter().map(|c| c.x.as_slice()));
             stats.contact_seconds = tc.elapsed().as_secs_f64();
         }
+        // Per-cell work with no shared output, in parallel over the cells (each cell's
+        // result is computed by one task, so it does not depend on the thread count): the
+        // elastic forces (IB) and the kernel weights at Xⁿ.
+        {
+            let mechs = &self.cells;
+            let transfer = &self.transfer;
+            self.work
+                .par_iter_mut()
+                .zip(state.cells.par_iter())
+                .zip(mechs.par_iter())
+                .for_each(|((w, cs), mech)| {
+                    let n = cs.x.len();
+                    w.lambda_star.resize(n, Vec3::ZERO);
+                    if scheme == CouplingScheme::Ib {
+                        w.lambda_star.iter_mut().for_each(|v| *v = Vec3::ZERO);
+                        mech.add_forces(&cs.x, &mut w.lambda_star);
+                    }
+                    w.located = transfer.locate(&cs.x, &mut w.st_old).err();
+                });
+        }
         for (c, cs) in state.cells.iter().enumerate() {
             let w = &mut self.work[c];
             let n = cs.x.len();
-            w.lambda_star.resize(n, Vec3::ZERO);
             match scheme {
-                CouplingScheme::Ib => {
-                    w.lambda_star.iter_mut().for_each(|v| *v = Vec3::ZERO);
-                    self.cells[c].add_forces(&cs.x, &mut w.lambda_star);
-                }
+                CouplingScheme::Ib => {}
                 _ if self.params.extrapolate => {
                     for k in 0..n {
                         w.lambda_star[k] = 2.0 * cs.lambda[k] - cs.lambda_prev[k];
@@ -653,9 +675,9 @@ impl CoupledSolver {
                     quantity: "membrane force",
                 });
             }
-            self.transfer
-                .locate(&cs.x, &mut w.st_old)
-                .map_err(|error| CouplingError::Placement { cell: c, error })?;
+            if let Some(error) = w.located.take() {
+                return Err(CouplingError::Placement { cell: c, error });
+            }
             self.transfer
                 .spread(&w.st_old, &w.lambda_star, &mut self.forcing);
             for (p, l) in cs.x.iter().zip(&w.lambda_star) {
@@ -698,9 +720,31 @@ impl CoupledSolver {
         self.forcing_dirty = false;
         let t_transfer = t_transfer + t_clear.elapsed().as_secs_f64();
 
-        // 3. Solid step.
+        // 3. Solid step (IB: move with the interpolated velocity, in parallel over cells).
         let t2 = Instant::now();
+        if scheme == CouplingScheme::Ib {
+            let transfer = &self.transfer;
+            let u = &state.fluid.u;
+            self.work
+                .par_iter_mut()
+                .zip(state.cells.par_iter())
+                .for_each(|(w, cs)| {
+                    let n = cs.x.len();
+                    w.x_new.resize(n, Vec3::ZERO);
+                    w.lambda_new.resize(n, Vec3::ZERO);
+                    w.ju.resize(n, Vec3::ZERO);
+                    w.force.resize(n, Vec3::ZERO);
+                    transfer.interpolate(&w.st_old, u, &mut w.ju);
+                    for k in 0..n {
+                        w.x_new[k] = cs.x[k] + dt * w.ju[k];
+                    }
+                    w.lambda_new.copy_from_slice(&w.lambda_star);
+                });
+        }
         for c in 0..self.cells.len() {
+            if scheme == CouplingScheme::Ib {
+                break;
+            }
             let cs = &state.cells[c];
             let w = &mut self.work[c];
             let n = cs.x.len();
@@ -710,14 +754,6 @@ impl CoupledSolver {
             w.force.resize(n, Vec3::ZERO);
             w.trial_x.resize(n, Vec3::ZERO);
             let u = &state.fluid.u;
-            if scheme == CouplingScheme::Ib {
-                self.transfer.interpolate(&w.st_old, u, &mut w.ju);
-                for k in 0..n {
-                    w.x_new[k] = cs.x[k] + dt * w.ju[k];
-                }
-                w.lambda_new.copy_from_slice(&w.lambda_star);
-                continue;
-            }
             let dv = &self.dv[c];
             let rho_excess = self.params.density_ratio - 1.0;
             let mech = &*self.cells[c];
@@ -868,24 +904,42 @@ impl CoupledSolver {
             }
             self.fluid.prepare(&mut state.fluid);
         }
-        // Commit the Lagrangian state and measure the slip.
+        // Measure the slip (per cell in parallel, summed in cell order), commit the state.
+        {
+            let transfer = &self.transfer;
+            let u = &state.fluid.u;
+            self.work
+                .par_iter_mut()
+                .zip(state.cells.par_iter())
+                .for_each(|(w, cs)| {
+                    // DLM located Xⁿ⁺¹ after its solve; IB has not located them yet.
+                    if scheme == CouplingScheme::Ib {
+                        w.located = transfer.locate(&w.x_new, &mut w.st_trial).err();
+                        if w.located.is_some() {
+                            return;
+                        }
+                    }
+                    transfer.interpolate(&w.st_trial, u, &mut w.ju);
+                    let (mut num, mut den) = (0.0, 0.0);
+                    for k in 0..w.x_new.len() {
+                        let uk = (w.x_new[k] - cs.x[k]) / dt;
+                        num += (uk - w.ju[k]).length_squared();
+                        den += uk.length_squared();
+                    }
+                    w.slip = (num, den);
+                });
+        }
         let mut num = 0.0;
         let mut den = 0.0;
+        for (c, w) in self.work.iter_mut().enumerate() {
+            if let Some(error) = w.located.take() {
+                return Err(CouplingError::Placement { cell: c, error });
+            }
+            num += w.slip.0;
+            den += w.slip.1;
+        }
         for (c, cs) in state.cells.iter_mut().enumerate() {
             let w = &mut self.work[c];
-            // DLM located Xⁿ⁺¹ after its solve; IB has not located its new positions yet.
-            if scheme == CouplingScheme::Ib {
-                self.transfer
-                    .locate(&w.x_new, &mut w.st_trial)
-                    .map_err(|error| CouplingError::Placement { cell: c, error })?;
-            }
-            self.transfer
-                .interpolate(&w.st_trial, &state.fluid.u, &mut w.ju);
-            for k in 0..w.x_new.len() {
-                let uk = (w.x_new[k] - cs.x[k]) / dt;
-                num += (uk - w.ju[k]).length_squared();
-                den += uk.length_squared();
-            }
             std::mem::swap(&mut cs.x_prev, &mut cs.x);
             cs.x.copy_from_slice(&w.x_new);
             std::mem::swap(&mut cs.lambda_prev, &mut cs.lambda);
