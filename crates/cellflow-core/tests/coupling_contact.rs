@@ -309,7 +309,11 @@ impl ActiveForcing for Push {
 /// Two unit capsules 0.1 apart (less than the kernel width) in a periodic box, pushed together (zero net force) for
 /// `steps` explicit-IB steps; returns the smallest inter-cell vertex distance seen, the
 /// largest overlap of their x extents and the largest number of contact pairs.
-fn push_together(contact: Option<ContactParams>, steps: usize) -> (Real, Real, usize) {
+fn push_together(
+    contact: Option<ContactParams>,
+    steps: usize,
+    params: CouplingParams,
+) -> (Real, Real, usize, Real) {
     let grid = Grid::new(
         [32, 16, 16],
         [8.0, 4.0, 4.0],
@@ -339,7 +343,7 @@ fn push_together(contact: Option<ContactParams>, steps: usize) -> (Real, Real, u
         let model = MembraneModel::from_mesh(&mesh, &p).unwrap();
         Box::new(ScaledMembrane::new(model, &mesh, 1.0, 1.0).unwrap())
     };
-    let mut solver = CoupledSolver::new(fluid, vec![mk(), mk()], CouplingParams::ib()).unwrap();
+    let mut solver = CoupledSolver::new(fluid, vec![mk(), mk()], params).unwrap();
     let n = mesh.vertex_count();
     let push = Vec3::new(40.0, 0.0, 0.0);
     solver
@@ -365,36 +369,40 @@ fn push_together(contact: Option<ContactParams>, steps: usize) -> (Real, Real, u
     let mut dmin = Real::INFINITY;
     let mut overlap = Real::NEG_INFINITY;
     let mut pairs = 0;
+    let mut last = Real::INFINITY;
     for _ in 0..steps {
         let st = solver.step(&mut state, 0.005).unwrap();
         pairs = pairs.max(st.contact.pairs);
         let a = &state.cells[0].x;
         let b = &state.cells[1].x;
+        last = Real::INFINITY;
         for p in a {
             for q in b {
-                dmin = dmin.min((*p - *q).length());
+                last = last.min((*p - *q).length());
             }
         }
+        dmin = dmin.min(last);
         let amax = a.iter().map(|p| p.x).fold(Real::NEG_INFINITY, Real::max);
         let bmin = b.iter().map(|p| p.x).fold(Real::INFINITY, Real::min);
         overlap = overlap.max(amax - bmin);
     }
-    (dmin, overlap, pairs)
+    (dmin, overlap, pairs, last)
 }
 
 #[test]
 fn two_capsules_pushed_together_do_not_overlap() {
     let steps = 300;
     let rc = 0.25;
-    let (dmin, overlap, pairs) = push_together(
+    let (dmin, overlap, pairs, _) = push_together(
         Some(ContactParams {
             strength: 1.5,
             cutoff: rc,
             walls: false,
         }),
         steps,
+        CouplingParams::ib(),
     );
-    let (dmin0, overlap0, _) = push_together(None, steps);
+    let (dmin0, overlap0, _, _) = push_together(None, steps, CouplingParams::ib());
 
     eprintln!(
         "with contact: min distance {dmin:.4}, x-extent overlap {overlap:.4}, up to {pairs} pairs; \
@@ -410,4 +418,24 @@ fn two_capsules_pushed_together_do_not_overlap() {
         dmin > dmin0 + 0.02 * rc,
         "no repulsion: {dmin} vs {dmin0} without contact"
     );
+}
+
+#[test]
+fn dlm_holds_the_contact_force_in_the_solid_equation() {
+    let rc = 0.25;
+    let c = ContactParams {
+        strength: 1.5,
+        cutoff: rc,
+        walls: false,
+    };
+    let steps = 40;
+    let (dmin, overlap, pairs, last) = push_together(Some(c), steps, CouplingParams::dlm());
+    let (_, _, _, last0) = push_together(None, steps, CouplingParams::dlm());
+    eprintln!(
+        "DLM: with contact min distance {dmin:.4} ({pairs} pairs), after {steps} steps {last:.4}; \
+         without {last0:.4}"
+    );
+    assert!(pairs > 0 && overlap < 0.0 && dmin > 0.2 * rc);
+    // The repulsion pushes the membranes apart: farther at the end than without it.
+    assert!(last > last0 + 0.02 * rc, "no repulsion: {last} vs {last0}");
 }
