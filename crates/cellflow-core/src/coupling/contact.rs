@@ -81,6 +81,8 @@ pub struct Contact {
     owner: Vec<u32>,
     bin_of: Vec<u32>,
     bin_start: Vec<u32>,
+    /// Per bin: the one cell owning all its vertices, [`EMPTY`] or [`MIXED`].
+    bin_owner: Vec<u32>,
     sorted: Vec<u32>,
     spos: Vec<Vec3>,
     sowner: Vec<u32>,
@@ -90,6 +92,9 @@ pub struct Contact {
 
 /// Vertices per parallel task.
 const CHUNK: usize = 512;
+/// Bin-owner marks: no vertex, vertices of several cells.
+const EMPTY: u32 = u32::MAX;
+const MIXED: u32 = u32::MAX - 1;
 
 impl Contact {
     /// A repulsion on `grid`'s box. Errors: `strength` negative or not finite, `cutoff` not
@@ -142,6 +147,7 @@ impl Contact {
             owner: Vec::new(),
             bin_of: Vec::new(),
             bin_start: Vec::new(),
+            bin_owner: Vec::new(),
             sorted: Vec::new(),
             spos: Vec::new(),
             sowner: Vec::new(),
@@ -265,6 +271,20 @@ impl Contact {
             self.spos.push(self.pos[i as usize]);
             self.sowner.push(self.owner[i as usize]);
         }
+        // Bins holding only one cell's vertices let that cell's vertices skip them.
+        self.bin_owner.clear();
+        self.bin_owner.resize(nbins, EMPTY);
+        for b in 0..nbins {
+            let (lo, hi) = (self.bin_start[b] as usize, self.bin_start[b + 1] as usize);
+            if lo < hi {
+                let o = self.sowner[lo];
+                self.bin_owner[b] = if self.sowner[lo..hi].iter().all(|&x| x == o) {
+                    o
+                } else {
+                    MIXED
+                };
+            }
+        }
         // Gather per vertex, in parallel over chunks of the bin order.
         self.sout.clear();
         self.sout.resize(n, (Vec3::ZERO, 0.0, Real::INFINITY, 0, 0));
@@ -387,6 +407,10 @@ impl Contact {
             for &by in &ny[..my] {
                 for &bx in &nx[..mx] {
                     let bin = (bz * self.nb[1] + by) * self.nb[0] + bx;
+                    let o = self.bin_owner[bin];
+                    if o == me || o == EMPTY {
+                        continue;
+                    }
                     let lo = self.bin_start[bin] as usize;
                     let hi = self.bin_start[bin + 1] as usize;
                     for t in lo..hi {
