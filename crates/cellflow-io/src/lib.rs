@@ -9,6 +9,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod health;
 pub mod mesh_format;
+pub mod packing;
 pub mod run_output;
 pub mod solver;
 pub mod units;
