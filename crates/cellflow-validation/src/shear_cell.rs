@@ -2,7 +2,7 @@
 //! flow-case validations (tank-treading, Jeffery flipping).
 //!
 //! Observables per sample (physical units: s, µm, rad), from the enclosed solid of the
-//! membrane ([`cellflow_core::coupling::shape_descriptors`]): the equivalent-ellipsoid
+//! membrane ([`cellflow_core::coupling::cell::shape_descriptors`]): the equivalent-ellipsoid
 //! semi-axes and their directions, the inclination θ of the major axis of the x–y (shear
 //! plane) section from the flow direction x, unwrapped in time, the relative volume and area
 //! drift, and the unwrapped angle `φ_m = atan2(y − c_y, x − c_x)` of marker vertices around
