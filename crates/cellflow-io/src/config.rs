@@ -1281,7 +1281,7 @@ fn core_reference() -> Vec<(&'static str, &'static str, &'static str, &'static s
             "cells[].membrane.bending",
             "julicher | level-set | off",
             "julicher",
-            "bending model: Jülicher's discrete energy, or the paper's level-set/ENO force (slow: ~1 s per evaluation at 1000 vertices)",
+            "bending model: Jülicher's discrete energy, or the paper's level-set/ENO force (≈ 60 ms per evaluation for a 1000-vertex RBC at h = 0.25 µm; needs the membrane's sheets several level-set spacings apart, see docs/guide.md §5)",
         ),
         (
             "cells[].propulsion.thrust",
