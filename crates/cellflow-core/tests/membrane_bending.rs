@@ -254,18 +254,18 @@ fn icosphere(level: usize) -> (Vec<Vec3>, Vec<[u32; 3]>) {
     (v, f)
 }
 
-/// Report (no assertion; `cargo test --release -p cellflow-core --test membrane_bending
-/// subdivided -- --ignored --nocapture`): the Jülicher nodal force density at the 8
+/// `cargo test -p cellflow-core --test membrane_bending subdivided -- --nocapture` (up to
+/// 163 842 vertices at level 7; well under a second in release): the Jülicher nodal force density at the 8
 /// tabulated points on the 1,2,3 ellipsoid meshed by a subdivided icosahedron mapped
 /// affinely (valence 6 away from 12 vertices), interpolated barycentrically from the
 /// triangle containing the point. Measured: no pointwise convergence on these semi-regular
 /// meshes either — six values wander by O(1) between levels and two grow like h⁻²
 /// (−2.4, 31, 170, 729, 2962 for exact −15.0; 0.006, −0.67, −3.3, −14, −57 for exact 0.22
 /// at levels 3 … 7). The consistent notion for this model is weak convergence
-/// (`ellipsoid_bending_force_density_converges_to_the_analytic_value`).
+/// (`ellipsoid_bending_force_density_converges_to_the_analytic_value`). Asserted: the
+/// largest error over the 8 points at level 7 exceeds that at level 3 (no convergence).
 #[test]
-#[ignore]
-fn julicher_density_on_subdivided_icosahedra_report() {
+fn julicher_density_on_subdivided_icosahedra_does_not_converge_pointwise() {
     use cellflow_core::membrane::TriMesh;
     let kc = 1.0;
     let pts: Vec<Vec<Real>> = CURVATURES
@@ -274,6 +274,7 @@ fn julicher_density_on_subdivided_icosahedra_report() {
         .map(|l| l.split(',').map(|s| s.trim().parse().unwrap()).collect())
         .collect();
     let r = Vec3::new(1.0, 2.0, 3.0);
+    let mut worst = vec![];
     for level in 3..=7 {
         let (u, f) = icosphere(level);
         let x: Vec<Vec3> = u.iter().map(|p| *p * r).collect();
@@ -287,6 +288,7 @@ fn julicher_density_on_subdivided_icosahedra_report() {
             .collect();
         let h = (geometry::area(&mesh, &x) / x.len() as Real).sqrt();
         let mut line = String::new();
+        let mut level_worst: Real = 0.0;
         for p in &pts {
             let exact = 2.0 * kc * (p[7] + 2.0 * p[5] * (p[5] * p[5] - p[6]));
             let uq = (Vec3::new(p[2], p[3], p[4]) / r).normalize();
@@ -306,11 +308,15 @@ fn julicher_density_on_subdivided_icosahedra_report() {
                         / w.iter().sum::<Real>()
                 })
             });
-            line += &format!(" {:.3}/{exact:.3}", value.unwrap_or(Real::NAN));
+            let value = value.expect("every point lies in one triangle");
+            level_worst = level_worst.max((value - exact).abs());
+            line += &format!(" {value:.3}/{exact:.3}");
         }
         println!(
-            "level {level}, N = {}, h = {h:.4}: [simulated/exact]{line}",
+            "level {level}, N = {}, h = {h:.4}: [simulated/exact]{line}; largest error {level_worst:.3e}",
             x.len()
         );
+        worst.push(level_worst);
     }
+    assert!(worst[4] > worst[0], "largest errors per level {worst:?}");
 }

@@ -5,8 +5,23 @@ use cellflow_core::membrane::equilibrium::{
     damped_dynamics, minimise, DampedDynamicsOptions, MinimiserOptions,
 };
 use cellflow_core::membrane::generate::{self, EvansFung};
-use cellflow_core::membrane::{MembraneModel, MembraneParameters};
+use cellflow_core::membrane::{MembraneModel, MembraneParameters, TriMesh};
 use cellflow_core::{Real, Vec3};
+
+/// The tweezers load: `∓force/k` along x on the `k` vertices with the smallest / largest x.
+fn stretching_load(mesh: &TriMesh, k: usize, force: Real) -> Vec<Vec3> {
+    let n = mesh.vertex_count();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| mesh.vertices()[a].x.total_cmp(&mesh.vertices()[b].x));
+    let mut load = vec![Vec3::ZERO; n];
+    for &i in &order[..k] {
+        load[i].x = -force / k as Real;
+    }
+    for &i in &order[n - k..] {
+        load[i].x = force / k as Real;
+    }
+    load
+}
 
 #[test]
 fn minimiser_and_damped_dynamics_reach_the_same_equilibrium() {
@@ -21,17 +36,7 @@ fn minimiser_and_damped_dynamics_reach_the_same_equilibrium() {
         ..MembraneParameters::default()
     };
     let model = MembraneModel::from_mesh(&mesh, &params).unwrap();
-    let mut order: Vec<usize> = (0..n).collect();
-    order.sort_by(|&a, &b| mesh.vertices()[a].x.total_cmp(&mesh.vertices()[b].x));
-    let k = 5;
-    let force = 60.0;
-    let mut load = vec![Vec3::ZERO; n];
-    for &i in &order[..k] {
-        load[i].x = -force / k as Real;
-    }
-    for &i in &order[n - k..] {
-        load[i].x = force / k as Real;
-    }
+    let load = stretching_load(&mesh, 5, 60.0);
     let mut xm = mesh.vertices().to_vec();
     let rm = minimise(
         &model,
@@ -124,16 +129,7 @@ fn explicit_force_fixed_point_equals_the_minimiser_with_the_same_force_as_energy
     let full = MembraneModel::from_mesh(&mesh, &params(kc)).unwrap();
     let half = MembraneModel::from_mesh(&mesh, &params(0.5 * kc)).unwrap();
     let other_half = JulicherBending::new(&mesh, 0.5 * kc, 0.0);
-    let mut order: Vec<usize> = (0..n).collect();
-    order.sort_by(|&a, &b| mesh.vertices()[a].x.total_cmp(&mesh.vertices()[b].x));
-    let k = 25;
-    let mut load = vec![Vec3::ZERO; n];
-    for &i in &order[..k] {
-        load[i].x = -100.0 / k as Real;
-    }
-    for &i in &order[n - k..] {
-        load[i].x = 100.0 / k as Real;
-    }
+    let load = stretching_load(&mesh, 25, 100.0);
     let mut xm = mesh.vertices().to_vec();
     let rm = minimise(
         &full,

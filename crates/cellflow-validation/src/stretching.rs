@@ -131,13 +131,16 @@ pub struct StretchPoint {
 pub const LEVEL_SET_MIN_VERTICES: usize = 2000;
 
 /// The bending force of a stretching run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum StretchBending {
     /// Jülicher's discrete Helfrich energy (exact gradient; plain L-BFGS).
     Julicher,
-    /// The level-set/ENO force (default level-set parameters: spacing = mean edge; use
-    /// N ≥ [`LEVEL_SET_MIN_VERTICES`]).
-    LevelSet,
+    /// The level-set/ENO force at the given level-set spacing (µm; `None`: the mean edge
+    /// length); use N ≥ [`LEVEL_SET_MIN_VERTICES`].
+    LevelSet {
+        /// Level-set grid spacing (µm).
+        spacing: Option<Real>,
+    },
 }
 
 /// Axial (along x) and transverse (in-plane, perpendicular to x) diameters of `x`.
@@ -188,29 +191,6 @@ pub fn stretch_curve_with(
     forces: &[Real],
     bending: StretchBending,
 ) -> Result<(Vec<StretchPoint>, serde_json::Value, Real), String> {
-    match bending {
-        StretchBending::Julicher => stretch_curve_impl(n, parameters, forces, None),
-        StretchBending::LevelSet => stretch_curve_with_spacing(n, parameters, forces, None),
-    }
-}
-
-/// The stretching curve with level-set bending at the given level-set spacing (µm;
-/// `None`: the mean edge length).
-pub fn stretch_curve_with_spacing(
-    n: usize,
-    parameters: &MembraneParameters,
-    forces: &[Real],
-    spacing: Option<Real>,
-) -> Result<(Vec<StretchPoint>, serde_json::Value, Real), String> {
-    stretch_curve_impl(n, parameters, forces, Some(spacing))
-}
-
-fn stretch_curve_impl(
-    n: usize,
-    parameters: &MembraneParameters,
-    forces: &[Real],
-    level_set_spacing: Option<Option<Real>>,
-) -> Result<(Vec<StretchPoint>, serde_json::Value, Real), String> {
     let start = Instant::now();
     let mesh = generate::evans_fung_rbc(n, EvansFung::default()).map_err(|e| e.to_string())?;
     let model = MembraneModel::from_mesh(&mesh, parameters).map_err(|e| e.to_string())?;
@@ -236,9 +216,9 @@ fn stretch_curve_impl(
     let mut x = mesh.vertices().to_vec();
     let mut load = vec![Vec3::ZERO; n];
     let mut out = Vec::with_capacity(forces.len());
-    let level_set = match level_set_spacing {
-        None => None,
-        Some(spacing) => Some((
+    let level_set = match bending {
+        StretchBending::Julicher => None,
+        StretchBending::LevelSet { spacing } => Some((
             LevelSetBending::new(
                 &mesh,
                 parameters.bending_modulus,
@@ -256,7 +236,8 @@ fn stretch_curve_impl(
             ),
         )),
     };
-    let mut scratch = vec![Vec3::ZERO; n];
+    // Jülicher forces subtracted from the level-set force (level-set runs only).
+    let mut scratch = vec![Vec3::ZERO; if level_set.is_some() { n } else { 0 }];
     for &f in forces {
         let per = f / k as Real;
         load.iter_mut().for_each(|v| *v = Vec3::ZERO);
@@ -605,7 +586,12 @@ mod tests {
     #[ignore]
     fn level_set_stretching_fails_at_the_thin_pulled_ends() {
         let params = stretching_parameters();
-        let r = stretch_curve_with_spacing(2000, &params, &[0.0, 38.365, 108.9, 192.7], Some(0.2));
+        let r = stretch_curve_with(
+            2000,
+            &params,
+            &[0.0, 38.365, 108.9, 192.7],
+            StretchBending::LevelSet { spacing: Some(0.2) },
+        );
         eprintln!("{r:?}");
         match r {
             Err(e) => assert!(e.contains("level-set") && e.contains("vertex"), "{e}"),

@@ -44,8 +44,9 @@
 //! error of `G` with a small net force or torque would otherwise translate or spin the
 //! cell without bound; a consistent `G` has neither. Convergence is declared on the true
 //! residual `maxᵢ |Fᵢ(x) + Ĝᵢ(x) + Fᵢᵉˣᵗ| ≤ force_tolerance` with `Ĝ` evaluated at the
-//! final positions. Checked against [`minimise`] with an energy-derived `G` (the Jülicher
-//! force fed in as "explicit") in `tests/membrane_equilibrium.rs`.
+//! final positions. Checked against [`minimise`] in `tests/membrane_equilibrium.rs`: half of
+//! a Jülicher bending term kept in the model, the other half fed in as the explicit `G`,
+//! reaches the minimiser's equilibrium of the model with the whole term.
 //!
 //! Units: µm, pN, pN·µm.
 
