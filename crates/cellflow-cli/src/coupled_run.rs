@@ -260,3 +260,106 @@ pub fn run(
     print_done(rc.steps, start);
     Ok(ExitCode::SUCCESS)
 }
+
+/// The time-step bounds of a coupled case, printed by `cellflow check`: the advective one
+/// (already enforced when the case is read) and the measured one of the coupled step
+/// ([`cellflow_core::coupling::stability`]), probed from the initial state at Δt and 2 Δt.
+/// A case whose Δt probes unstable is refused (unless `force`): the step is halved until a
+/// probe is stable (at most 6 times) and that step is suggested. A case stable at Δt but not
+/// at 2 Δt passes with a warning, since membranes stiffen as they strain and the probe sees
+/// only the initial state (measured: the tank-treading case probes neutral at 2e-4 s and
+/// blows up there after ~480 steps; 4e-4 s probes unstable).
+pub fn check_stability(
+    rc: &ResolvedCase,
+    case: &Path,
+    steps: usize,
+    force: bool,
+) -> Result<(), String> {
+    use cellflow_core::coupling::stability::{
+        probe, ProbeOptions, ProbeOutcome, AMPLIFICATION_LIMIT,
+    };
+    let mut solver = build_solver(rc, case)?;
+    let state = cellflow_io::solver::initial_coupled_state(rc, &solver)
+        .map_err(|e| format!("{}: {e}", case.display()))?;
+    let ts = rc.derived.time_scale;
+    let dimless = rc.file.case.units == UnitSystem::Dimensionless;
+    let fmt_dt = |dt: f64| {
+        if dimless {
+            format!("{dt:.4e}")
+        } else {
+            format!("{:.4e} s", dt * ts)
+        }
+    };
+    let hmin = min_spacing(&rc.grid);
+    let uref = rc.derived.cfl * hmin / rc.dt;
+    println!(
+        "# advective bound  dt <= time.max_cfl h_min / U = {} (U = {:.4e} in solver units: the larger of the velocity scale and the initial amplitude)",
+        fmt_dt(rc.file.time.max_cfl * hmin / uref.max(1e-300)),
+        uref
+    );
+    let options = ProbeOptions {
+        steps,
+        ..ProbeOptions::default()
+    };
+    let describe = |o: &ProbeOutcome| -> String {
+        match &o.failure {
+            Some(why) => format!("unstable ({why})"),
+            None if o.is_stable() => format!(
+                "stable, most negative amplification per step {:.4}",
+                o.amplification
+            ),
+            None => format!(
+                "unstable, most negative amplification per step {:.4} (limit {AMPLIFICATION_LIMIT})",
+                o.amplification
+            ),
+        }
+    };
+    println!(
+        "# coupled bound    probed from the initial state ({steps} steps per probe, power iteration on the tangent map minus identity):"
+    );
+    let at_dt = probe(&mut solver, &state, rc.dt, &options);
+    println!("#   dt   = {}: {}", fmt_dt(rc.dt), describe(&at_dt));
+    let twice = probe(&mut solver, &state, 2.0 * rc.dt, &options);
+    println!("#   2 dt = {}: {}", fmt_dt(2.0 * rc.dt), describe(&twice));
+    if at_dt.is_stable() {
+        if !twice.is_stable() {
+            println!(
+                "# warning: the bound lies between dt and 2 dt; the probe sees the initial state only, and strained membranes stiffen: watch the health checks, or lower time.dt"
+            );
+        }
+        return Ok(());
+    }
+    let mut largest = None;
+    let mut dt = rc.dt;
+    for _ in 0..6 {
+        dt *= 0.5;
+        let o = probe(&mut solver, &state, dt, &options);
+        println!("#   dt   = {}: {}", fmt_dt(dt), describe(&o));
+        if o.is_stable() {
+            largest = Some(dt);
+            break;
+        }
+    }
+    let advice = match largest {
+        Some(s) => format!(
+            "the largest stable probed step is {}: set time.dt to at most that (half of it leaves a margin)",
+            fmt_dt(s)
+        ),
+        None => format!(
+            "no probed step down to {} is stable: soften the membrane, refine the grid, or check the set-up",
+            fmt_dt(dt)
+        ),
+    };
+    let msg = format!(
+        "{}: the time step dt = {} is beyond the measured stability bound of this case ({}); {advice}, or pass --force to run it anyway",
+        case.display(),
+        fmt_dt(rc.dt),
+        describe(&at_dt)
+    );
+    if force {
+        println!("# warning: {msg}");
+        Ok(())
+    } else {
+        Err(msg)
+    }
+}

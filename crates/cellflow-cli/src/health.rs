@@ -40,8 +40,8 @@ pub fn describe(rc: &ResolvedCase) -> Option<String> {
     let h = &rc.health;
     let l = &h.limits;
     let mut s = format!(
-        "# health           a step fails above CFL {}, |V/V0 - 1| > {}, |A/A0 - 1| > {}, a triangle below {} of its rest area or turned over, non-finite values, a failed solid step; on failure: ",
-        l.cfl_limit, l.max_volume_drift, l.max_area_drift, l.min_triangle_area_ratio
+        "# health           a step fails above CFL {}, |V/V0 - 1| > {}, |A/A0 - 1| > {}, a triangle below {} of its rest area or turned over, neighbouring triangles folded beyond {}°, non-finite values, a failed solid step; on failure: ",
+        l.cfl_limit, l.max_volume_drift, l.max_area_drift, l.min_triangle_area_ratio, l.max_fold_angle
     );
     match h.on_failure {
         OnFailure::Stop => s.push_str("stop (dump, exit 3)"),

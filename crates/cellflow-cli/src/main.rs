@@ -56,13 +56,24 @@ enum Command {
     },
     /// Print the case-file reference (every key, its unit, default and meaning) as Markdown.
     Keys,
-    /// Parse and resolve a case file, print it with its derived numbers; run nothing.
+    /// Parse and resolve a case file, print it with its derived numbers and time-step
+    /// bounds; for cases with cells, measure the coupled step's stability bound (a short
+    /// probe from the initial state) and refuse a time step beyond it.
     Check {
         /// The case file (TOML).
         case: PathBuf,
         /// Override a case-file value.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
+        /// Accept a time step beyond the measured bound (print a warning instead).
+        #[arg(long)]
+        force: bool,
+        /// Coupled steps per probed time step (each probe runs twice this many steps).
+        #[arg(long, default_value_t = 100)]
+        probe_steps: usize,
+        /// Skip the stability probe (only parse, resolve and build).
+        #[arg(long)]
+        no_probe: bool,
     },
     /// Timing runs: `fluid` (projection step and solvers), `membrane` (membrane forces),
     /// `levelset` (level-set bending), `coupling` (spreading/interpolation, coupled step),
@@ -147,7 +158,13 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Check { case, set } => {
+        Command::Check {
+            case,
+            set,
+            force,
+            probe_steps,
+            no_probe,
+        } => {
             let rc = cellflow_io::config::load_case(&case, &set).map_err(|e| e.to_string())?;
             print!("{}", cellflow_io::config::resolved_toml(&rc));
             print_derived(&rc);
@@ -158,6 +175,9 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             if !rc.cells.is_empty() {
                 // Build the coupled solver too: refuses impossible set-ups before a run.
                 coupled_run::build_solver(&rc, &case)?;
+                if !no_probe {
+                    coupled_run::check_stability(&rc, &case, probe_steps, force)?;
+                }
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -151,3 +151,83 @@ fn history_keeps_the_last_eight_and_copy_restores_state() {
     copy_state(&mut other, &state).unwrap();
     assert_eq!(other, state);
 }
+
+/// Angle in degrees between the normals of triangles `t` and `u` at `x`.
+fn normal_angle(t: [u32; 3], u: [u32; 3], x: &[Vec3]) -> f64 {
+    let n = |t: [u32; 3]| {
+        let [a, b, c] = t.map(|v| x[v as usize]);
+        (b - a).cross(c - a).normalize()
+    };
+    n(t).dot(n(u)).clamp(-1.0, 1.0).acos().to_degrees()
+}
+
+#[test]
+fn a_crease_folded_step_by_step_fails_as_a_fold_naming_the_edge() {
+    let (solver, state, rest, tri) = setup();
+    let stats = CoupledStepStats::default();
+    // The rest sphere passes the default 120°, but not a 5° limit (neighbouring
+    // triangles of the 162-vertex sphere differ by about 15°).
+    let strict = HealthLimits {
+        max_fold_angle: 5.0,
+        ..HealthLimits::default()
+    };
+    let mut m = HealthMonitor::new(&solver, &[&rest], &state, strict).unwrap();
+    let e = m.check(1, 0.0, 0.01, &state, &stats).unwrap_err();
+    assert_eq!(e.kind, IssueKind::Fold, "{e}");
+    assert!(e.value > 5.0 && e.value < 30.0, "{e}");
+    // Fold triangle u = (b, a, d) about its edge (a, b) shared with t = (a, b, c), 4° per
+    // accepted check, so that no triangle turns over within one check: it passes while the
+    // normals differ by less than 120° and fails as a fold (not an inversion) once beyond.
+    let t = tri[0];
+    let [a, b, c] = t;
+    let (ui, u) = tri
+        .iter()
+        .enumerate()
+        .skip(1)
+        .find(|(_, u)| u.contains(&a) && u.contains(&b))
+        .map(|(i, u)| (i, *u))
+        .unwrap();
+    let d = *u.iter().find(|v| **v != a && **v != b).unwrap();
+    assert_ne!(d, c);
+    let mut m = monitor(&solver, &rest, &state);
+    let mut s = state.clone();
+    let xa = s.cells[0].x[a as usize];
+    let k = (s.cells[0].x[b as usize] - xa).normalize();
+    let rotate = |p: Vec3, th: f64| {
+        let r = p - xa;
+        xa + r * th.cos() + k.cross(r) * th.sin() + k * k.dot(r) * (1.0 - th.cos())
+    };
+    // The sense that folds u towards t.
+    let before = normal_angle(t, u, &s.cells[0].x);
+    let mut probe = s.cells[0].x.clone();
+    probe[d as usize] = rotate(probe[d as usize], 0.07);
+    let sign = if normal_angle(t, u, &probe) > before {
+        1.0
+    } else {
+        -1.0
+    };
+    let mut passed = 0;
+    for n in 1..=60u64 {
+        let x = &mut s.cells[0].x;
+        x[d as usize] = rotate(x[d as usize], sign * 4f64.to_radians());
+        let angle = normal_angle(t, u, x);
+        match m.check(n, 0.0, 0.01, &s, &stats) {
+            Ok(()) => {
+                assert!(angle <= 120.0, "passed at {angle}°");
+                passed += 1;
+            }
+            Err(e) => {
+                assert_eq!(e.kind, IssueKind::Fold, "{e}");
+                assert!(
+                    angle > 120.0 - 1e-9 && (e.value - angle).abs() < 1e-6,
+                    "{e} at {angle}°"
+                );
+                assert!(e.triangle == Some(0) || e.triangle == Some(ui), "{e}");
+                assert!(e.vertex == Some(a.min(b) as usize), "{e}");
+                assert!(e.history.len() == passed.min(8) && e.history.iter().all(|h| *h <= 120.0));
+                return;
+            }
+        }
+    }
+    panic!("no fold reported after folding by 240°");
+}

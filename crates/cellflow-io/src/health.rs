@@ -58,6 +58,9 @@ pub struct HealthSection {
     /// Smallest triangle area as a fraction of its rest area.
     #[serde(default = "default_ratio")]
     pub min_triangle_area_ratio: f64,
+    /// Largest angle (degrees) between the normals of two triangles sharing an edge.
+    #[serde(default = "default_fold")]
+    pub max_fold_angle: f64,
     /// `stop` or `halve-dt`.
     #[serde(default)]
     pub on_failure: OnFailure,
@@ -81,6 +84,9 @@ fn default_area() -> f64 {
 fn default_ratio() -> f64 {
     HealthLimits::default().min_triangle_area_ratio
 }
+fn default_fold() -> f64 {
+    HealthLimits::default().max_fold_angle
+}
 fn default_retries() -> u32 {
     5
 }
@@ -94,6 +100,7 @@ impl Default for HealthSection {
             max_volume_drift: default_volume(),
             max_area_drift: default_area(),
             min_triangle_area_ratio: default_ratio(),
+            max_fold_angle: default_fold(),
             on_failure: OnFailure::Stop,
             max_retries: default_retries(),
             min_dt: None,
@@ -131,6 +138,7 @@ pub(crate) fn resolve_health(
         max_volume_drift: h.max_volume_drift,
         max_area_drift: h.max_area_drift,
         min_triangle_area_ratio: h.min_triangle_area_ratio,
+        max_fold_angle: h.max_fold_angle,
     };
     limits
         .validate()
@@ -188,6 +196,12 @@ pub(crate) fn reference() -> Vec<(&'static str, &'static str, &'static str, &'st
             "number in (0, 1)",
             "0.05",
             "… or a triangle's area falls below this fraction of its rest area (a triangle turning over within one step fails too; so do CFL > 2 × time.max_cfl, non-finite values and a failed solid step)",
+        ),
+        (
+            "health.max_fold_angle",
+            "degrees in (0, 180)",
+            "120",
+            "… or the normals of two triangles sharing an edge differ by more than this angle: the membrane creased at the mesh scale (refine the mesh, stiffen it, or lower the capillary number)",
         ),
         (
             "health.on_failure",

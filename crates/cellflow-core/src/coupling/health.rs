@@ -17,6 +17,14 @@
 //!      rotation and tank-treading never trip it, while a triangle folding over within one
 //!      step does);
 //!    * degenerate triangle: `|n_t|/2 < min_triangle_area_ratio · A₀,t` (rest area `A₀,t`);
+//!    * folded edge: two triangles sharing an edge whose normals make an angle
+//!      `arccos(n_t · n_s / (|n_t| |n_s|)) > max_fold_angle` (the dihedral's supplement:
+//!      0 on a flat sheet, 180° for a sheet folded onto itself). A membrane crease at the
+//!      mesh scale — compressive in-plane stress buckling at a wavelength the mesh cannot
+//!      resolve — shows here tens to hundreds of steps before the springs of the sliver
+//!      triangles stiffen past the explicit step's bound and the run blows up (measured on
+//!      `cases/many-cells.toml` at γ̇ = 30 1/s: the angle grew from 109° to 180° over 400
+//!      steps before the velocity diverged);
 //!    * volume drift `|V/V₀ − 1| > max_volume_drift`, `V = Σ_t X_a·(X_b × X_c)/6`;
 //!    * area drift `|A/A₀ − 1| > max_area_drift`, `A = Σ_t |n_t|/2`.
 //!
@@ -48,6 +56,8 @@ pub struct HealthLimits {
     pub max_area_drift: Real,
     /// Smallest admissible triangle area as a fraction of its rest area.
     pub min_triangle_area_ratio: Real,
+    /// Largest angle between the normals of two triangles sharing an edge, in degrees.
+    pub max_fold_angle: Real,
 }
 
 impl Default for HealthLimits {
@@ -55,13 +65,16 @@ impl Default for HealthLimits {
     /// (20 000 IB steps) peaks at |ΔV/V₀| = 2.2 %, |ΔA/A₀| = 1.3 %, and
     /// `cases/capsule-shear.toml` (300 DLM steps; a capsule deformed at constant volume
     /// gains area) at 0.53 % and 7.8 %. A triangle at 5 % of its rest area is nearly
-    /// degenerate; CFL 2 is twice the default `time.max_cfl`.
+    /// degenerate; CFL 2 is twice the default `time.max_cfl`. Folds: 120°, where the
+    /// largest angle measured on healthy runs is 57° (one RBC of 400 vertices tank-treading
+    /// at γ̇ = 30 1/s, 0.25 s) and 73° (eight RBCs at γ̇ = 10 1/s, 0.6 s).
     fn default() -> Self {
         HealthLimits {
             cfl_limit: 2.0,
             max_volume_drift: 0.05,
             max_area_drift: 0.10,
             min_triangle_area_ratio: 0.05,
+            max_fold_angle: 120.0,
         }
     }
 }
@@ -83,6 +96,12 @@ impl HealthLimits {
             return Err(BuildError::invalid(
                 "health.max_area_drift",
                 format!("must be positive, got {}", self.max_area_drift),
+            ));
+        }
+        if !(pos(self.max_fold_angle) && self.max_fold_angle < 180.0) {
+            return Err(BuildError::invalid(
+                "health.max_fold_angle",
+                format!("must be in (0, 180) degrees, got {}", self.max_fold_angle),
             ));
         }
         if !(pos(self.min_triangle_area_ratio) && self.min_triangle_area_ratio < 1.0) {
@@ -132,6 +151,8 @@ pub enum IssueKind {
     InvertedTriangle,
     /// A triangle's area fell below the fraction of its rest area.
     DegenerateTriangle,
+    /// Two triangles sharing an edge folded beyond the angle limit.
+    Fold,
     /// A cell's volume drifted beyond the bound.
     VolumeDrift,
     /// A cell's area drifted beyond the bound.
@@ -149,6 +170,7 @@ impl IssueKind {
             IssueKind::Cfl => "cfl",
             IssueKind::InvertedTriangle => "inverted-triangle",
             IssueKind::DegenerateTriangle => "degenerate-triangle",
+            IssueKind::Fold => "fold",
             IssueKind::VolumeDrift => "volume-drift",
             IssueKind::AreaDrift => "area-drift",
         }
@@ -233,6 +255,8 @@ impl std::fmt::Display for HealthIssue {
 #[derive(Debug, Clone)]
 struct CellMonitor {
     triangles: Vec<[u32; 3]>,
+    /// Interior edges: the two triangles sharing it and its first vertex.
+    edges: Vec<[u32; 3]>,
     rest_areas: Vec<Real>,
     rest_area: Real,
     rest_volume: Real,
@@ -240,11 +264,13 @@ struct CellMonitor {
     normals: Vec<Vec3>,
     /// Normals of the state being checked (swapped in when it is accepted).
     pending: Vec<Vec3>,
-    /// Volume drift, area drift and smallest area ratio of the state being checked.
-    measured: [Real; 3],
+    /// Volume drift, area drift, smallest area ratio and largest fold angle (degrees) of
+    /// the state being checked.
+    measured: [Real; 4],
     volume: History,
     area: History,
     min_ratio: History,
+    fold: History,
 }
 
 /// The health monitor of a coupled run (see the module docs).
@@ -325,12 +351,14 @@ impl HealthMonitor {
                 rest_volume,
                 normals: vec![Vec3::ZERO; triangles.len()],
                 pending: vec![Vec3::ZERO; triangles.len()],
-                measured: [0.0; 3],
+                measured: [0.0; 4],
+                edges: shared_edges(&triangles),
                 rest_areas,
                 triangles,
                 volume: History::default(),
                 area: History::default(),
                 min_ratio: History::default(),
+                fold: History::default(),
             };
             let xs = &state.cells[c].x;
             for (n, t) in m.normals.iter_mut().zip(&m.triangles) {
@@ -362,6 +390,7 @@ impl HealthMonitor {
             a.volume = b.volume;
             a.area = b.area;
             a.min_ratio = b.min_ratio;
+            a.fold = b.fold;
         }
     }
 
@@ -521,6 +550,28 @@ impl HealthMonitor {
                     m.min_ratio.to_vec(),
                 ));
             }
+            let (mut fold_cos, mut fold_e) = (1.0, 0);
+            for (e, [t, u, _]) in m.edges.iter().enumerate() {
+                let (a, b) = (m.pending[*t as usize], m.pending[*u as usize]);
+                let cos = a.dot(b) / (a.length() * b.length());
+                if cos < fold_cos {
+                    (fold_cos, fold_e) = (cos, e);
+                }
+            }
+            let fold = fold_cos.clamp(-1.0, 1.0).acos().to_degrees();
+            if fold > l.max_fold_angle {
+                let [t, _, v] = m.edges[fold_e];
+                return Err(issue(
+                    IssueKind::Fold,
+                    Some(c),
+                    Some(v as usize),
+                    Some(t as usize),
+                    "largest angle between the normals of neighbouring triangles (degrees)",
+                    fold,
+                    l.max_fold_angle,
+                    m.fold.to_vec(),
+                ));
+            }
             let dv = vol / m.rest_volume - 1.0;
             if !(dv.abs() <= l.max_volume_drift) {
                 return Err(issue(
@@ -547,16 +598,17 @@ impl HealthMonitor {
                     m.area.to_vec(),
                 ));
             }
-            m.measured = [dv, da, worst];
+            m.measured = [dv, da, worst, fold];
         }
         // Accepted: record.
         self.cfl.push(cfl);
         for m in self.cells.iter_mut().filter(|m| !m.triangles.is_empty()) {
             std::mem::swap(&mut m.normals, &mut m.pending);
-            let [dv, da, worst] = m.measured;
+            let [dv, da, worst, fold] = m.measured;
             m.volume.push(dv);
             m.area.push(da);
             m.min_ratio.push(worst);
+            m.fold.push(fold);
         }
         Ok(())
     }
@@ -589,6 +641,32 @@ impl HealthMonitor {
             }));
         }
     }
+}
+
+/// The edges shared by exactly two triangles, as `[triangle, triangle, first vertex]`,
+/// sorted by vertex pair (deterministic).
+fn shared_edges(triangles: &[[u32; 3]]) -> Vec<[u32; 3]> {
+    let mut half: Vec<(u32, u32, u32)> = Vec::with_capacity(3 * triangles.len());
+    for (t, tri) in triangles.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b) = (tri[k], tri[(k + 1) % 3]);
+            half.push((a.min(b), a.max(b), t as u32));
+        }
+    }
+    half.sort_unstable();
+    let mut edges = Vec::with_capacity(half.len() / 2);
+    let mut i = 0;
+    while i < half.len() {
+        let mut j = i + 1;
+        while j < half.len() && (half[j].0, half[j].1) == (half[i].0, half[i].1) {
+            j += 1;
+        }
+        if j - i == 2 {
+            edges.push([half[i].2, half[i + 1].2, half[i].0]);
+        }
+        i = j;
+    }
+    edges
 }
 
 fn normal(t: &[u32; 3], x: &[Vec3]) -> Vec3 {

@@ -13,6 +13,7 @@
 //!   and the force- and torque-free bacterial propulsion model;
 //! * [`contact`]: short-range cell–cell and cell–wall repulsion through cell lists;
 //! * [`stepper`]: the coupled step — DLM-IE (default), the paper's literal scheme, explicit IB.
+//! * [`stability`]: the measured time-step bound of a set-up (tangent-map power iteration).
 
 pub mod cell;
 pub mod contact;
@@ -21,6 +22,7 @@ pub mod health;
 pub mod kernel;
 pub mod newton;
 pub mod precond;
+pub mod stability;
 pub mod stepper;
 pub mod transfer;
 
