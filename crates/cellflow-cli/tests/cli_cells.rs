@@ -94,6 +94,16 @@ fn bad_cell_setups_are_refused_by_key() {
             "required",
         ),
         (
+            // An ellipsoid 7.9 long in a periodic box of 8 (h = 0.25): with the kernel's
+            // 2 × 0.5 it would overlap its own image along x.
+            vec![
+                "cells.0.shape=\"ellipsoid\"",
+                "cells.0.semi_axes=[3.95, 1.0, 1.0]",
+            ],
+            "cells[0].shape",
+            "overlap its own periodic image",
+        ),
+        (
             vec!["cells.0.membrane.shear_modulus=-1.0"],
             "cells[0].membrane.shear_modulus",
             "positive",

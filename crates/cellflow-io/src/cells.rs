@@ -595,6 +595,34 @@ pub fn resolve_cells(
                 ),
             )
         })?;
+        // Along a periodic axis the cell, widened by the kernel on both sides, must fit in
+        // one period: otherwise it spreads onto and reads from its own periodic image.
+        let clearance = transfer.wall_clearance();
+        for a in 0..3 {
+            if grid.topology()[a] != Topology::Periodic {
+                continue;
+            }
+            let (lo, hi) = positions
+                .iter()
+                .fold((Real::INFINITY, Real::NEG_INFINITY), |(l, h), p| {
+                    (l.min(p[a]), h.max(p[a]))
+                });
+            let limit = grid.lengths()[a] - 2.0 * clearance[a];
+            if hi - lo > limit {
+                let axis = ["x", "y", "z"][a];
+                let u = if dimless { "" } else { " um" };
+                return Err(cerr(
+                    file,
+                    &key("shape"),
+                    format!(
+                        "the cell spans {:.4e}{u} along the periodic axis {axis}, more than the period {:.4e}{u} less the kernel width 2 × {:.4e}{u}: it would overlap its own periodic image; enlarge the domain along {axis}, shrink or rotate the cell",
+                        (hi - lo) * length_unit,
+                        grid.lengths()[a] * length_unit,
+                        clearance[a] * length_unit
+                    ),
+                ));
+            }
+        }
         let propulsion = match &c.propulsion {
             Some(ps) => Some(resolve_propulsion(
                 ps,
