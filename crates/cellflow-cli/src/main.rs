@@ -297,8 +297,19 @@ fn print_derived(rc: &cellflow_io::config::ResolvedCase) {
         d.cfl, rc.file.time.max_cfl
     );
     println!(
-        "# viscous number   {:.4e} (nu dt / h^2; Crank-Nicolson: no stability limit)",
-        d.viscous_number
+        "# viscous number   {:.4e} (nu dt / h^2; {}: no stability limit{})",
+        d.viscous_number,
+        match rc.params.viscous {
+            cellflow_core::fluid::ViscousScheme::CrankNicolson => "Crank-Nicolson",
+            cellflow_core::fluid::ViscousScheme::BackwardEuler => "backward Euler",
+        },
+        if rc.params.viscous == cellflow_core::fluid::ViscousScheme::CrankNicolson
+            && d.viscous_number > 100.0
+        {
+            ", but grid-scale velocity modes are damped by only (1 - a)/(1 + a) ~ -1 per step; with explicit membranes consider fluid.viscous = \"backward-euler\""
+        } else {
+            ""
+        }
     );
     for w in &rc.warnings {
         println!("# warning: {w}");

@@ -165,7 +165,7 @@ fn normal_angle(t: [u32; 3], u: [u32; 3], x: &[Vec3]) -> f64 {
 fn a_crease_folded_step_by_step_fails_as_a_fold_naming_the_edge() {
     let (solver, state, rest, tri) = setup();
     let stats = CoupledStepStats::default();
-    // The rest sphere passes the default 120°, but not a 5° limit (neighbouring
+    // The rest sphere passes the default 175°, but not a 5° limit (neighbouring
     // triangles of the 162-vertex sphere differ by about 15°).
     let strict = HealthLimits {
         max_fold_angle: 5.0,
@@ -177,7 +177,7 @@ fn a_crease_folded_step_by_step_fails_as_a_fold_naming_the_edge() {
     assert!(e.value > 5.0 && e.value < 30.0, "{e}");
     // Fold triangle u = (b, a, d) about its edge (a, b) shared with t = (a, b, c), 4° per
     // accepted check, so that no triangle turns over within one check: it passes while the
-    // normals differ by less than 120° and fails as a fold (not an inversion) once beyond.
+    // normals differ by less than 150° and fails as a fold (not an inversion) once beyond.
     let t = tri[0];
     let [a, b, c] = t;
     let (ui, u) = tri
@@ -189,7 +189,11 @@ fn a_crease_folded_step_by_step_fails_as_a_fold_naming_the_edge() {
         .unwrap();
     let d = *u.iter().find(|v| **v != a && **v != b).unwrap();
     assert_ne!(d, c);
-    let mut m = monitor(&solver, &rest, &state);
+    let limits = HealthLimits {
+        max_fold_angle: 150.0,
+        ..HealthLimits::default()
+    };
+    let mut m = HealthMonitor::new(&solver, &[&rest], &state, limits).unwrap();
     let mut s = state.clone();
     let xa = s.cells[0].x[a as usize];
     let k = (s.cells[0].x[b as usize] - xa).normalize();
@@ -213,18 +217,18 @@ fn a_crease_folded_step_by_step_fails_as_a_fold_naming_the_edge() {
         let angle = normal_angle(t, u, x);
         match m.check(n, 0.0, 0.01, &s, &stats) {
             Ok(()) => {
-                assert!(angle <= 120.0, "passed at {angle}°");
+                assert!(angle <= 150.0, "passed at {angle}°");
                 passed += 1;
             }
             Err(e) => {
                 assert_eq!(e.kind, IssueKind::Fold, "{e}");
                 assert!(
-                    angle > 120.0 - 1e-9 && (e.value - angle).abs() < 1e-6,
+                    angle > 150.0 - 1e-9 && (e.value - angle).abs() < 1e-6,
                     "{e} at {angle}°"
                 );
                 assert!(e.triangle == Some(0) || e.triangle == Some(ui), "{e}");
                 assert!(e.vertex == Some(a.min(b) as usize), "{e}");
-                assert!(e.history.len() == passed.min(8) && e.history.iter().all(|h| *h <= 120.0));
+                assert!(e.history.len() == passed.min(8) && e.history.iter().all(|h| *h <= 150.0));
                 return;
             }
         }

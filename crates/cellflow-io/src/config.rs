@@ -19,7 +19,7 @@
 use std::path::Path;
 
 use cellflow_core::fluid::{
-    AdvectionScheme, FluidBoundaries, FluidParams, PressureUpdate, SolverKind,
+    AdvectionScheme, FluidBoundaries, FluidParams, PressureUpdate, SolverKind, ViscousScheme,
 };
 use cellflow_core::grid::{Axis, Grid, Side, Topology};
 use cellflow_core::{Real, Vec3};
@@ -178,6 +178,9 @@ pub struct FluidSection {
     /// Advection scheme: `adams-bashforth2` (default), `euler` (the paper), `stokes`.
     #[serde(default)]
     pub advection: AdvectionScheme,
+    /// Viscous term: `crank-nicolson` (default) or `backward-euler`.
+    #[serde(default)]
+    pub viscous: ViscousScheme,
     /// Pressure update: `standard` (default) or `rotational`.
     #[serde(default)]
     pub pressure_update: PressureUpdate,
@@ -778,6 +781,7 @@ fn resolve(
     let params = FluidParams {
         reynolds,
         advection: f.advection,
+        viscous: f.viscous,
         pressure: f.pressure_update,
         body_force: Vec3::from(body) / force_scale,
         solver: f.solver,
@@ -1063,6 +1067,12 @@ fn core_reference() -> Vec<(&'static str, &'static str, &'static str, &'static s
             "adams-bashforth2 | euler | stokes",
             "adams-bashforth2",
             "explicit advection; euler is the paper's first-order choice",
+        ),
+        (
+            "fluid.viscous",
+            "crank-nicolson | backward-euler",
+            "crank-nicolson",
+            "viscous time discretisation: crank-nicolson is second order but barely damps grid-scale velocity modes at large viscous numbers; backward-euler (first order, L-stable) is for physically small Reynolds numbers with explicit membranes (guide §5)",
         ),
         (
             "fluid.pressure_update",

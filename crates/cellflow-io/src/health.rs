@@ -200,7 +200,7 @@ pub(crate) fn reference() -> Vec<(&'static str, &'static str, &'static str, &'st
         (
             "health.max_fold_angle",
             "degrees in (0, 180)",
-            "120",
+            "175",
             "… or the normals of two triangles sharing an edge differ by more than this angle: the membrane creased at the mesh scale (refine the mesh, stiffen it, or lower the capillary number)",
         ),
         (

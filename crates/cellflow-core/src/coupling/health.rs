@@ -21,10 +21,11 @@
 //!      `arccos(n_t · n_s / (|n_t| |n_s|)) > max_fold_angle` (the dihedral's supplement:
 //!      0 on a flat sheet, 180° for a sheet folded onto itself). A membrane crease at the
 //!      mesh scale — compressive in-plane stress buckling at a wavelength the mesh cannot
-//!      resolve — shows here tens to hundreds of steps before the springs of the sliver
-//!      triangles stiffen past the explicit step's bound and the run blows up (measured on
-//!      `cases/many-cells.toml` at γ̇ = 30 1/s: the angle grew from 109° to 180° over 400
-//!      steps before the velocity diverged);
+//!      resolve — shows here before the springs of the sliver triangles stiffen past the
+//!      explicit step's bound and the run blows up (measured on `cases/many-cells.toml` at
+//!      γ̇ = 30 1/s: the angle grew from 109° to 180° over 400 steps while the velocity
+//!      began to grow, 1000 steps before a force went non-finite); transient creases below
+//!      the default limit come and go in healthy tank-treading runs;
 //!    * volume drift `|V/V₀ − 1| > max_volume_drift`, `V = Σ_t X_a·(X_b × X_c)/6`;
 //!    * area drift `|A/A₀ − 1| > max_area_drift`, `A = Σ_t |n_t|/2`.
 //!
@@ -65,16 +66,20 @@ impl Default for HealthLimits {
     /// (20 000 IB steps) peaks at |ΔV/V₀| = 2.2 %, |ΔA/A₀| = 1.3 %, and
     /// `cases/capsule-shear.toml` (300 DLM steps; a capsule deformed at constant volume
     /// gains area) at 0.53 % and 7.8 %. A triangle at 5 % of its rest area is nearly
-    /// degenerate; CFL 2 is twice the default `time.max_cfl`. Folds: 120°, where the
-    /// largest angle measured on healthy runs is 57° (one RBC of 400 vertices tank-treading
-    /// at γ̇ = 30 1/s, 0.25 s) and 73° (eight RBCs at γ̇ = 10 1/s, 0.6 s).
+    /// degenerate; CFL 2 is twice the default `time.max_cfl`. Folds: 175°. Runs that
+    /// complete show transient creases: the 500-vertex RBC of `cases/tank-treading.toml`
+    /// reaches 124° at 0.4 s, relaxes to 46° by 0.5 s and, as its mesh degrades (smallest
+    /// triangle at 17–23 % of its rest area after 1.5 s), 152–168° at 1.7–1.9 s (sampled
+    /// every 0.1 s); eight RBCs at γ̇ = 10 1/s stay below 73° over 0.6 s. The runaway crease
+    /// of eight RBCs at γ̇ = 30 1/s passed 143° as the velocity began to grow and reached
+    /// 180° about 150 steps later, 900 steps before a force went non-finite.
     fn default() -> Self {
         HealthLimits {
             cfl_limit: 2.0,
             max_volume_drift: 0.05,
             max_area_drift: 0.10,
             min_triangle_area_ratio: 0.05,
-            max_fold_angle: 120.0,
+            max_fold_angle: 175.0,
         }
     }
 }

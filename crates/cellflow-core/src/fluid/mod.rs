@@ -6,4 +6,5 @@ pub mod stepper;
 pub use bc::FluidBoundaries;
 pub use stepper::{
     AdvectionScheme, FluidParams, FluidSolver, FluidState, PressureUpdate, SolverKind, StepStats,
+    ViscousScheme,
 };

@@ -6,8 +6,17 @@
 //! (the fictitious-domain multiplier, supplied per step by the coupling).
 //!
 //! One step `n → n+1` of size `Δt`:
-//! 1. Predictor, Crank–Nicolson viscosity, explicit advection `A`:
-//!    `(I − Δtν/2 L) u# = uⁿ + Δt [−A + ν/2 L uⁿ − G pⁿ + g + λ]`, `u# = u_Γ` on walls.
+//! 1. Predictor, Crank–Nicolson viscosity (default), explicit advection `A`:
+//!    `(I − Δtν/2 L) u# = uⁿ + Δt [−A + ν/2 L uⁿ − G pⁿ + g + λ]`, `u# = u_Γ` on walls;
+//!    or backward-Euler viscosity ([`ViscousScheme::BackwardEuler`]):
+//!    `(I − Δtν L) u# = uⁿ + Δt [−A − G pⁿ + g + λ]`.
+//!    Crank–Nicolson is second order but not L-stable: a grid mode of `L` with eigenvalue
+//!    `−k²` is multiplied by `(1 − a)/(1 + a)`, `a = Δtν k²/2`, which tends to −1 when the
+//!    viscous number `νΔt/h²` is large (physically small Reynolds numbers), so grid-scale
+//!    velocity oscillations are hardly damped and an explicit membrane force coupled to them
+//!    can push the mode past −1 (measured with `coupling::stability::probe`). Backward Euler
+//!    multiplies it by `1/(1 + 2a) → 0`: first order in time, but its quasi-static limit is
+//!    the exact Stokes response.
 //!    `A = Nⁿ` (the paper: explicit at level n, first order in time) or
 //!    `A = 3/2 Nⁿ − 1/2 Nⁿ⁻¹` (Adams–Bashforth 2; its first step uses `Nⁿ`).
 //!    Each component is one Helmholtz solve; the wall values enter as the lift
@@ -16,6 +25,7 @@
 //!    (the Neumann `L` equals `D G` exactly, so step 3 leaves `D u* = 0` to round-off).
 //! 3. Correction: `u* = u# − Δt G φ` and `pⁿ⁺¹ = pⁿ + φ` (standard) or
 //!    `pⁿ⁺¹ = pⁿ + φ − (ν/2) D u#` (rotational, Brown, Cortez & Minion, JCP 168, 2001;
+//!    `− ν D u#` with backward Euler;
 //!    `(ν/2) D u# = (Δtν/2) L φ`. SPEC §1 writes `Δt/(2Re) ∇·u#` for φ scaled without the
 //!    `1/Δt`; with φ as defined here the factor is `ν/2`).
 //!
@@ -61,6 +71,18 @@ pub enum PressureUpdate {
     Rotational,
 }
 
+/// Time discretisation of the viscous term.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
+pub enum ViscousScheme {
+    /// Crank–Nicolson: second order; grid modes barely damped at large `νΔt/h²`.
+    #[default]
+    CrankNicolson,
+    /// Backward Euler: first order, L-stable (grid modes damped by `1/(1 + Δtν k²)`).
+    BackwardEuler,
+}
+
 /// Which elliptic solver back-end to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -80,6 +102,8 @@ pub struct FluidParams {
     pub reynolds: Real,
     /// Advection scheme.
     pub advection: AdvectionScheme,
+    /// Viscous time discretisation.
+    pub viscous: ViscousScheme,
     /// Pressure update.
     pub pressure: PressureUpdate,
     /// Uniform body force `g` (dimensionless), e.g. a mean pressure gradient.
@@ -93,6 +117,7 @@ impl Default for FluidParams {
         FluidParams {
             reynolds: 1.0,
             advection: AdvectionScheme::default(),
+            viscous: ViscousScheme::default(),
             pressure: PressureUpdate::default(),
             body_force: Vec3::ZERO,
             solver: SolverKind::default(),
@@ -288,7 +313,11 @@ impl FluidSolver {
         }
         let grid = &self.grid;
         let nu = 1.0 / self.params.reynolds;
-        let alpha = 0.5 * dt * nu;
+        // Explicit and implicit weights of ν L: Δtν/2 each (CN) or 0 and Δtν (BE).
+        let (alpha_e, alpha) = match self.params.viscous {
+            ViscousScheme::CrankNicolson => (0.5 * dt * nu, 0.5 * dt * nu),
+            ViscousScheme::BackwardEuler => (0.0, dt * nu),
+        };
         self.prepare(state);
 
         // Advection term A into `rhs` scratch? Keep Nⁿ in `nonlin`.
@@ -312,7 +341,7 @@ impl FluidSolver {
             &state.advection_prev.x,
             forcing.map(|f| &f.x),
             (&state.p, 0),
-            [alpha, dt, wn, wp, g.x],
+            [alpha_e, dt, wn, wp, g.x],
         );
         predictor_rhs(
             grid,
@@ -322,7 +351,7 @@ impl FluidSolver {
             &state.advection_prev.y,
             forcing.map(|f| &f.y),
             (&state.p, 1),
-            [alpha, dt, wn, wp, g.y],
+            [alpha_e, dt, wn, wp, g.y],
         );
         predictor_rhs(
             grid,
@@ -332,7 +361,7 @@ impl FluidSolver {
             &state.advection_prev.z,
             forcing.map(|f| &f.z),
             (&state.p, 2),
-            [alpha, dt, wn, wp, g.z],
+            [alpha_e, dt, wn, wp, g.z],
         );
         add_wall_lift(grid, &self.bc, 0, alpha, &mut self.rhs.x);
         add_wall_lift(grid, &self.bc, 1, alpha, &mut self.rhs.y);
@@ -400,7 +429,7 @@ impl FluidSolver {
         // Correction and pressure update.
         add_gradient(grid, &self.phi, -dt, &mut state.u);
         let rot = if self.params.pressure == PressureUpdate::Rotational {
-            -0.5 * nu
+            -alpha / dt
         } else {
             0.0
         };
