@@ -60,6 +60,22 @@ fn capsule_case_runs_with_each_scheme_and_writes_cell_outputs() {
         let last: Vec<&str> = csv.lines().last().unwrap().split(',').collect();
         let value = |name: &str| -> f64 { last[col(name)].parse().unwrap() };
         assert_eq!(header.len(), last.len());
+        // The energy terms add up to the elastic energy.
+        let terms: f64 = [
+            "energy_springs",
+            "energy_area",
+            "energy_volume",
+            "energy_bending",
+        ]
+        .iter()
+        .map(|t| value(t))
+        .sum();
+        assert!(
+            (terms - value("elastic_energy")).abs()
+                <= 1e-8 * value("elastic_energy").abs().max(1e-30),
+            "{scheme}: terms {terms} vs total {}",
+            value("elastic_energy")
+        );
         assert!(
             value("volume_change").abs() < 1e-3,
             "{scheme}: volume change"

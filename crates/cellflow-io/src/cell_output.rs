@@ -6,10 +6,13 @@
 //!   (dimensionless cases: solver units);
 //! * `cells.pvd` — the series, one part per cell;
 //! * `cells.csv` — per diagnostics step and cell: `step, time, time_s, cell, cx, cy, cz,
-//!   volume, area, volume_change, area_change, elastic_energy, semi_a, semi_b, semi_c,
-//!   inclination_deg, taylor_d, marker_angle` — centroid of the enclosed solid and the
+//!   volume, area, volume_change, area_change, elastic_energy, energy_springs, energy_area,
+//!   energy_volume, energy_bending, semi_a, semi_b, semi_c, inclination_deg, taylor_d,
+//!   marker_angle` — centroid of the enclosed solid and the
 //!   equivalent-ellipsoid semi-axes in output length units, volume and area relative
-//!   changes from the first row, energy in solver units, the inclination of the x–y
+//!   changes from the first row, the elastic energy and its terms (WLC–POW springs, local
+//!   plus global area, volume, bending; empty where a term is off or has no energy, as the
+//!   level-set bending) in solver units, the inclination of the x–y
 //!   section's major axis from x and its Taylor deformation `(L − B)/(L + B)`
 //!   ([`cellflow_core::coupling::cell::shape_descriptors`]), and the unwrapped angle (rad)
 //!   of vertex 0 about the centroid in the x–y plane (a material marker: its rate is the
@@ -60,7 +63,7 @@ impl std::fmt::Debug for CellOutput {
     }
 }
 
-const CELLS_HEADER: &str = "step,time,time_s,cell,cx,cy,cz,volume,area,volume_change,area_change,elastic_energy,semi_a,semi_b,semi_c,inclination_deg,taylor_d,marker_angle";
+const CELLS_HEADER: &str = "step,time,time_s,cell,cx,cy,cz,volume,area,volume_change,area_change,elastic_energy,energy_springs,energy_area,energy_volume,energy_bending,semi_a,semi_b,semi_c,inclination_deg,taylor_d,marker_angle";
 const COUPLING_HEADER: &str = "step,time,slip,slip_rms,newton,krylov,residual_evaluations,max_displacement_h,fluid_s,solid_s,transfer_s";
 
 fn io(path: &Path, e: std::io::Error) -> String {
@@ -190,9 +193,12 @@ impl CellOutput {
             let ctr = shape.centroid;
             let l = self.scales.length;
             let p = self.dir.join("cells.csv");
+            let terms = mech
+                .energy_terms(&cs.x)
+                .map(|t| t.map(|v| format!("{v:.9e}")).unwrap_or_default());
             writeln!(
                 self.cells_csv,
-                "{},{:.12e},{:.12e},{c},{:.9e},{:.9e},{:.9e},{:.9e},{:.9e},{:.3e},{:.3e},{:.9e},{:.6e},{:.6e},{:.6e},{:.4},{:.6e},{:.6e}",
+                "{},{:.12e},{:.12e},{c},{:.9e},{:.9e},{:.9e},{:.9e},{:.9e},{:.3e},{:.3e},{:.9e},{},{},{},{},{:.6e},{:.6e},{:.6e},{:.4},{:.6e},{:.6e}",
                 fs.step,
                 fs.time,
                 fs.time * self.scales.time,
@@ -204,6 +210,10 @@ impl CellOutput {
                 vol / v0 - 1.0,
                 area / a0 - 1.0,
                 mech.energy(&cs.x),
+                terms[0],
+                terms[1],
+                terms[2],
+                terms[3],
                 shape.semi_axes[0] * l,
                 shape.semi_axes[1] * l,
                 shape.semi_axes[2] * l,

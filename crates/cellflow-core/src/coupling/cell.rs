@@ -31,6 +31,12 @@ pub trait CellMechanics: Send + Sync + std::fmt::Debug {
     fn add_forces(&self, x: &[Vec3], f: &mut [Vec3]);
     /// The elastic energy at `x` (solver energy units; `+∞` if inadmissible).
     fn energy(&self, x: &[Vec3]) -> Real;
+    /// The energy of each term at `x` — springs, area (local + global), volume, bending —
+    /// in solver energy units, `None` for a term that is off or has no energy (level-set
+    /// bending); all `None` for cells without a membrane model.
+    fn energy_terms(&self, _x: &[Vec3]) -> [Option<Real>; 4] {
+        [None; 4]
+    }
     /// Reference nodal areas `a₀,k` (solver units), fixed (material).
     fn reference_vertex_areas(&self) -> &[Real];
     /// The triangles, when the cell is a closed triangulated surface (for area/volume
@@ -219,6 +225,17 @@ impl CellMechanics for ScaledMembrane {
             *a = *b * self.length_unit_um;
         }
         self.model.energy(xp) / (self.force_unit_pn * self.length_unit_um)
+    }
+
+    fn energy_terms(&self, x: &[Vec3]) -> [Option<Real>; 4] {
+        let mut guard = self.scratch.lock().unwrap_or_else(|e| e.into_inner());
+        let (xp, _) = &mut *guard;
+        for (a, b) in xp.iter_mut().zip(x) {
+            *a = *b * self.length_unit_um;
+        }
+        let e = self.model.energy_breakdown(xp);
+        let s = 1.0 / (self.force_unit_pn * self.length_unit_um);
+        [e.springs, e.area, e.volume, e.bending].map(|t| t.map(|v| v * s))
     }
 
     fn reference_vertex_areas(&self) -> &[Real] {
