@@ -150,6 +150,12 @@ pub fn print_cells(rc: &ResolvedCase) {
             p.seed,
             p.attempts
         );
+        if p.sweeps > 0 {
+            println!(
+                "#   compression    from {:.3} of full size, {} relaxation sweeps, {:.2} s; checked: no vertex inside another cell",
+                p.initial_scale, p.sweeps, p.seconds
+            );
+        }
     }
     match &rc.contact {
         Some(c) => {

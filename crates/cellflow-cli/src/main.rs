@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 mod coupled_run;
 mod health;
 mod mesh_cmd;
+mod pack_cmd;
 mod restart;
 
 #[derive(Parser)]
@@ -64,6 +65,21 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
+    /// Run the `[packing]` of a case and write the placed cells as `[[cells]]` entries
+    /// (centre and rotation) that can replace the section; prints the fraction, gap and time.
+    Pack {
+        /// The case file (TOML) with a `[packing]` section.
+        case: PathBuf,
+        /// The file to write the `[[cells]]` entries to.
+        #[arg(long)]
+        out: PathBuf,
+        /// Override a case-file value, e.g. --set packing.seed=2.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Overwrite an existing output file.
+        #[arg(long)]
+        force: bool,
+    },
     /// Timing runs: `fluid` (projection step and solvers), `membrane` (membrane forces),
     /// `levelset` (level-set bending), `coupling` (spreading/interpolation, coupled step),
     /// `tank-treading` (one step of the paper's tank-treading case at 80³, its split),
@@ -71,8 +87,8 @@ enum Command {
     Bench {
         /// What to time: fluid, membrane, levelset, coupling, tank-treading or many-cells.
         name: String,
-        /// RBC counts for `many-cells` (each in a 63 µm box, larger where random packing
-        /// cannot reach the count: at most 15 % volume fraction).
+        /// RBC counts for `many-cells` (each in a 63 µm box, larger where the packing would
+        /// exceed 30 % volume fraction; packed by compression).
         #[arg(long, value_delimiter = ',', default_value = "1,8,64,400,800")]
         cells: Vec<usize>,
         /// Cells per side of the grid for `many-cells`.
@@ -161,6 +177,15 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Pack {
+            case,
+            out,
+            set,
+            force,
+        } => {
+            pack_cmd::run(&case, &out, &set, force)?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Bench {
             name,
             sizes,
@@ -193,12 +218,12 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             }
             "many-cells" => {
                 use cellflow_validation::bench_many_cells::{bench_many_cells, ManyCellsRun};
-                // 94 µm³ per RBC; random packing jams near 16 %.
+                // 94 µm³ per RBC; compression packs them to 30 % (800 cells in 63 µm).
                 let runs: Vec<ManyCellsRun> = cells
                     .iter()
                     .map(|&c| ManyCellsRun {
                         cells: c,
-                        side_um: 63.0_f64.max((c as f64 * 94.0 / 0.15).cbrt().ceil()),
+                        side_um: 63.0_f64.max((c as f64 * 94.0 / 0.30).cbrt().ceil()),
                     })
                     .collect();
                 print_table(&bench_many_cells(&runs, grid, vertices, reps)?);

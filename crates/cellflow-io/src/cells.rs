@@ -37,7 +37,10 @@ use cellflow_core::{Real, Vec3};
 use serde::{Deserialize, Serialize};
 
 use crate::config::{cerr, ConfigError, Quantity};
-use crate::packing::{min_cell_distance, pack, PackError, PackRequest};
+use crate::packing::{
+    check_packing, min_cell_distance, pack, MeshRef, OverlapReport, PackError, PackMethod,
+    PackRequest,
+};
 use crate::units::Dim;
 
 /// `[coupling]`: how cells are coupled to the fluid.
@@ -276,6 +279,10 @@ pub struct PackingSection {
     /// (denser packings; an RBC's axis is z).
     #[serde(default)]
     pub orientation: Option<Orientation>,
+    /// `rsa` (default): random sequential addition; `compress`: random addition of shrunk
+    /// cells, then growth to full size with rigid-body overlap relaxation (denser).
+    #[serde(default)]
+    pub method: Option<PackMethodName>,
     /// Membrane parameters of every packed cell.
     #[serde(default)]
     pub membrane: MembraneSpec,
@@ -289,6 +296,16 @@ pub enum Orientation {
     Random,
     /// The generated shape's orientation for every cell.
     Aligned,
+}
+
+/// Packing methods.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PackMethodName {
+    /// Random sequential addition (jams near 16 % for randomly oriented RBCs).
+    Rsa,
+    /// Dilute random addition, then compression with rigid-body relaxation.
+    Compress,
 }
 
 /// What a `[packing]` section produced.
@@ -308,6 +325,18 @@ pub struct PackingReport {
     pub attempts: usize,
     /// Seed.
     pub seed: u64,
+    /// The method used.
+    pub method: PackMethodName,
+    /// Cell size (relative) at which the compression started (1 without compression).
+    pub initial_scale: Real,
+    /// Relaxation sweeps of the compression.
+    pub sweeps: usize,
+    /// The overlap check of the final packing (passed, or the packing is refused).
+    pub check: OverlapReport,
+    /// Wall time of the packing and its check, in seconds.
+    pub seconds: Real,
+    /// The packed cells as `[[cells]]` entries (what the section expands to).
+    pub cells: Vec<CellSpec>,
 }
 
 /// A cell ready to build: its mesh (membrane units: µm, or solver units if dimensionless),
@@ -940,7 +969,8 @@ pub fn expand_packing(
         if dimless {
             Quantity::Number(v)
         } else {
-            Quantity::Text(format!("{:e} m", v / to_membrane_len))
+            // µm, the membrane length unit of physical cases.
+            Quantity::Text(format!("{v} um"))
         }
     };
     let spec = CellSpec {
@@ -1014,6 +1044,7 @@ pub fn expand_packing(
             ))
         }
     };
+    let method = p.method.unwrap_or(PackMethodName::Rsa);
     let hs = grid.h();
     let h = (hs[0] * hs[1] * hs[2]).cbrt() * length_unit;
     let min_gap = match &p.min_gap {
@@ -1034,18 +1065,33 @@ pub fn expand_packing(
         seed: p.seed.unwrap_or(1),
         attempts_per_cell: p.attempts.unwrap_or(2000),
         random_orientation: p.orientation != Some(Orientation::Aligned),
+        method: match method {
+            PackMethodName::Rsa => PackMethod::Rsa,
+            PackMethodName::Compress => PackMethod::Compress,
+        },
     };
     let fixed_x: Vec<Vec<Vec3>> = fixed
         .iter()
         .map(|c| c.positions.iter().map(|v| *v * length_unit).collect())
         .collect();
     let frac = |n: usize| n as Real * volume / box_volume;
+    let clock = std::time::Instant::now();
     let packed = pack(x, mean_edge, &fixed_x, &request).map_err(|e| {
         let msg = match &e {
             PackError::Jammed { placed, .. } => format!(
+                "{e} (requested volume fraction {}, reached {:.4}){}",
+                requested.unwrap_or_else(|| frac(count)),
+                frac(*placed),
+                if method == PackMethodName::Rsa {
+                    "; packing.method = \"compress\" packs denser (RBCs to above 30 %)"
+                } else {
+                    ""
+                }
+            ),
+            PackError::Stalled { volume_ratio, .. } => format!(
                 "{e} (requested volume fraction {}, reached {:.4})",
                 requested.unwrap_or_else(|| frac(count)),
-                frac(*placed)
+                frac(count) * volume_ratio
             ),
             PackError::Invalid(_) => e.to_string(),
         };
@@ -1066,7 +1112,38 @@ pub fn expand_packing(
         request.periodic,
         4.0 * packed.gap,
     );
-    let cells = packed
+    // The final check: no vertex pair closer than the gap, no vertex inside another cell,
+    // none within the wall clearance (explicit cells are not checked against each other).
+    let mut meshes: Vec<MeshRef> = fixed
+        .iter()
+        .zip(&fixed_x)
+        .map(|(c, x)| MeshRef {
+            positions: x,
+            triangles: c.mesh.triangles(),
+        })
+        .collect();
+    meshes.extend(packed.positions.iter().map(|x| MeshRef {
+        positions: x,
+        triangles: mesh.triangles(),
+    }));
+    let check = check_packing(
+        &meshes,
+        fixed.len(),
+        origin,
+        lengths,
+        request.periodic,
+        clear.map(|c| c * length_unit),
+        packed.gap,
+    );
+    if !check.passed() {
+        return Err(cerr(
+            file,
+            "packing",
+            format!("the packed cells overlap: {check}; try another packing.seed"),
+        ));
+    }
+    let seconds = clock.elapsed().as_secs_f64();
+    let cells: Vec<CellSpec> = packed
         .centers
         .iter()
         .zip(&packed.rotations)
@@ -1077,7 +1154,7 @@ pub fn expand_packing(
         })
         .collect();
     Ok((
-        cells,
+        cells.clone(),
         PackingReport {
             count,
             requested_fraction: requested,
@@ -1086,6 +1163,22 @@ pub fn expand_packing(
             gap: packed.gap,
             attempts: packed.attempts,
             seed: request.seed,
+            method,
+            initial_scale: packed.initial_scale,
+            sweeps: packed.sweeps,
+            check,
+            seconds,
+            cells,
         },
     ))
+}
+
+/// The cells as `[[cells]]` entries of a case file (TOML), e.g. what a `[packing]` section
+/// placed ([`PackingReport::cells`]), to use in place of that section.
+pub fn cells_toml(cells: &[CellSpec]) -> Result<String, String> {
+    #[derive(Serialize)]
+    struct Cells<'a> {
+        cells: &'a [CellSpec],
+    }
+    toml::to_string(&Cells { cells }).map_err(|e| format!("could not write the cells: {e}"))
 }

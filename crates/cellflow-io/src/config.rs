@@ -1384,13 +1384,19 @@ fn core_reference() -> Vec<(&'static str, &'static str, &'static str, &'static s
             "packing.attempts",
             "int",
             "2000",
-            "random placement attempts per cell before the packing is refused",
+            "random placement attempts per cell before the packing is refused (compress: in its dilute start)",
         ),
         (
             "packing.orientation",
             "random | aligned",
             "random",
-            "uniformly random orientations, or every cell as generated (packs denser: random discs jam near 16 %)",
+            "uniformly random orientations, or every cell as generated (random sequential addition packs these denser: random discs jam near 16 %)",
+        ),
+        (
+            "packing.method",
+            "rsa | compress",
+            "rsa",
+            "rsa: random sequential addition at full size (RBCs jam near 16 %); compress: random addition of shrunk cells, then growth to full size in small steps with rigid-body overlap relaxation (RBCs to 30 % and more); both end with a check that no vertex pair is closer than the gap and no vertex lies inside another cell",
         ),
         (
             "packing.membrane.*",

@@ -1,8 +1,9 @@
 //! Packing many copies of one cell shape into a box without overlap: random sequential
-//! addition with seeded, deterministic positions and orientations.
+//! addition (`rsa`), or a dilute random addition followed by compression (`compress`), both
+//! seeded and deterministic, and a check of the result.
 //!
-//! Each new cell gets a uniformly random orientation (a uniform unit quaternion; or the
-//! template's own, [`PackRequest::random_orientation`]) and a
+//! **Random sequential addition.** Each new cell gets a uniformly random orientation (a
+//! uniform unit quaternion; or the template's own, [`PackRequest::random_orientation`]) and a
 //! uniformly random centre among those that keep every vertex at least `clearance[a]` from
 //! the walls of each bounded axis `a` (the placement rule of `[[cells]]`: the delta kernel's
 //! half-width). It is accepted when no vertex comes closer than the gap `g` to a vertex of
@@ -13,7 +14,49 @@
 //! `O(vertices per cell)` whatever the number of cells. Two surfaces that cross have vertices
 //! within about 1.15 mean edge lengths of each other, so the vertex test uses
 //! `g = max(min_gap, 1.2 × mean edge length)`; it is a sufficient no-overlap test for
-//! closed meshes of one shape.
+//! closed meshes of one shape. Randomly oriented RBCs jam near 16 % volume fraction.
+//!
+//! **Compression.** Cell `i` is a rigid body: centre `cᵢ`, unit quaternion `qᵢ` (rotation
+//! `Qᵢ`), and all cells share a size `s ≤ 1`, so its vertices are `x_ik = cᵢ + s Qᵢ p_k`
+//! (`p_k` the centred template). It starts with random sequential addition of cells shrunk
+//! to `s₀`, chosen so that the bounding spheres `s₀R + g/2` fill 20 % of the free volume
+//! (times 0.8 again while that addition jams). Then `s` grows in steps of at most
+//! `Δs = 0.4 g / R` (no vertex moves more than 0.4 g relative to its centre), and after each
+//! step the overlaps are removed by relaxation sweeps until the no-overlap test of random
+//! sequential addition passes: every vertex pair of different cells at least `g` apart and
+//! every vertex at least `clearance[a]` from the walls. One sweep (Jacobi: every cell sees
+//! the state before the sweep, so the result does not depend on the thread count):
+//!
+//! * each vertex pair of different cells closer than `d* = 1.2 g` (found through a uniform
+//!   grid of all vertices, bins ≥ d*, rebuilt every sweep by a counting sort; minimum image
+//!   on periodic axes) pushes vertex `k` by `½ (d* − r) n̂` along the pair's unit vector `n̂`
+//!   (the whole `(d* − r) n̂` against a fixed cell); a vertex's push `d_k` is the mean of its
+//!   pairs' pushes plus, on a bounded axis, the distance it lies inside `clearance + 0.1 g`;
+//! * each cell takes the rigid motion that fits its pushed vertices best in the weighted
+//!   least-squares sense, weights `w_k = |d_k|²` (the deepest overlaps dominate), offsets
+//!   `r_k = x_k − cᵢ`: translation `t = Σ w_k d_k / Σ w_k`, rotation vector `ω` from
+//!   `(Σ w_k (|r_k|² 𝟙 − r_k r_kᵀ) + λ 𝟙) ω = Σ w_k r_k × (d_k − t)`, `λ = 0.05 (sR)² Σ w_k`;
+//!   both are over-relaxed by 1.5 and capped at 0.25 g of vertex motion, then
+//!   `cᵢ ← cᵢ + t` (wrapped into the box on periodic axes), `qᵢ ← exp(ω) qᵢ`.
+//!
+//! A step that is not clean after 400 sweeps, or whose worst violation
+//! `max(g − min distance, wall excess)` has not dropped by 1 % of `g` in 80 sweeps, is undone
+//! and retried with half the growth; below `Δs/8` the compression reports
+//! [`PackError::Stalled`] with the largest size reached. At full size the rotations are
+//! converted to the `[[cells]]` x-y-z Euler angles and the test repeated on the positions
+//! rebuilt from them. A sweep costs `O(vertices)` (a fixed number of neighbour bins per
+//! vertex), so the cost is linear in the cell count at a given fraction. Measured (2-core
+//! machine, shared): 66 RBCs of 400 vertices at 30 % in a periodic (27.2 µm)³ box in 2 s
+//! (190 sweeps); 800 RBCs of 500 vertices at 30 % in (63 µm)³ with walls in y (the
+//! many-cells benchmark) in about 37 s (240 sweeps); the 400-vertex RBCs (gap 0.75 µm) reach
+//! 35 % in the periodic box and stall at 34.6 % when asked for 35 % with another seed.
+//!
+//! **Check.** [`check_packing`] verifies a packing with meshes: no vertex pair of different
+//! cells closer than the gap (vertex grid), no vertex inside another cell's closed mesh (a
+//! grid of centres finds the cells whose bounding spheres meet; a vertex inside the other's
+//! bounding box is classified by the parity of the crossings of a ray along +z with its
+//! triangles, binned by their xy bounding boxes, or by the generalised winding number
+//! `Σ Ω_t / 4π > ½` where the ray grazes an edge), no vertex within a wall clearance.
 //!
 //! Units: whatever the caller uses for the template and the box (the case file: µm).
 //! The random numbers come from SplitMix64 seeded with `seed`: the same request gives the
@@ -22,6 +65,8 @@
 use std::collections::HashMap;
 
 use cellflow_core::{Real, Vec3};
+use glam::{DMat3, DQuat};
+use rayon::prelude::*;
 
 /// What to pack.
 #[derive(Debug, Clone, PartialEq)]
@@ -45,6 +90,18 @@ pub struct PackRequest {
     /// Random orientations (otherwise every cell keeps the template's orientation, which
     /// packs denser: random sequential addition of randomly oriented discs jams early).
     pub random_orientation: bool,
+    /// Random sequential addition only, or a dilute addition followed by compression.
+    pub method: PackMethod,
+}
+
+/// How [`pack`] places the cells.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PackMethod {
+    /// Random sequential addition at full size (jams near 16 % for random RBCs).
+    #[default]
+    Rsa,
+    /// Random sequential addition of shrunk cells, then growth with rigid-body relaxation.
+    Compress,
 }
 
 /// A packing: centres (of the template's centroid) and rotations.
@@ -60,6 +117,11 @@ pub struct Packing {
     pub attempts: usize,
     /// The vertex gap enforced (`max(min_gap, 1.2 × mean edge)`).
     pub gap: Real,
+    /// Size of the cells, relative to the template, at which they were added at random
+    /// (1 for random sequential addition alone).
+    pub initial_scale: Real,
+    /// Relaxation sweeps of the compression (0 for random sequential addition alone).
+    pub sweeps: usize,
 }
 
 /// Why a packing failed.
@@ -79,6 +141,23 @@ pub enum PackError {
         attempts: usize,
         /// Why (e.g. the fractions).
         why: String,
+    },
+    /// The compression could not grow the cells to full size without overlap.
+    #[error(
+        "compression stalled: the {requested} cells could be grown to only {scale:.4} of their \
+         size ({volume_ratio:.4} of their volume) without overlap ({sweeps} relaxation sweeps); \
+         lower the count or volume fraction, reduce min_gap (the gap is at least 1.2 mean edge \
+         lengths: more vertices per cell shrink it), or enlarge the domain"
+    )]
+    Stalled {
+        /// Cells asked for.
+        requested: usize,
+        /// Largest linear size reached without overlap, relative to the template.
+        scale: Real,
+        /// `scale³`: the fraction reached is this times the requested one.
+        volume_ratio: Real,
+        /// Relaxation sweeps made.
+        sweeps: usize,
     },
     /// The request itself is impossible.
     #[error("{0}")]
@@ -136,26 +215,34 @@ fn random_rotation(rng: &mut SplitMix64) -> ([Vec3; 3], [Real; 3]) {
     ];
     // R = Rz(γ) Ry(β) Rx(α): R20 = −sin β, R21 = cos β sin α, R22 = cos β cos α,
     // R10 = sin γ cos β, R00 = cos γ cos β.
+    let deg = euler_from_rows(&r);
+    // Rebuild the matrix from the angles so that positions match the `[[cells]]` rotation
+    // exactly (the case file stores the angles).
+    (rows_from_euler(deg), deg)
+}
+
+/// x-y-z Euler angles in degrees of the rotation with matrix rows `r` (`R = R_z R_y R_x`).
+fn euler_from_rows(r: &[Vec3; 3]) -> [Real; 3] {
     let beta = (-r[2].x).clamp(-1.0, 1.0).asin();
     let (alpha, gamma) = if beta.cos() > 1e-9 {
         (r[2].y.atan2(r[2].z), r[1].x.atan2(r[0].x))
     } else {
-        // Gimbal lock: put the whole rotation about z.
         ((-r[1].z).atan2(r[1].y), 0.0)
     };
-    let deg = [alpha.to_degrees(), beta.to_degrees(), gamma.to_degrees()];
-    // Rebuild the matrix from the angles so that positions match the `[[cells]]` rotation
-    // exactly (the case file stores the angles).
-    let [ax, ay, az] = [alpha, beta, gamma];
+    [alpha.to_degrees(), beta.to_degrees(), gamma.to_degrees()]
+}
+
+/// Rows of `R = R_z(γ) R_y(β) R_x(α)` for angles `[α, β, γ]` in degrees.
+fn rows_from_euler(deg: [Real; 3]) -> [Vec3; 3] {
+    let [ax, ay, az] = deg.map(|d| d.to_radians());
     let (sa, ca) = ax.sin_cos();
     let (sb, cb) = ay.sin_cos();
     let (sg, cg) = az.sin_cos();
-    let rows = [
+    [
         Vec3::new(cg * cb, cg * sb * sa - sg * ca, cg * sb * ca + sg * sa),
         Vec3::new(sg * cb, sg * sb * sa + cg * ca, sg * sb * ca - cg * sa),
         Vec3::new(-sb, cb * sa, cb * ca),
-    ];
-    (rows, deg)
+    ]
 }
 
 fn key(p: Vec3, origin: [Real; 3], bin: [Real; 3], nb: [i64; 3], periodic: [bool; 3]) -> [i64; 3] {
@@ -230,7 +317,6 @@ pub fn pack(
     let local: Vec<Vec3> = template.iter().map(|p| *p - c0).collect();
     let radius = local.iter().map(|p| p.length()).fold(0.0, Real::max);
     let gap = r.min_gap.max(1.2 * mean_edge);
-    let gap2 = gap * gap;
     for a in 0..3 {
         if r.periodic[a] && r.lengths[a] < 2.0 * (2.0 * radius + gap) {
             // The centre grid's 27-bin search needs at least 3 bins of 2R + g; fine for
@@ -245,6 +331,22 @@ pub fn pack(
             }
         }
     }
+    match r.method {
+        PackMethod::Rsa => rsa(&local, radius, gap, fixed, r),
+        PackMethod::Compress => compress(&local, radius, gap, fixed, r),
+    }
+}
+
+/// Random sequential addition of copies of `local` (centred template, bounding radius
+/// `radius`) with vertex gap `gap`.
+fn rsa(
+    local: &[Vec3],
+    radius: Real,
+    gap: Real,
+    fixed: &[Vec<Vec3>],
+    r: &PackRequest,
+) -> Result<Packing, PackError> {
+    let gap2 = gap * gap;
     let wrap = |d: Vec3| -> Vec3 {
         let mut s = d.to_array();
         for a in 0..3 {
@@ -295,6 +397,8 @@ pub fn pack(
         positions: Vec::with_capacity(r.count),
         attempts: 0,
         gap,
+        initial_scale: 1.0,
+        sweeps: 0,
     };
     let mut cand = vec![Vec3::ZERO; local.len()];
     let mut no_room = 0usize;
@@ -309,7 +413,7 @@ pub fn pack(
             };
             let mut lo = [Real::INFINITY; 3];
             let mut hi = [Real::NEG_INFINITY; 3];
-            for (q, p) in cand.iter_mut().zip(&local) {
+            for (q, p) in cand.iter_mut().zip(local) {
                 *q = Vec3::new(rows[0].dot(*p), rows[1].dot(*p), rows[2].dot(*p));
                 for a in 0..3 {
                     lo[a] = lo[a].min(q[a]);
@@ -478,4 +582,863 @@ pub fn min_cell_distance(
         }
     }
     best
+}
+
+/// Minimum image of `d` on the periodic axes.
+fn min_image(d: Vec3, lengths: [Real; 3], periodic: [bool; 3]) -> Vec3 {
+    let mut s = d.to_array();
+    for a in 0..3 {
+        if periodic[a] {
+            s[a] -= lengths[a] * (s[a] / lengths[a]).round();
+        }
+    }
+    Vec3::from_array(s)
+}
+
+/// Minimum image of a difference of less than 1.5 box lengths (points of neighbouring
+/// bins): one comparison per axis.
+#[inline]
+fn near_image(d: Vec3, lengths: [Real; 3], periodic: [bool; 3]) -> Vec3 {
+    let mut s = d.to_array();
+    for a in 0..3 {
+        if periodic[a] {
+            if s[a] > 0.5 * lengths[a] {
+                s[a] -= lengths[a];
+            } else if s[a] < -0.5 * lengths[a] {
+                s[a] += lengths[a];
+            }
+        }
+    }
+    Vec3::from_array(s)
+}
+
+/// A uniform grid of points filled by a counting sort (stable: points of one bin keep their
+/// order), with bins of at least `side` on every axis; bounded axes clamp out-of-box points
+/// to the edge bins (which keeps every pair closer than `side` in adjacent bins).
+struct Bins {
+    origin: [Real; 3],
+    bin: [Real; 3],
+    nb: [i64; 3],
+    periodic: [bool; 3],
+    start: Vec<u32>,
+    items: Vec<u32>,
+}
+
+impl Bins {
+    fn new(
+        origin: [Real; 3],
+        lengths: [Real; 3],
+        periodic: [bool; 3],
+        side: Real,
+        points: usize,
+    ) -> Bins {
+        // At most about 8 bins per point (a huge box with a tiny gap stays cheap).
+        let limit = (8 * points).max(64) as Real;
+        let mut side = side;
+        let (bin, nb) = loop {
+            let mut bin = [side; 3];
+            let mut nb = [1i64; 3];
+            for a in 0..3 {
+                let n = (lengths[a] / side).floor().max(1.0);
+                nb[a] = n as i64;
+                if periodic[a] {
+                    bin[a] = lengths[a] / n;
+                } else {
+                    nb[a] = (lengths[a] / side).ceil().max(1.0) as i64;
+                }
+            }
+            let total = nb.iter().map(|&n| n as Real).product::<Real>();
+            if total <= limit {
+                break (bin, nb);
+            }
+            side *= (total / limit).cbrt() * 1.01;
+        };
+        Bins {
+            origin,
+            bin,
+            nb,
+            periodic,
+            start: Vec::new(),
+            items: Vec::new(),
+        }
+    }
+
+    fn key(&self, p: Vec3) -> [i64; 3] {
+        let q = p.to_array();
+        let mut k = [0i64; 3];
+        for a in 0..3 {
+            let t = ((q[a] - self.origin[a]) / self.bin[a]).floor();
+            let t = if t.is_finite() { t as i64 } else { 0 };
+            k[a] = if self.periodic[a] {
+                t.rem_euclid(self.nb[a])
+            } else {
+                t.clamp(0, self.nb[a] - 1)
+            };
+        }
+        k
+    }
+
+    fn index(&self, k: [i64; 3]) -> usize {
+        ((k[2] * self.nb[1] + k[1]) * self.nb[0] + k[0]) as usize
+    }
+
+    fn fill(&mut self, points: &[Vec3]) {
+        let total = (self.nb[0] * self.nb[1] * self.nb[2]) as usize;
+        self.start.clear();
+        self.start.resize(total + 1, 0);
+        let keys: Vec<u32> = points
+            .iter()
+            .map(|p| self.index(self.key(*p)) as u32)
+            .collect();
+        for &k in &keys {
+            self.start[k as usize + 1] += 1;
+        }
+        for b in 0..total {
+            self.start[b + 1] += self.start[b];
+        }
+        let mut next = self.start.clone();
+        self.items.clear();
+        self.items.resize(points.len(), 0);
+        for (i, &k) in keys.iter().enumerate() {
+            self.items[next[k as usize] as usize] = i as u32;
+            next[k as usize] += 1;
+        }
+    }
+
+    /// Calls `f` with every point of the 27 bins around `p` (each bin once).
+    fn near(&self, p: Vec3, mut f: impl FnMut(usize)) {
+        self.near_slots(p, |range| {
+            for &i in &self.items[range] {
+                f(i as usize);
+            }
+        });
+    }
+
+    /// Calls `f` with the slot range (indices into `items`) of each of the 27 bins around `p`.
+    fn near_slots(&self, p: Vec3, mut f: impl FnMut(std::ops::Range<usize>)) {
+        let k = self.key(p);
+        let mut axes = [([0i64; 3], 0usize); 3];
+        for a in 0..3 {
+            let mut out = [0i64; 3];
+            let mut m = 0;
+            for d in [-1, 0, 1] {
+                let c = k[a] + d;
+                let c = if self.periodic[a] {
+                    c.rem_euclid(self.nb[a])
+                } else if c < 0 || c >= self.nb[a] {
+                    continue;
+                } else {
+                    c
+                };
+                if !out[..m].contains(&c) {
+                    out[m] = c;
+                    m += 1;
+                }
+            }
+            axes[a] = (out, m);
+        }
+        for &z in &axes[2].0[..axes[2].1] {
+            for &y in &axes[1].0[..axes[1].1] {
+                for &x in &axes[0].0[..axes[0].1] {
+                    let b = self.index([x, y, z]);
+                    f(self.start[b] as usize..self.start[b + 1] as usize);
+                }
+            }
+        }
+    }
+}
+
+/// Orientation of a cell in the compression: a unit quaternion.
+fn quat_from_rows(rows: &[Vec3; 3]) -> DQuat {
+    DQuat::from_mat3(&DMat3::from_cols(rows[0], rows[1], rows[2]).transpose()).normalize()
+}
+
+fn rows_from_quat(q: DQuat) -> [Vec3; 3] {
+    let m = DMat3::from_quat(q).transpose();
+    [m.x_axis, m.y_axis, m.z_axis]
+}
+
+/// The moving cells of the compression and the static ones, with what one sweep needs.
+struct Relaxation<'a> {
+    local: &'a [Vec3],
+    radius: Real,
+    fixed: &'a [Vec<Vec3>],
+    r: &'a PackRequest,
+    gap: Real,
+    /// Pair distance the repulsion aims for (a little over the gap).
+    target: Real,
+    /// Wall distance the repulsion aims for (a little over the clearance).
+    wall_target: [Real; 3],
+    bins: Bins,
+    points: Vec<Vec3>,
+    owner: Vec<u32>,
+    sorted: Vec<(Vec3, u32)>,
+}
+
+/// What one sweep measured (before its update).
+struct SweepState {
+    /// Smallest vertex distance between different cells below the target (∞ if none).
+    min_distance: Real,
+    /// Largest distance a vertex lies inside a wall clearance (≤ 0 if none).
+    wall_excess: Real,
+}
+
+impl Relaxation<'_> {
+    fn clean(&self, st: &SweepState) -> bool {
+        st.min_distance >= self.gap * (1.0 + 1e-9) && st.wall_excess <= 0.0
+    }
+
+    /// Vertex positions of every cell at scale `s`.
+    fn positions(&self, s: Real, centres: &[Vec3], quats: &[DQuat]) -> Vec<Vec<Vec3>> {
+        centres
+            .par_iter()
+            .zip(quats.par_iter())
+            .map(|(c, q)| {
+                let m = DMat3::from_quat(*q) * s;
+                self.local.iter().map(|p| *c + m * *p).collect()
+            })
+            .collect()
+    }
+
+    /// Measures the overlaps at scale `s` and, unless `measure_only`, moves every cell
+    /// rigidly by the least-squares fit of its vertices' pushes (Jacobi: every cell sees the
+    /// state before the sweep, so the result does not depend on the thread count).
+    fn sweep(
+        &mut self,
+        s: Real,
+        centres: &mut [Vec3],
+        quats: &mut [DQuat],
+        measure_only: bool,
+    ) -> SweepState {
+        let pos = self.positions(s, centres, quats);
+        self.sweep_at(&pos, s, centres, quats, measure_only)
+    }
+
+    /// [`Self::sweep`] with the vertex positions given.
+    fn sweep_at(
+        &mut self,
+        pos: &[Vec<Vec3>],
+        s: Real,
+        centres: &mut [Vec3],
+        quats: &mut [DQuat],
+        measure_only: bool,
+    ) -> SweepState {
+        let r = self.r;
+        let n = centres.len();
+        self.points.clear();
+        self.owner.clear();
+        for (i, x) in pos.iter().chain(self.fixed.iter()).enumerate() {
+            self.points.extend_from_slice(x);
+            self.owner.extend(std::iter::repeat_n(i as u32, x.len()));
+        }
+        self.bins.fill(&self.points);
+        // The points in bin order, for contiguous reads.
+        self.sorted.clear();
+        self.sorted.extend(
+            self.bins
+                .items
+                .iter()
+                .map(|&k| (self.points[k as usize], self.owner[k as usize])),
+        );
+        let (gap_t, target2) = (self.target, self.target * self.target);
+        let (sorted, bins) = (&self.sorted, &self.bins);
+        let wall_target = self.wall_target;
+        let step_limit = 0.25 * self.gap;
+        let rot_limit = step_limit / (s * self.radius).max(1e-300);
+        let results: Vec<(Vec3, Vec3, Real, Real)> = pos
+            .par_iter()
+            .enumerate()
+            .map(|(i, x)| {
+                let mut min_d = Real::INFINITY;
+                let mut wall_excess = Real::NEG_INFINITY;
+                let c = centres[i];
+                // Contact vertices: offset from the centre and wanted displacement.
+                let mut contacts: Vec<(Vec3, Vec3)> = Vec::new();
+                for p in x {
+                    let mut push = Vec3::ZERO;
+                    let mut m = 0usize;
+                    bins.near_slots(*p, |range| {
+                        for &(q, o) in &sorted[range] {
+                            let o = o as usize;
+                            if o == i {
+                                continue;
+                            }
+                            let d = near_image(*p - q, r.lengths, r.periodic);
+                            let d2 = d.length_squared();
+                            if d2 < target2 {
+                                let dist = d2.sqrt();
+                                min_d = min_d.min(dist);
+                                let dir = if dist > 1e-12 * gap_t {
+                                    d / dist
+                                } else {
+                                    (*p - c).normalize_or(Vec3::X)
+                                };
+                                // Both cells of a pair move half the overlap; a static cell none.
+                                let share = if o < n { 0.5 } else { 1.0 };
+                                push += dir * (share * (gap_t - dist));
+                                m += 1;
+                            }
+                        }
+                    });
+                    let mut want = if m > 0 { push / m as Real } else { Vec3::ZERO };
+                    let mut touched = m > 0;
+                    let q = p.to_array();
+                    for a in 0..3 {
+                        if r.periodic[a] {
+                            continue;
+                        }
+                        let lo = r.origin[a] + r.clearance[a];
+                        let hi = r.origin[a] + r.lengths[a] - r.clearance[a];
+                        wall_excess = wall_excess.max(lo - q[a]).max(q[a] - hi);
+                        let (lo_t, hi_t) = (
+                            r.origin[a] + wall_target[a],
+                            r.origin[a] + r.lengths[a] - wall_target[a],
+                        );
+                        let mut w = [0.0; 3];
+                        if q[a] < lo_t {
+                            w[a] = lo_t - q[a];
+                        } else if q[a] > hi_t {
+                            w[a] = hi_t - q[a];
+                        }
+                        if w[a] != 0.0 {
+                            want += Vec3::from_array(w);
+                            touched = true;
+                        }
+                    }
+                    if touched {
+                        contacts.push((*p - c, want));
+                    }
+                }
+                if measure_only || contacts.is_empty() {
+                    return (Vec3::ZERO, Vec3::ZERO, min_d, wall_excess);
+                }
+                // Translation: the mean wanted displacement; rotation: least squares of
+                // ω × r_k ≈ d_k − t, (Σ |r|² I − r rᵀ + λ I) ω = Σ r × (d − t).
+                let weight = |d: &Vec3| d.length_squared();
+                let k: Real = contacts.iter().map(|(_, d)| weight(d)).sum();
+                if !(k > 0.0) {
+                    return (Vec3::ZERO, Vec3::ZERO, min_d, wall_excess);
+                }
+                let mut t = contacts.iter().map(|(_, d)| *d * weight(d)).sum::<Vec3>() / k;
+                let mut a = DMat3::ZERO;
+                let mut b = Vec3::ZERO;
+                for (rk, dk) in &contacts {
+                    let wk = weight(dk);
+                    a += (DMat3::from_diagonal(Vec3::splat(rk.length_squared()))
+                        - DMat3::from_cols(*rk * rk.x, *rk * rk.y, *rk * rk.z))
+                        * wk;
+                    b += rk.cross(*dk - t) * wk;
+                }
+                t *= OVER_RELAXATION;
+                b *= OVER_RELAXATION;
+                let lambda = 0.05 * k * (s * self.radius).powi(2);
+                a += DMat3::from_diagonal(Vec3::splat(lambda));
+                let mut w = a.inverse() * b;
+                if !(w.is_finite() && t.is_finite()) {
+                    return (Vec3::ZERO, Vec3::ZERO, min_d, wall_excess);
+                }
+                if t.length() > step_limit {
+                    t *= step_limit / t.length();
+                }
+                if w.length() > rot_limit {
+                    w *= rot_limit / w.length();
+                }
+                (t, w, min_d, wall_excess)
+            })
+            .collect();
+        let mut st = SweepState {
+            min_distance: Real::INFINITY,
+            wall_excess: Real::NEG_INFINITY,
+        };
+        for (i, (t, w, d, e)) in results.into_iter().enumerate() {
+            st.min_distance = st.min_distance.min(d);
+            st.wall_excess = st.wall_excess.max(e);
+            if !measure_only {
+                let mut c = (centres[i] + t).to_array();
+                for a in 0..3 {
+                    if r.periodic[a] {
+                        c[a] = r.origin[a] + (c[a] - r.origin[a]).rem_euclid(r.lengths[a]);
+                    }
+                }
+                centres[i] = Vec3::from_array(c);
+                quats[i] = (DQuat::from_scaled_axis(w) * quats[i]).normalize();
+            }
+        }
+        st
+    }
+
+    /// Sweeps at scale `s` until clean, `limit` sweeps, or no progress: the worst violation
+    /// `max(g − min distance, wall excess)` not lowered by 1 % of the gap in
+    /// [`STALL_SWEEPS`] sweeps. Returns (clean, sweeps).
+    fn relax(
+        &mut self,
+        s: Real,
+        centres: &mut [Vec3],
+        quats: &mut [DQuat],
+        limit: usize,
+    ) -> (bool, usize) {
+        let mut best = Real::INFINITY;
+        let mut best_at = 0;
+        for k in 0..limit {
+            let st = self.sweep(s, centres, quats, false);
+            if self.clean(&st) {
+                return (true, k + 1);
+            }
+            let worst = (self.gap - st.min_distance).max(st.wall_excess);
+            if worst < best - 0.01 * self.gap {
+                best = worst;
+                best_at = k;
+            } else if k - best_at >= STALL_SWEEPS {
+                return (false, k + 1);
+            }
+        }
+        let st = self.sweep(s, centres, quats, true);
+        (self.clean(&st), limit)
+    }
+}
+
+/// Relaxation sweeps allowed per growth step.
+const SWEEPS_PER_STEP: usize = 400;
+
+/// Sweeps without progress after which a growth step is abandoned.
+const STALL_SWEEPS: usize = 80;
+
+/// Pair distance the relaxation pushes towards, in gaps (`d* = 1.2 g`).
+const TARGET: Real = 1.2;
+
+/// Over-relaxation of the rigid-body fit (`ω = 1.5`).
+const OVER_RELAXATION: Real = 1.5;
+
+/// Growth per step at the farthest vertex, in gaps (`Δs R ≤ 0.4 g`).
+const GROWTH: Real = 0.4;
+
+/// Random sequential addition of shrunk cells, then growth to full size with rigid-body
+/// relaxation (see the module header).
+fn compress(
+    local: &[Vec3],
+    radius: Real,
+    gap: Real,
+    fixed: &[Vec<Vec3>],
+    r: &PackRequest,
+) -> Result<Packing, PackError> {
+    let n = r.count;
+    let free: Real = (0..3)
+        .map(|a| {
+            if r.periodic[a] {
+                r.lengths[a]
+            } else {
+                (r.lengths[a] - 2.0 * r.clearance[a]).max(0.0)
+            }
+        })
+        .product();
+    // Dilute start: bounding spheres (radius sR + g/2) at 20 % of the free volume.
+    let sphere = (0.2 * free / n.max(1) as Real * 3.0 / (4.0 * std::f64::consts::PI)).cbrt();
+    let mut s0 = ((sphere - 0.5 * gap) / radius).clamp(0.05, 1.0);
+    let mut attempts = 0;
+    let mut start = None;
+    for _ in 0..6 {
+        let scaled: Vec<Vec3> = local.iter().map(|p| *p * s0).collect();
+        match rsa(&scaled, s0 * radius, gap, fixed, r) {
+            Ok(p) => {
+                attempts += p.attempts;
+                start = Some(p);
+                break;
+            }
+            Err(PackError::Jammed { attempts: a, .. }) => {
+                attempts += a;
+                s0 *= 0.8;
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    let Some(start) = start else {
+        return Err(PackError::Jammed {
+            requested: n,
+            placed: 0,
+            attempts,
+            why: format!(
+                "even shrunk to {:.3} of their size the cells found no free places at random",
+                s0 / 0.8
+            ),
+        });
+    };
+    let mut centres = start.centers.clone();
+    let mut quats: Vec<DQuat> = start
+        .rotations
+        .iter()
+        .map(|d| quat_from_rows(&rows_from_euler(*d)))
+        .collect();
+    let total_points = n * local.len() + fixed.iter().map(Vec::len).sum::<usize>();
+    let target = TARGET * gap;
+    let mut relax = Relaxation {
+        local,
+        radius,
+        fixed,
+        r,
+        gap,
+        target,
+        wall_target: r.clearance.map(|c| c + 0.1 * gap),
+        bins: Bins::new(r.origin, r.lengths, r.periodic, target, total_points),
+        points: Vec::with_capacity(total_points),
+        owner: Vec::with_capacity(total_points),
+        sorted: Vec::with_capacity(total_points),
+    };
+    // Grow by at most 0.4 gaps at the farthest vertex per step.
+    let ds0 = (GROWTH * gap / radius).min(0.1);
+    let mut ds = ds0;
+    let mut s = s0;
+    let mut sweeps = 0;
+    let mut saved = (centres.clone(), quats.clone());
+    let mut finished = s >= 1.0;
+    while !finished {
+        let next = (s + ds).min(1.0);
+        let (ok, k) = relax.relax(next, &mut centres, &mut quats, SWEEPS_PER_STEP);
+        sweeps += k;
+        if ok {
+            s = next;
+            finished = s >= 1.0;
+            saved = (centres.clone(), quats.clone());
+            ds = (ds * 1.25).min(ds0);
+        } else {
+            (centres, quats) = saved.clone();
+            ds *= 0.5;
+            if ds < ds0 / 8.0 {
+                return Err(PackError::Stalled {
+                    requested: n,
+                    scale: s,
+                    volume_ratio: s * s * s,
+                    sweeps,
+                });
+            }
+        }
+    }
+    // The case file stores Euler angles: rebuild from them, and relax on if the rounding
+    // brought a pair below the gap (the target's 5 % margin makes that rare).
+    let mut out = Packing {
+        centers: Vec::new(),
+        rotations: Vec::new(),
+        positions: Vec::new(),
+        attempts,
+        gap,
+        initial_scale: s0,
+        sweeps,
+    };
+    for _ in 0..10 {
+        let rotations: Vec<[Real; 3]> = quats
+            .iter()
+            .map(|q| euler_from_rows(&rows_from_quat(*q)))
+            .collect();
+        let exact: Vec<DQuat> = rotations
+            .iter()
+            .map(|d| quat_from_rows(&rows_from_euler(*d)))
+            .collect();
+        let positions: Vec<Vec<Vec3>> = centres
+            .iter()
+            .zip(&rotations)
+            .map(|(c, d)| {
+                let rows = rows_from_euler(*d);
+                local
+                    .iter()
+                    .map(|p| *c + Vec3::new(rows[0].dot(*p), rows[1].dot(*p), rows[2].dot(*p)))
+                    .collect()
+            })
+            .collect();
+        let mut qs = exact.clone();
+        let mut cs = centres.clone();
+        let st = relax.sweep_at(&positions, 1.0, &mut cs, &mut qs, true);
+        if relax.clean(&st) {
+            out.centers = centres;
+            out.rotations = rotations;
+            out.positions = positions;
+            return Ok(out);
+        }
+        quats = exact;
+        let (_, k) = relax.relax(1.0, &mut centres, &mut quats, SWEEPS_PER_STEP);
+        out.sweeps += k;
+    }
+    Err(PackError::Stalled {
+        requested: n,
+        scale: s,
+        volume_ratio: 1.0,
+        sweeps: out.sweeps,
+    })
+}
+
+/// One cell for [`check_packing`]: vertex positions and the triangles of its closed mesh.
+#[derive(Debug, Clone, Copy)]
+pub struct MeshRef<'a> {
+    /// Vertex positions.
+    pub positions: &'a [Vec3],
+    /// Triangles (vertex indices).
+    pub triangles: &'a [[u32; 3]],
+}
+
+/// What [`check_packing`] found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OverlapReport {
+    /// Smallest vertex distance between different cells (∞ if none within twice the gap).
+    pub min_distance: Real,
+    /// Vertex pairs of different cells closer than the gap.
+    pub close_pairs: usize,
+    /// Vertices lying inside another cell's closed mesh.
+    pub inside: usize,
+    /// The first such vertex: (its cell, the vertex, the cell it lies in).
+    pub first_inside: Option<(usize, usize, usize)>,
+    /// Vertices closer to a wall than the clearance.
+    pub wall: usize,
+}
+
+impl OverlapReport {
+    /// No pair below the gap, no vertex inside another cell, none in a wall clearance.
+    pub fn passed(&self) -> bool {
+        self.close_pairs == 0 && self.inside == 0 && self.wall == 0
+    }
+}
+
+impl std::fmt::Display for OverlapReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} vertex pairs closer than the gap (smallest distance {:.4}), {} vertices inside \
+             another cell",
+            self.close_pairs, self.min_distance, self.inside
+        )?;
+        if let Some((c, v, o)) = self.first_inside {
+            write!(f, " (first: vertex {v} of cell {c} inside cell {o})")?;
+        }
+        write!(f, ", {} vertices within a wall clearance", self.wall)
+    }
+}
+
+/// Checks a packing without all-pairs work: every vertex pair of different cells at least
+/// `gap` apart (a vertex grid of bins ≥ gap), no vertex of one cell inside another's closed
+/// mesh (a grid of cell centres finds the cells whose bounding spheres meet; a vertex in the
+/// other's bounding box is tested by the parity of the crossings of a ray along +z with that
+/// mesh, the triangles binned by their xy bounding boxes, and by the winding number where
+/// the ray grazes an edge), and every vertex at least `clearance[a]` from the walls of each
+/// bounded axis. Pairs of two of the first `skip` cells are not checked (explicit cells
+/// the user placed). Minimum image on periodic axes.
+pub fn check_packing(
+    cells: &[MeshRef],
+    skip: usize,
+    origin: [Real; 3],
+    lengths: [Real; 3],
+    periodic: [bool; 3],
+    clearance: [Real; 3],
+    gap: Real,
+) -> OverlapReport {
+    let checked = |a: usize, b: usize| a != b && (a >= skip || b >= skip);
+    // Vertex distances.
+    let mut points = Vec::new();
+    let mut owner = Vec::new();
+    for (i, c) in cells.iter().enumerate() {
+        points.extend_from_slice(c.positions);
+        owner.extend(std::iter::repeat_n(i, c.positions.len()));
+    }
+    let reach = 2.0 * gap.max(1e-300);
+    let mut bins = Bins::new(origin, lengths, periodic, reach, points.len());
+    bins.fill(&points);
+    let (min_distance, close_pairs) = points
+        .par_iter()
+        .enumerate()
+        .map(|(k, p)| {
+            let mut best = Real::INFINITY;
+            let mut close = 0usize;
+            bins.near(*p, |j| {
+                if j > k && checked(owner[k], owner[j]) {
+                    let d = near_image(*p - points[j], lengths, periodic).length();
+                    if d < reach {
+                        best = best.min(d);
+                    }
+                    if d < gap {
+                        close += 1;
+                    }
+                }
+            });
+            (best, close)
+        })
+        .reduce(|| (Real::INFINITY, 0), |a, b| (a.0.min(b.0), a.1 + b.1));
+    // Walls.
+    let wall = points
+        .iter()
+        .filter(|p| {
+            let q = p.to_array();
+            (0..3).any(|a| {
+                !periodic[a]
+                    && (q[a] < origin[a] + clearance[a]
+                        || q[a] > origin[a] + lengths[a] - clearance[a])
+            })
+        })
+        .count();
+    // Vertices inside other cells.
+    let centre: Vec<(Vec3, Real)> = cells
+        .iter()
+        .map(|c| {
+            let m = c.positions.iter().copied().sum::<Vec3>() / c.positions.len().max(1) as Real;
+            let rad = c
+                .positions
+                .iter()
+                .map(|p| (*p - m).length())
+                .fold(0.0, Real::max);
+            (m, rad)
+        })
+        .collect();
+    let rmax = centre.iter().map(|c| c.1).fold(0.0, Real::max);
+    let cpts: Vec<Vec3> = centre.iter().map(|c| c.0).collect();
+    let mut cbins = Bins::new(
+        origin,
+        lengths,
+        periodic,
+        2.0 * rmax.max(1e-300),
+        cpts.len(),
+    );
+    cbins.fill(&cpts);
+    // Per cell: vertices of other cells inside it, and the first (cell, vertex, this cell).
+    type Inside = (usize, Option<(usize, usize, usize)>);
+    let found: Vec<Inside> = (0..cells.len())
+        .into_par_iter()
+        .map(|j| {
+            let (cj, rj) = centre[j];
+            let mut rays: Option<RayGrid> = None;
+            let mut count = 0usize;
+            let mut first = None;
+            let mut near = Vec::new();
+            cbins.near(cj, |i| near.push(i));
+            near.sort_unstable();
+            for i in near {
+                if !checked(i, j) {
+                    continue;
+                }
+                let (ci, ri) = centre[i];
+                if min_image(ci - cj, lengths, periodic).length() >= ri + rj {
+                    continue;
+                }
+                let grid = rays.get_or_insert_with(|| RayGrid::new(cells[j]));
+                for (v, p) in cells[i].positions.iter().enumerate() {
+                    let q = cj + min_image(*p - cj, lengths, periodic);
+                    if (q - cj).length() <= rj && grid.inside(q) {
+                        count += 1;
+                        if first.is_none() {
+                            first = Some((i, v, j));
+                        }
+                    }
+                }
+            }
+            (count, first)
+        })
+        .collect();
+    let inside = found.iter().map(|f| f.0).sum();
+    let first_inside = found.iter().find_map(|f| f.1);
+    OverlapReport {
+        min_distance,
+        close_pairs,
+        inside,
+        first_inside,
+        wall,
+    }
+}
+
+/// Point-in-mesh test of one closed mesh: the triangles binned by their xy bounding boxes.
+struct RayGrid<'a> {
+    mesh: MeshRef<'a>,
+    lo: Vec3,
+    hi: Vec3,
+    n: usize,
+    cell: [Real; 2],
+    bins: Vec<Vec<u32>>,
+}
+
+impl<'a> RayGrid<'a> {
+    fn new(mesh: MeshRef<'a>) -> RayGrid<'a> {
+        let mut lo = Vec3::splat(Real::INFINITY);
+        let mut hi = Vec3::splat(Real::NEG_INFINITY);
+        for p in mesh.positions {
+            lo = lo.min(*p);
+            hi = hi.max(*p);
+        }
+        let n = ((mesh.triangles.len() as Real / 2.0).sqrt().ceil() as usize).clamp(1, 64);
+        let cell = [
+            ((hi.x - lo.x) / n as Real).max(1e-300),
+            ((hi.y - lo.y) / n as Real).max(1e-300),
+        ];
+        let mut bins = vec![Vec::new(); n * n];
+        let at = |v: Real, o: Real, c: Real| (((v - o) / c).floor().max(0.0) as usize).min(n - 1);
+        for (t, tri) in mesh.triangles.iter().enumerate() {
+            let ps = tri.map(|k| mesh.positions[k as usize]);
+            let (x0, x1) = (
+                ps.iter().map(|p| p.x).fold(Real::INFINITY, Real::min),
+                ps.iter().map(|p| p.x).fold(Real::NEG_INFINITY, Real::max),
+            );
+            let (y0, y1) = (
+                ps.iter().map(|p| p.y).fold(Real::INFINITY, Real::min),
+                ps.iter().map(|p| p.y).fold(Real::NEG_INFINITY, Real::max),
+            );
+            for by in at(y0, lo.y, cell[1])..=at(y1, lo.y, cell[1]) {
+                for bx in at(x0, lo.x, cell[0])..=at(x1, lo.x, cell[0]) {
+                    bins[by * n + bx].push(t as u32);
+                }
+            }
+        }
+        RayGrid {
+            mesh,
+            lo,
+            hi,
+            n,
+            cell,
+            bins,
+        }
+    }
+
+    /// Whether `q` lies inside the mesh.
+    fn inside(&self, q: Vec3) -> bool {
+        if q.cmplt(self.lo).any() || q.cmpgt(self.hi).any() {
+            return false;
+        }
+        let n = self.n;
+        let at = |v: Real, o: Real, c: Real| (((v - o) / c).floor().max(0.0) as usize).min(n - 1);
+        let b = at(q.y, self.lo.y, self.cell[1]) * n + at(q.x, self.lo.x, self.cell[0]);
+        let scale = (self.hi - self.lo).max_element().max(1e-300);
+        let eps = 1e-10 * scale * scale;
+        let mut crossings = 0usize;
+        for &t in &self.bins[b] {
+            let [a, bb, c] =
+                self.mesh.triangles[t as usize].map(|k| self.mesh.positions[k as usize] - q);
+            // Edge functions of the projection, relative to q (twice the signed areas).
+            let w0 = bb.x * c.y - bb.y * c.x;
+            let w1 = c.x * a.y - c.y * a.x;
+            let w2 = a.x * bb.y - a.y * bb.x;
+            let pos = w0 > eps && w1 > eps && w2 > eps;
+            let neg = w0 < -eps && w1 < -eps && w2 < -eps;
+            if pos || neg {
+                let z = (w0 * a.z + w1 * bb.z + w2 * c.z) / (w0 + w1 + w2);
+                if z.abs() <= 1e-10 * scale {
+                    return self.winding(q);
+                }
+                if z > 0.0 {
+                    crossings += 1;
+                }
+            } else {
+                // Not clearly outside the projected triangle: the ray may graze an edge.
+                let all_ge = w0 >= -eps && w1 >= -eps && w2 >= -eps;
+                let all_le = w0 <= eps && w1 <= eps && w2 <= eps;
+                if all_ge || all_le {
+                    return self.winding(q);
+                }
+            }
+        }
+        crossings % 2 == 1
+    }
+
+    /// Generalised winding number (Van Oosterom–Strackee solid angles) > 1/2.
+    fn winding(&self, q: Vec3) -> bool {
+        let mut total = 0.0;
+        for tri in self.mesh.triangles {
+            let [a, b, c] = tri.map(|k| self.mesh.positions[k as usize] - q);
+            let (la, lb, lc) = (a.length(), b.length(), c.length());
+            let num = a.dot(b.cross(c));
+            let den = la * lb * lc + a.dot(b) * lc + b.dot(c) * la + c.dot(a) * lb;
+            total += 2.0 * num.atan2(den);
+        }
+        (total / (4.0 * std::f64::consts::PI)).abs() > 0.5
+    }
 }

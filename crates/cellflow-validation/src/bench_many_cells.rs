@@ -1,8 +1,9 @@
 //! Cost of the cell part of a coupled step with many red blood cells
 //! (`cellflow bench many-cells`).
 //!
-//! The shipped `cases/many-cells.toml` (explicit IB, contact on, RBCs packed at random) on
-//! an `n³` grid in a cubic box of side `L` (walls in y), for each requested cell count. After
+//! The shipped `cases/many-cells.toml` (explicit IB, contact on, RBCs packed by compression,
+//! `packing.method = "compress"`) on an `n³` grid in a cubic box of side `L` (walls in y), for
+//! each requested cell count; the packing time is reported on its own. After
 //! 2 warm-up steps, `reps` coupled steps are timed (whole step and its fluid part); then, on
 //! the same positions, `reps` evaluations of each piece of the cell part, exactly as the
 //! step calls them: membrane forces of every cell, the contact repulsion, locate + spread of
@@ -56,9 +57,11 @@ pub fn bench_many_cells(
             format!("packing.count={}", run.cells),
             format!("packing.vertices={vertices}"),
             "packing.attempts=20000".to_string(),
+            "packing.method=\"compress\"".to_string(),
         ];
         let rc = parse_case_in(CASE, "cases/many-cells.toml", &overrides, None)
             .map_err(|e| e.to_string())?;
+        let pack_s = rc.packing.as_ref().map(|p| p.seconds).unwrap_or(0.0);
         let fraction = rc
             .packing
             .as_ref()
@@ -144,6 +147,7 @@ pub fn bench_many_cells(
             nv.to_string(),
             format!("{l}"),
             format!("{fraction:.3}"),
+            format!("{pack_s:.1}"),
             pairs.to_string(),
             format!("{:.2}", 1e3 * t_forces),
             format!("{:.2}", 1e3 * t_contact),
@@ -166,6 +170,7 @@ pub fn bench_many_cells(
             "vertices".into(),
             "box µm".into(),
             "volume fraction".into(),
+            "packing s".into(),
             "contact pairs".into(),
             "membrane ms".into(),
             "contact ms".into(),
