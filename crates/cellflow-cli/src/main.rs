@@ -88,7 +88,7 @@ enum Command {
         /// What to time: fluid, membrane, levelset, coupling, tank-treading or many-cells.
         name: String,
         /// RBC counts for `many-cells` (each in a 63 µm box, larger where the packing would
-        /// exceed 30 % volume fraction; packed by compression).
+        /// exceed about 30 % volume fraction; packed by compression, its time reported apart).
         #[arg(long, value_delimiter = ',', default_value = "1,8,64,400,800")]
         cells: Vec<usize>,
         /// Cells per side of the grid for `many-cells`.
@@ -218,12 +218,13 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             }
             "many-cells" => {
                 use cellflow_validation::bench_many_cells::{bench_many_cells, ManyCellsRun};
-                // 94 µm³ per RBC; compression packs them to 30 % (800 cells in 63 µm).
+                // About 94 µm³ per RBC (92.3 µm³ at 500 vertices); compression packs them to
+                // 30 %: 800 cells in 63 µm make 29.5 %.
                 let runs: Vec<ManyCellsRun> = cells
                     .iter()
                     .map(|&c| ManyCellsRun {
                         cells: c,
-                        side_um: 63.0_f64.max((c as f64 * 94.0 / 0.30).cbrt().ceil()),
+                        side_um: 63.0_f64.max((c as f64 * 94.0 / 0.30).cbrt().floor()),
                     })
                     .collect();
                 print_table(&bench_many_cells(&runs, grid, vertices, reps)?);

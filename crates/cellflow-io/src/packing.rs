@@ -595,17 +595,20 @@ fn min_image(d: Vec3, lengths: [Real; 3], periodic: [bool; 3]) -> Vec3 {
     Vec3::from_array(s)
 }
 
-/// Minimum image of a difference of less than 1.5 box lengths (points of neighbouring
-/// bins): one comparison per axis.
+/// Minimum image by whole box lengths: one comparison per axis for the usual difference of
+/// less than half a box, a few for points of neighbouring bins (vertices may lie outside the
+/// periodic box by up to a cell radius).
 #[inline]
 fn near_image(d: Vec3, lengths: [Real; 3], periodic: [bool; 3]) -> Vec3 {
     let mut s = d.to_array();
     for a in 0..3 {
-        if periodic[a] {
-            if s[a] > 0.5 * lengths[a] {
-                s[a] -= lengths[a];
-            } else if s[a] < -0.5 * lengths[a] {
-                s[a] += lengths[a];
+        if periodic[a] && s[a].is_finite() {
+            let (l, half) = (lengths[a], 0.5 * lengths[a]);
+            while s[a] > half {
+                s[a] -= l;
+            }
+            while s[a] < -half {
+                s[a] += l;
             }
         }
     }
@@ -714,6 +717,56 @@ impl Bins {
         });
     }
 
+    /// Calls `f` with slot ranges (indices into `items`) that hold every point within `reach`
+    /// of `p` (a superset: whole bins), each slot once; runs of bins along x come as one
+    /// range.
+    fn near_slots_within(&self, p: Vec3, reach: Real, mut f: impl FnMut(std::ops::Range<usize>)) {
+        let q = p.to_array();
+        // Per axis: up to two inclusive bin segments.
+        let mut segs = [[(0i64, -1i64); 2]; 3];
+        for a in 0..3 {
+            let lo = ((q[a] - reach - self.origin[a]) / self.bin[a]).floor();
+            let hi = ((q[a] + reach - self.origin[a]) / self.bin[a]).floor();
+            let (lo, hi) = if lo.is_finite() && hi.is_finite() {
+                (lo as i64, hi as i64)
+            } else {
+                (0, self.nb[a] - 1)
+            };
+            let nb = self.nb[a];
+            segs[a] = if self.periodic[a] {
+                if hi - lo + 1 >= nb {
+                    [(0, nb - 1), (0, -1)]
+                } else {
+                    let l = lo.rem_euclid(nb);
+                    let h = l + (hi - lo);
+                    if h < nb {
+                        [(l, h), (0, -1)]
+                    } else {
+                        [(l, nb - 1), (0, h - nb)]
+                    }
+                }
+            } else {
+                [(lo.clamp(0, nb - 1), hi.clamp(0, nb - 1)), (0, -1)]
+            };
+        }
+        for &(z0, z1) in &segs[2] {
+            for z in z0..=z1 {
+                for &(y0, y1) in &segs[1] {
+                    for y in y0..=y1 {
+                        for &(x0, x1) in &segs[0] {
+                            if x1 < x0 {
+                                continue;
+                            }
+                            let b0 = self.index([x0, y, z]);
+                            let b1 = self.index([x1, y, z]);
+                            f(self.start[b0] as usize..self.start[b1 + 1] as usize);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
     /// Calls `f` with the slot range (indices into `items`) of each of the 27 bins around `p`.
     fn near_slots(&self, p: Vec3, mut f: impl FnMut(std::ops::Range<usize>)) {
         let k = self.key(p);
@@ -784,8 +837,15 @@ struct SweepState {
 }
 
 impl Relaxation<'_> {
+    /// The relaxation's test: every pair at least `(1 + 10⁻⁶) g` apart, no wall excess
+    /// beyond `−10⁻⁶ g` (a margin that the rounding of the Euler angles cannot eat).
     fn clean(&self, st: &SweepState) -> bool {
-        st.min_distance >= self.gap * (1.0 + 1e-9) && st.wall_excess <= 0.0
+        st.min_distance >= self.gap * (1.0 + 1e-6) && st.wall_excess <= -1e-6 * self.gap
+    }
+
+    /// The final test, on the positions rebuilt from the Euler angles.
+    fn clean_final(&self, st: &SweepState) -> bool {
+        st.min_distance >= self.gap * (1.0 + 1e-12) && st.wall_excess <= 0.0
     }
 
     /// Vertex positions of every cell at scale `s`.
@@ -857,7 +917,7 @@ impl Relaxation<'_> {
                 for p in x {
                     let mut push = Vec3::ZERO;
                     let mut m = 0usize;
-                    bins.near_slots(*p, |range| {
+                    bins.near_slots_within(*p, gap_t, |range| {
                         for &(q, o) in &sorted[range] {
                             let o = o as usize;
                             if o == i {
@@ -950,19 +1010,23 @@ impl Relaxation<'_> {
             min_distance: Real::INFINITY,
             wall_excess: Real::NEG_INFINITY,
         };
-        for (i, (t, w, d, e)) in results.into_iter().enumerate() {
-            st.min_distance = st.min_distance.min(d);
-            st.wall_excess = st.wall_excess.max(e);
-            if !measure_only {
-                let mut c = (centres[i] + t).to_array();
-                for a in 0..3 {
-                    if r.periodic[a] {
-                        c[a] = r.origin[a] + (c[a] - r.origin[a]).rem_euclid(r.lengths[a]);
-                    }
+        for (_, _, d, e) in &results {
+            st.min_distance = st.min_distance.min(*d);
+            st.wall_excess = st.wall_excess.max(*e);
+        }
+        // A clean state is kept as it is (the caller stops there).
+        if measure_only || self.clean(&st) {
+            return st;
+        }
+        for (i, (t, w, _, _)) in results.into_iter().enumerate() {
+            let mut c = (centres[i] + t).to_array();
+            for a in 0..3 {
+                if r.periodic[a] {
+                    c[a] = r.origin[a] + (c[a] - r.origin[a]).rem_euclid(r.lengths[a]);
                 }
-                centres[i] = Vec3::from_array(c);
-                quats[i] = (DQuat::from_scaled_axis(w) * quats[i]).normalize();
             }
+            centres[i] = Vec3::from_array(c);
+            quats[i] = (DQuat::from_scaled_axis(w) * quats[i]).normalize();
         }
         st
     }
@@ -1001,7 +1065,7 @@ impl Relaxation<'_> {
 const SWEEPS_PER_STEP: usize = 400;
 
 /// Sweeps without progress after which a growth step is abandoned.
-const STALL_SWEEPS: usize = 80;
+const STALL_SWEEPS: usize = 50;
 
 /// Pair distance the relaxation pushes towards, in gaps (`d* = 1.2 g`).
 const TARGET: Real = 1.2;
@@ -1078,7 +1142,8 @@ fn compress(
         gap,
         target,
         wall_target: r.clearance.map(|c| c + 0.1 * gap),
-        bins: Bins::new(r.origin, r.lengths, r.periodic, target, total_points),
+        // Bins of half the target: the search covers about 2.5 targets per axis, not 3.
+        bins: Bins::new(r.origin, r.lengths, r.periodic, 0.5 * target, total_points),
         points: Vec::with_capacity(total_points),
         owner: Vec::with_capacity(total_points),
         sorted: Vec::with_capacity(total_points),
@@ -1102,7 +1167,7 @@ fn compress(
         } else {
             (centres, quats) = saved.clone();
             ds *= 0.5;
-            if ds < ds0 / 8.0 {
+            if ds < ds0 / 4.0 {
                 return Err(PackError::Stalled {
                     requested: n,
                     scale: s,
@@ -1146,7 +1211,7 @@ fn compress(
         let mut qs = exact.clone();
         let mut cs = centres.clone();
         let st = relax.sweep_at(&positions, 1.0, &mut cs, &mut qs, true);
-        if relax.clean(&st) {
+        if relax.clean_final(&st) {
             out.centers = centres;
             out.rotations = rotations;
             out.positions = positions;
