@@ -24,12 +24,14 @@
 //! `Δs = 0.4 g / R` (no vertex moves more than 0.4 g relative to its centre), and after each
 //! step the overlaps are removed by relaxation sweeps until the no-overlap test of random
 //! sequential addition passes: every vertex pair of different cells at least `g` apart and
-//! every vertex at least `clearance[a]` from the walls. One sweep (Jacobi: every cell sees
-//! the state before the sweep, so the result does not depend on the thread count):
+//! every vertex at least `clearance[a]` from the walls (with a relative margin of 10⁻⁶ `g`,
+//! so that rounding the rotations to Euler angles cannot undo it). A sweep that finds the
+//! state clean leaves it as it is; otherwise (Jacobi: every cell sees the state before the
+//! sweep, so the result does not depend on the thread count):
 //!
 //! * each vertex pair of different cells closer than `d* = 1.2 g` (found through a uniform
-//!   grid of all vertices, bins ≥ d*, rebuilt every sweep by a counting sort; minimum image
-//!   on periodic axes) pushes vertex `k` by `½ (d* − r) n̂` along the pair's unit vector `n̂`
+//!   grid of all vertices, bins ≥ d*, rebuilt every sweep by a stable counting sort, each
+//!   vertex scanning 3 × 3 runs of 3 bins; minimum image on periodic axes) pushes vertex `k` by `½ (d* − r) n̂` along the pair's unit vector `n̂`
 //!   (the whole `(d* − r) n̂` against a fixed cell); a vertex's push `d_k` is the mean of its
 //!   pairs' pushes plus, on a bounded axis, the distance it lies inside `clearance + 0.1 g`;
 //! * each cell takes the rigid motion that fits its pushed vertices best in the weighted
@@ -40,16 +42,21 @@
 //!   `cᵢ ← cᵢ + t` (wrapped into the box on periodic axes), `qᵢ ← exp(ω) qᵢ`.
 //!
 //! A step that is not clean after 400 sweeps, or whose worst violation
-//! `max(g − min distance, wall excess)` has not dropped by 1 % of `g` in 80 sweeps, is undone
-//! and retried with half the growth; below `Δs/8` the compression reports
-//! [`PackError::Stalled`] with the largest size reached. At full size the rotations are
-//! converted to the `[[cells]]` x-y-z Euler angles and the test repeated on the positions
-//! rebuilt from them. A sweep costs `O(vertices)` (a fixed number of neighbour bins per
-//! vertex), so the cost is linear in the cell count at a given fraction. Measured (2-core
-//! machine, shared): 66 RBCs of 400 vertices at 30 % in a periodic (27.2 µm)³ box in 2 s
-//! (190 sweeps); 800 RBCs of 500 vertices at 30 % in (63 µm)³ with walls in y (the
-//! many-cells benchmark) in about 37 s (240 sweeps); the 400-vertex RBCs (gap 0.75 µm) reach
-//! 35 % in the periodic box and stall at 34.6 % when asked for 35 % with another seed.
+//! `max(g − min distance, wall excess)` has not dropped by 1 % of `g` in 50 sweeps, is undone
+//! and retried with half the growth; below `Δs/4` the compression reports
+//! [`PackError::Stalled`] with the largest size reached (the fraction reached is `s³` times
+//! the requested one). At full size the rotations are converted to the `[[cells]]` x-y-z
+//! Euler angles and the test repeated on the positions rebuilt from them. A sweep costs
+//! `O(vertices)` (a fixed number of neighbour bins per vertex, the bin count capped at 8 per
+//! vertex), so at a given fraction the cost is linear in the cell count.
+//!
+//! Measured on the 2-core development machine while other jobs loaded it (CPU time is the
+//! steadier number): 66 RBCs of 400 vertices (gap 0.75 µm) at 30.1 % in a periodic
+//! (27.2 µm)³ box, 178 sweeps, 2.3 s CPU; 77 of them at 35.2 % (the highest reached), 324
+//! sweeps, 4.6 s CPU, while asked for 40 % or 45 % the compression stalls at 32–34 % (the
+//! growth path depends on the count); 800 RBCs of 500 vertices (gap 0.67 µm) at 29.5 % in
+//! the many-cells benchmark's (63 µm)³ box with walls in y, 206 sweeps, 29 s CPU (35–88 s
+//! wall); 900 there (33.2 %), 347 sweeps, 53 s CPU (65 s wall).
 //!
 //! **Check.** [`check_packing`] verifies a packing with meshes: no vertex pair of different
 //! cells closer than the gap (vertex grid), no vertex inside another cell's closed mesh (a
@@ -1073,6 +1080,9 @@ const TARGET: Real = 1.2;
 /// Over-relaxation of the rigid-body fit (`ω = 1.5`).
 const OVER_RELAXATION: Real = 1.5;
 
+/// Side of the vertex bins of the relaxation, in push ranges `d*`.
+const BIN: Real = 1.0;
+
 /// Growth per step at the farthest vertex, in gaps (`Δs R ≤ 0.4 g`).
 const GROWTH: Real = 0.4;
 
@@ -1142,8 +1152,9 @@ fn compress(
         gap,
         target,
         wall_target: r.clearance.map(|c| c + 0.1 * gap),
-        // Bins of half the target: the search covers about 2.5 targets per axis, not 3.
-        bins: Bins::new(r.origin, r.lengths, r.periodic, 0.5 * target, total_points),
+        // Bins of the push range: the search scans 3 × 3 runs of 3 bins along x (finer bins
+        // scan fewer points but miss the cache on the larger bin index: measured slower).
+        bins: Bins::new(r.origin, r.lengths, r.periodic, BIN * target, total_points),
         points: Vec::with_capacity(total_points),
         owner: Vec::with_capacity(total_points),
         sorted: Vec::with_capacity(total_points),
