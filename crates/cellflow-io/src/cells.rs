@@ -1076,11 +1076,15 @@ pub fn expand_packing(
         .collect();
     let frac = |n: usize| n as Real * volume / box_volume;
     let clock = std::time::Instant::now();
+    let asked = match requested {
+        Some(f) => format!("{f}"),
+        None => format!("{:.4}", frac(count)),
+    };
     let packed = pack(x, mean_edge, &fixed_x, &request).map_err(|e| {
         let msg = match &e {
             PackError::Jammed { placed, .. } => format!(
                 "{e} (requested volume fraction {}, reached {:.4}){}",
-                requested.unwrap_or_else(|| frac(count)),
+                asked,
                 frac(*placed),
                 if method == PackMethodName::Rsa {
                     "; packing.method = \"compress\" packs denser (RBCs to above 30 %)"
@@ -1090,7 +1094,7 @@ pub fn expand_packing(
             ),
             PackError::Stalled { volume_ratio, .. } => format!(
                 "{e} (requested volume fraction {}, reached {:.4})",
-                requested.unwrap_or_else(|| frac(count)),
+                asked,
                 frac(count) * volume_ratio
             ),
             PackError::Invalid(_) => e.to_string(),

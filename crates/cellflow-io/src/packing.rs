@@ -56,7 +56,8 @@
 //! sweeps, 4.6 s CPU, while asked for 40 % or 45 % the compression stalls at 32–34 % (the
 //! growth path depends on the count); 800 RBCs of 500 vertices (gap 0.67 µm) at 29.5 % in
 //! the many-cells benchmark's (63 µm)³ box with walls in y, 206 sweeps, 29 s CPU (35–88 s
-//! wall); 900 there (33.2 %), 347 sweeps, 53 s CPU (65 s wall).
+//! wall); 900 there (33.2 %), 347 sweeps, 53 s CPU (65 s wall); 1000 there (36.9 %) stall
+//! at 34.9 % after 782 sweeps, 131 s CPU (258 s wall).
 //!
 //! **Check.** [`check_packing`] verifies a packing with meshes: no vertex pair of different
 //! cells closer than the gap (vertex grid), no vertex inside another cell's closed mesh (a
