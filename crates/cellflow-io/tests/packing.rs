@@ -451,3 +451,48 @@ fn measure_compression() {
         Err(e) => eprintln!("failed after {:.2} s: {e}", t.elapsed().as_secs_f64()),
     }
 }
+
+#[test]
+fn compression_packs_around_explicit_cells() {
+    // One explicit RBC at the centre of the shipped channel, 15 % packed around it.
+    let text = CASE.replace("count = 8\n", "").replace(
+        "[packing]",
+        "[[cells]]\nshape = \"rbc\"\nvertices = 100\ncenter = [\"0 um\", \"0 um\", \"0 um\"]\n\n[packing]",
+    );
+    let rc = load_text(
+        &text,
+        &[
+            "packing.volume_fraction=0.15",
+            "packing.vertices=100",
+            "packing.method=\"compress\"",
+        ],
+    )
+    .unwrap();
+    let p = rc.packing.as_ref().unwrap();
+    eprintln!(
+        "{} packed around 1: fraction {:.4}, {} sweeps; {}",
+        p.count, p.achieved_fraction, p.sweeps, p.check
+    );
+    assert!(p.check.passed() && p.sweeps > 0, "{}", p.check);
+    assert_eq!(rc.cells.len(), p.count + 1);
+    // The explicit cell against every packed one, all pairs.
+    let l = rc.grid.lengths();
+    let lu = rc.cells[0].length_unit;
+    let mut best = Real::INFINITY;
+    for b in &rc.cells[1..] {
+        for x in &rc.cells[0].positions {
+            for y in &b.positions {
+                let mut d = (*x - *y).to_array();
+                for ax in [0, 2] {
+                    d[ax] -= l[ax] * (d[ax] / l[ax]).round();
+                }
+                best = best.min(Vec3::from_array(d).length() * lu);
+            }
+        }
+    }
+    assert!(
+        best >= p.gap,
+        "explicit cell {best} um from a packed one, gap {}",
+        p.gap
+    );
+}
