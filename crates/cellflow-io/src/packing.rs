@@ -29,9 +29,12 @@
 //! state clean leaves it as it is; otherwise (Jacobi: every cell sees the state before the
 //! sweep, so the result does not depend on the thread count):
 //!
-//! * each vertex pair of different cells closer than `d* = 1.2 g` (found through a uniform
-//!   grid of all vertices, bins ≥ d*, rebuilt every sweep by a stable counting sort, each
-//!   vertex scanning 3 × 3 runs of 3 bins; minimum image on periodic axes) pushes vertex `k` by `½ (d* − r) n̂` along the pair's unit vector `n̂`
+//! * each vertex pair of different cells closer than `d* = 1.2 g` (found in Verlet lists:
+//!   per vertex the vertices of other cells within `d* + 0.4 g`, built through a uniform
+//!   grid of all vertices with bins ≥ d* + 0.4 g filled by a stable counting sort, each
+//!   vertex scanning 3 × 3 runs of 3 bins; rebuilt when any vertex has moved more than
+//!   0.2 g since, which every sweep checks, so no pair closer than `d*` is missed; minimum
+//!   image on periodic axes) pushes vertex `k` by `½ (d* − r) n̂` along the pair's unit vector `n̂`
 //!   (the whole `(d* − r) n̂` against a fixed cell); a vertex's push `d_k` is the mean of its
 //!   pairs' pushes plus, on a bounded axis, the distance it lies inside `clearance + 0.1 g`;
 //! * each cell takes the rigid motion that fits its pushed vertices best in the weighted
@@ -47,17 +50,19 @@
 //! [`PackError::Stalled`] with the largest size reached (the fraction reached is `s³` times
 //! the requested one). At full size the rotations are converted to the `[[cells]]` x-y-z
 //! Euler angles and the test repeated on the positions rebuilt from them. A sweep costs
-//! `O(vertices)` (a fixed number of neighbour bins per vertex, the bin count capped at 8 per
-//! vertex), so at a given fraction the cost is linear in the cell count.
+//! `O(vertices)` (a bounded number of list entries per vertex; a rebuild scans a fixed
+//! number of bins per vertex, the bin count capped at 8 per vertex), so at a given fraction
+//! the cost is linear in the cell count.
 //!
 //! Measured on the 2-core development machine while other jobs loaded it (CPU time is the
 //! steadier number): 66 RBCs of 400 vertices (gap 0.75 µm) at 30.1 % in a periodic
-//! (27.2 µm)³ box, 178 sweeps, 2.3 s CPU; 77 of them at 35.2 % (the highest reached), 324
-//! sweeps, 4.6 s CPU, while asked for 40 % or 45 % the compression stalls at 32–34 % (the
-//! growth path depends on the count); 800 RBCs of 500 vertices (gap 0.67 µm) at 29.5 % in
-//! the many-cells benchmark's (63 µm)³ box with walls in y, 206 sweeps, 29 s CPU (35–88 s
-//! wall); 900 there (33.2 %), 347 sweeps, 53 s CPU (65 s wall); 1000 there (36.9 %) stall
-//! at 34.9 % after 782 sweeps, 131 s CPU (258 s wall).
+//! (27.2 µm)³ box, 184 sweeps, 1.1 s CPU (1.3–2 s wall); 77 of them at 35.2 % (the highest
+//! reached), 305 sweeps, 1.8 s CPU, while asked for 40 % or 45 % the compression stalls at
+//! 32–34 % (the growth path depends on the count); 800 RBCs of 500 vertices (gap 0.67 µm) at
+//! 29.5 % in the many-cells benchmark's (63 µm)³ box with walls in y, 213 sweeps, 20 s CPU
+//! (33–37 s wall); 900 there (33.2 %), 360 sweeps, 33 s CPU; 1000 there (36.9 %) stalled at
+//! 34.9 % after 782 sweeps and 131 s CPU (measured before the Verlet lists, which halved the
+//! cost per sweep).
 //!
 //! **Check.** [`check_packing`] verifies a packing with meshes: no vertex pair of different
 //! cells closer than the gap (vertex grid), no vertex inside another cell's closed mesh (a
@@ -546,50 +551,32 @@ pub fn min_cell_distance(
     periodic: [bool; 3],
     reach: Real,
 ) -> Real {
-    let (bin, nb) = bins_for(lengths, reach, periodic);
-    let mut grid: HashMap<[i64; 3], Vec<(usize, Vec3)>> = HashMap::new();
+    let mut points = Vec::new();
+    let mut owner = Vec::new();
     for (c, x) in cells.iter().enumerate() {
-        for p in x {
-            grid.entry(key(*p, origin, bin, nb, periodic))
-                .or_default()
-                .push((c, *p));
-        }
+        points.extend_from_slice(x);
+        owner.extend(std::iter::repeat_n(c, x.len()));
     }
-    let wrap = |d: Vec3| -> Vec3 {
-        let mut s = d.to_array();
-        for a in 0..3 {
-            if periodic[a] {
-                s[a] -= lengths[a] * (s[a] / lengths[a]).round();
-            }
-        }
-        Vec3::from_array(s)
-    };
-    let mut best = Real::INFINITY;
-    for (c, x) in cells.iter().enumerate() {
-        for p in x {
-            let k = key(*p, origin, bin, nb, periodic);
-            let (xs, mx) = axis_neighbours(k[0], nb[0], periodic[0]);
-            let (ys, my) = axis_neighbours(k[1], nb[1], periodic[1]);
-            let (zs, mz) = axis_neighbours(k[2], nb[2], periodic[2]);
-            for &z in &zs[..mz] {
-                for &y in &ys[..my] {
-                    for &xx in &xs[..mx] {
-                        if let Some(list) = grid.get(&[xx, y, z]) {
-                            for (d, q) in list {
-                                if *d != c {
-                                    let s = wrap(*q - *p).length();
-                                    if s < reach {
-                                        best = best.min(s);
-                                    }
-                                }
-                            }
-                        }
+    let mut bins = Bins::new(origin, lengths, periodic, reach, points.len());
+    bins.fill(&points);
+    let reach2 = reach * reach;
+    let best = points
+        .par_iter()
+        .enumerate()
+        .map(|(k, p)| {
+            let mut best = Real::INFINITY;
+            bins.near(*p, |j| {
+                if owner[j] != owner[k] {
+                    let s = near_image(points[j] - *p, lengths, periodic).length_squared();
+                    if s < reach2 {
+                        best = best.min(s);
                     }
                 }
-            }
-        }
-    }
-    best
+            });
+            best
+        })
+        .reduce(|| Real::INFINITY, Real::min);
+    best.sqrt()
 }
 
 /// Minimum image of `d` on the periodic axes.
@@ -833,7 +820,12 @@ struct Relaxation<'a> {
     bins: Bins,
     points: Vec<Vec3>,
     owner: Vec<u32>,
-    sorted: Vec<(Vec3, u32)>,
+    /// Verlet skin (`0.4 g`).
+    skin: Real,
+    /// Points when the lists were built.
+    reference: Vec<Vec3>,
+    /// Per moving cell: offsets per vertex into its partner list (global point indices).
+    lists: Vec<(Vec<u32>, Vec<u32>)>,
 }
 
 /// What one sweep measured (before its update).
@@ -899,17 +891,18 @@ impl Relaxation<'_> {
             self.points.extend_from_slice(x);
             self.owner.extend(std::iter::repeat_n(i as u32, x.len()));
         }
-        self.bins.fill(&self.points);
-        // The points in bin order, for contiguous reads.
-        self.sorted.clear();
-        self.sorted.extend(
-            self.bins
-                .items
-                .iter()
-                .map(|&k| (self.points[k as usize], self.owner[k as usize])),
-        );
+        let moving = n * self.local.len();
+        let half_skin2 = (0.5 * self.skin).powi(2);
+        let stale = self.reference.len() != self.points.len()
+            || self.points[..moving]
+                .par_iter()
+                .zip(self.reference[..moving].par_iter())
+                .any(|(p, q)| (*p - *q).length_squared() > half_skin2);
+        if stale {
+            self.rebuild_lists(n);
+        }
         let (gap_t, target2) = (self.target, self.target * self.target);
-        let (sorted, bins) = (&self.sorted, &self.bins);
+        let (points, owner, lists) = (&self.points, &self.owner, &self.lists);
         let wall_target = self.wall_target;
         let step_limit = 0.25 * self.gap;
         let rot_limit = step_limit / (s * self.radius).max(1e-300);
@@ -922,15 +915,13 @@ impl Relaxation<'_> {
                 let c = centres[i];
                 // Contact vertices: offset from the centre and wanted displacement.
                 let mut contacts: Vec<(Vec3, Vec3)> = Vec::new();
-                for p in x {
+                let (offsets, partners) = &lists[i];
+                for (k, p) in x.iter().enumerate() {
                     let mut push = Vec3::ZERO;
                     let mut m = 0usize;
-                    bins.near_slots_within(*p, gap_t, |range| {
-                        for &(q, o) in &sorted[range] {
-                            let o = o as usize;
-                            if o == i {
-                                continue;
-                            }
+                    {
+                        for &j in &partners[offsets[k] as usize..offsets[k + 1] as usize] {
+                            let (q, o) = (points[j as usize], owner[j as usize] as usize);
                             let d = near_image(*p - q, r.lengths, r.periodic);
                             let d2 = d.length_squared();
                             if d2 < target2 {
@@ -947,7 +938,7 @@ impl Relaxation<'_> {
                                 m += 1;
                             }
                         }
-                    });
+                    }
                     let mut want = if m > 0 { push / m as Real } else { Vec3::ZERO };
                     let mut touched = m > 0;
                     let q = p.to_array();
@@ -1037,6 +1028,42 @@ impl Relaxation<'_> {
             quats[i] = (DQuat::from_scaled_axis(w) * quats[i]).normalize();
         }
         st
+    }
+
+    /// Verlet lists: for every vertex of the `n` moving cells, the points of other cells
+    /// within `d* + skin` (through the vertex grid); valid while no vertex has moved more
+    /// than half the skin since (checked every sweep), so every pair closer than `d*` is in
+    /// them.
+    fn rebuild_lists(&mut self, n: usize) {
+        self.bins.fill(&self.points);
+        self.reference.clone_from(&self.points);
+        let reach = self.target + self.skin;
+        let reach2 = reach * reach;
+        let nv = self.local.len();
+        let (points, owner, bins, r) = (&self.points, &self.owner, &self.bins, self.r);
+        self.lists = (0..n)
+            .into_par_iter()
+            .map(|i| {
+                let mut offsets = Vec::with_capacity(nv + 1);
+                let mut partners = Vec::new();
+                offsets.push(0u32);
+                for p in &points[i * nv..(i + 1) * nv] {
+                    bins.near_slots_within(*p, reach, |range| {
+                        for &j in &bins.items[range] {
+                            if owner[j as usize] as usize != i
+                                && near_image(*p - points[j as usize], r.lengths, r.periodic)
+                                    .length_squared()
+                                    < reach2
+                            {
+                                partners.push(j);
+                            }
+                        }
+                    });
+                    offsets.push(partners.len() as u32);
+                }
+                (offsets, partners)
+            })
+            .collect();
     }
 
     /// Sweeps at scale `s` until clean, `limit` sweeps, or no progress: the worst violation
@@ -1155,10 +1182,18 @@ fn compress(
         wall_target: r.clearance.map(|c| c + 0.1 * gap),
         // Bins of the push range: the search scans 3 × 3 runs of 3 bins along x (finer bins
         // scan fewer points but miss the cache on the larger bin index: measured slower).
-        bins: Bins::new(r.origin, r.lengths, r.periodic, BIN * target, total_points),
+        bins: Bins::new(
+            r.origin,
+            r.lengths,
+            r.periodic,
+            BIN * (target + 0.4 * gap),
+            total_points,
+        ),
         points: Vec::with_capacity(total_points),
         owner: Vec::with_capacity(total_points),
-        sorted: Vec::with_capacity(total_points),
+        skin: 0.4 * gap,
+        reference: Vec::new(),
+        lists: Vec::new(),
     };
     // Grow by at most 0.4 gaps at the farthest vertex per step.
     let ds0 = (GROWTH * gap / radius).min(0.1);
