@@ -1108,7 +1108,7 @@ const TARGET: Real = 1.2;
 /// Over-relaxation of the rigid-body fit (`ω = 1.5`).
 const OVER_RELAXATION: Real = 1.5;
 
-/// Side of the vertex bins of the relaxation, in push ranges `d*`.
+/// Side of the vertex bins of the Verlet-list builds, in list ranges `d* + skin`.
 const BIN: Real = 1.0;
 
 /// Growth per step at the farthest vertex, in gaps (`Δs R ≤ 0.4 g`).
@@ -1180,8 +1180,8 @@ fn compress(
         gap,
         target,
         wall_target: r.clearance.map(|c| c + 0.1 * gap),
-        // Bins of the push range: the search scans 3 × 3 runs of 3 bins along x (finer bins
-        // scan fewer points but miss the cache on the larger bin index: measured slower).
+        // Bins of the list range: a build scans 3 × 3 runs of 3 bins along x (half-size bins
+        // scanned fewer points but missed the cache on the larger bin index: measured slower).
         bins: Bins::new(
             r.origin,
             r.lengths,
