@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 mod coupled_run;
 mod health;
 mod mesh_cmd;
+mod pack_cmd;
 mod restart;
 
 #[derive(Parser)]
@@ -75,6 +76,21 @@ enum Command {
         #[arg(long)]
         no_probe: bool,
     },
+    /// Run the `[packing]` of a case and write the placed cells as `[[cells]]` entries
+    /// (centre and rotation) that can replace the section; prints the fraction, gap and time.
+    Pack {
+        /// The case file (TOML) with a `[packing]` section.
+        case: PathBuf,
+        /// The file to write the `[[cells]]` entries to.
+        #[arg(long)]
+        out: PathBuf,
+        /// Override a case-file value, e.g. --set packing.seed=2.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Overwrite an existing output file.
+        #[arg(long)]
+        force: bool,
+    },
     /// Timing runs: `fluid` (projection step and solvers), `membrane` (membrane forces),
     /// `levelset` (level-set bending), `coupling` (spreading/interpolation, coupled step),
     /// `tank-treading` (one step of the paper's tank-treading case at 80³, its split),
@@ -82,8 +98,8 @@ enum Command {
     Bench {
         /// What to time: fluid, membrane, levelset, coupling, tank-treading or many-cells.
         name: String,
-        /// RBC counts for `many-cells` (each in a 63 µm box, larger where random packing
-        /// cannot reach the count: at most 15 % volume fraction).
+        /// RBC counts for `many-cells` (each in a 63 µm box, larger where the packing would
+        /// exceed about 30 % volume fraction; packed by compression, its time reported apart).
         #[arg(long, value_delimiter = ',', default_value = "1,8,64,400,800")]
         cells: Vec<usize>,
         /// Cells per side of the grid for `many-cells`.
@@ -181,6 +197,15 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Pack {
+            case,
+            out,
+            set,
+            force,
+        } => {
+            pack_cmd::run(&case, &out, &set, force)?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Bench {
             name,
             sizes,
@@ -213,12 +238,13 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             }
             "many-cells" => {
                 use cellflow_validation::bench_many_cells::{bench_many_cells, ManyCellsRun};
-                // 94 µm³ per RBC; random packing jams near 16 %.
+                // About 94 µm³ per RBC (92.3 µm³ at 500 vertices); compression packs them to
+                // 30 %: 800 cells in 63 µm make 29.5 %.
                 let runs: Vec<ManyCellsRun> = cells
                     .iter()
                     .map(|&c| ManyCellsRun {
                         cells: c,
-                        side_um: 63.0_f64.max((c as f64 * 94.0 / 0.15).cbrt().ceil()),
+                        side_um: 63.0_f64.max((c as f64 * 94.0 / 0.30).cbrt().floor()),
                     })
                     .collect();
                 print_table(&bench_many_cells(&runs, grid, vertices, reps)?);
