@@ -439,3 +439,42 @@ fn dlm_holds_the_contact_force_in_the_solid_equation() {
     // The repulsion pushes the membranes apart: farther at the end than without it.
     assert!(last > last0 + 0.02 * rc, "no repulsion: {last} vs {last0}");
 }
+
+#[test]
+fn parallel_bin_build_equals_all_pairs_with_many_vertices() {
+    // Enough vertices and bins that the per-layer sort is split into parallel tasks
+    // (30 × 25 layers of 30 × 20 bins, 16 000 vertices), walls on.
+    let grid = channel_grid();
+    let mut rng = Rng(77);
+    let cells = random_cells(&mut rng, 32, 500, &grid);
+    let params = ContactParams {
+        strength: 0.5,
+        cutoff: 0.2,
+        walls: true,
+    };
+    let mut ct = Contact::new(&grid, params).unwrap();
+    let st = ct.evaluate(cells.iter().map(|x| x.as_slice()));
+    let mut reference = Vec::new();
+    let e_ref = ct.brute_force(&slices(&cells), &mut reference);
+    assert!(st.pairs > 1000, "{} pairs", st.pairs);
+    let scale = max_norm(&reference);
+    let err = ct
+        .all_forces()
+        .iter()
+        .zip(&reference)
+        .map(|(a, b)| (*a - *b).length())
+        .fold(0.0, Real::max)
+        / scale;
+    let e_err = (st.energy - e_ref).abs() / e_ref;
+    assert!(
+        err <= 1e-13 && e_err <= 1e-12,
+        "force error {err:.2e}, energy error {e_err:.2e}"
+    );
+    // A second evaluation with fewer vertices (buffers shrink in use, not in storage)
+    // gives the result of a fresh evaluator, bit for bit.
+    let few = &cells[..5];
+    ct.evaluate(few.iter().map(|x| x.as_slice()));
+    let mut fresh = Contact::new(&grid, params).unwrap();
+    fresh.evaluate(few.iter().map(|x| x.as_slice()));
+    assert_eq!(ct.all_forces(), fresh.all_forces());
+}

@@ -370,3 +370,142 @@ fn vertices_near_walls_or_outside_are_refused_by_name() {
     // Exactly at the clearance is allowed; periodic axes accept any position.
     t.locate(&[Vec3::new(-3.0, 2.0 * h, 7.5)], &mut st).unwrap();
 }
+
+/// Eight "cells" of `per` vertices each on a sphere shell of radius 4h (like a membrane),
+/// centred so that several cross the periodic boundaries in x and z (z is the slab axis).
+fn shell_cells(grid: &Grid, per: usize, rng: &mut Lcg) -> Vec<Vec<Vec3>> {
+    let o = grid.origin();
+    let l = grid.lengths();
+    let h = grid.h();
+    let r = 4.0 * h[0];
+    let centres = [
+        [0.5, 0.5, 0.5],
+        [0.01, 0.3, 0.5],  // across x = 0
+        [0.5, 0.7, 0.995], // across z = L
+        [0.99, 0.5, 0.02], // across both
+        [0.25, 0.4, 0.13], // a slab boundary (z = 8h)
+        [0.7, 0.6, 0.38],
+        [0.26, 0.42, 0.14], // overlapping the fifth
+        [0.6, 0.5, 0.75],
+    ];
+    centres
+        .iter()
+        .map(|c| {
+            (0..per)
+                .map(|_| {
+                    let z = 2.0 * rng.next() - 1.0;
+                    let phi = 2.0 * std::f64::consts::PI * rng.next();
+                    let s = (1.0 - z * z).sqrt();
+                    Vec3::new(
+                        o[0] + c[0] * l[0] + r * s * phi.cos(),
+                        o[1] + c[1] * l[1] + r * s * phi.sin(),
+                        o[2] + c[2] * l[2] + r * z,
+                    )
+                })
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn spreading_all_cells_in_one_pass_equals_spreading_them_one_by_one() {
+    let grid = Grid::new(
+        [64, 48, 64],
+        [1.0, 0.75, 1.0],
+        [0.0; 3],
+        [Topology::Periodic, Topology::Bounded, Topology::Periodic],
+    )
+    .unwrap();
+    let mut rng = Lcg(2024);
+    let per = 700; // below the parallel threshold per cell, above it in all (5600)
+    let cells = shell_cells(&grid, per, &mut rng);
+    let forces: Vec<Vec<Vec3>> = cells
+        .iter()
+        .map(|x| {
+            x.iter()
+                .map(|_| Vec3::new(rng.next() - 0.5, rng.next() - 0.5, rng.next() - 0.5))
+                .collect()
+        })
+        .collect();
+    let t = Transfer::new(&grid, Kernel::Cosine4);
+    let stencils: Vec<Stencils> = cells
+        .iter()
+        .map(|x| {
+            let mut st = Stencils::new();
+            t.locate(x, &mut st).unwrap();
+            st
+        })
+        .collect();
+    let one_pass = |threads: usize| -> MacVector {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut sf = MacVector::zeros(&grid);
+            t.spread_sets(
+                stencils.len(),
+                |c| (&stencils[c], forces[c].as_slice()),
+                &mut sf,
+            );
+            sf
+        })
+    };
+    let a = one_pass(1);
+    // Bitwise the same for any thread count.
+    assert_eq!(a, one_pass(2));
+    assert_eq!(a, one_pass(3));
+    assert_eq!(a, one_pass(4));
+    // Cell after cell (each cell is below the threshold: serial), and Σ|terms| per face.
+    let mut serial = MacVector::zeros(&grid);
+    let mut mass = MacVector::zeros(&grid);
+    for (st, f) in stencils.iter().zip(&forces) {
+        t.spread(st, f, &mut serial);
+        let fa: Vec<Vec3> = f.iter().map(|v| v.abs()).collect();
+        t.spread(st, &fa, &mut mass);
+    }
+    assert!(a.max_abs() > 0.0);
+    // Only the order of the sum at each face differs: |Δ| ≤ 1e-13 Σ|terms| (the cosine
+    // weights are positive, so spreading |F| gives Σ|terms| at every face).
+    let mut worst: Real = 0.0;
+    for (p, (q, m)) in [
+        (a.x.data(), (serial.x.data(), mass.x.data())),
+        (a.y.data(), (serial.y.data(), mass.y.data())),
+        (a.z.data(), (serial.z.data(), mass.z.data())),
+    ] {
+        for ((p, q), m) in p.iter().zip(q).zip(m) {
+            let d = (p - q).abs();
+            assert!(d <= 1e-13 * m, "one pass {p} vs serial {q} (Σ|terms| {m})");
+            if *m > 0.0 {
+                worst = worst.max(d / m);
+            }
+        }
+    }
+    println!("one pass vs cell after cell: max |Δ|/Σ|terms| = {worst:.2e}");
+    // Adjoint to the interpolation at every cell's vertices.
+    let u = wavy_field(&grid, 0.3);
+    let lhs = dot(&grid, &a, &u);
+    let (mut rhs, mut scale) = (0.0, 0.0);
+    for (st, f) in stencils.iter().zip(&forces) {
+        let mut iu = vec![Vec3::ZERO; f.len()];
+        t.interpolate(st, &u, &mut iu);
+        for (fk, uk) in f.iter().zip(&iu) {
+            rhs += fk.dot(*uk);
+            scale += fk.length() * uk.length();
+        }
+    }
+    assert!(
+        (lhs - rhs).abs() <= 1e-12 * scale,
+        "⟨SF,u⟩ = {lhs}, ⟨F,Iu⟩ = {rhs}"
+    );
+    // One set through `spread_sets` is `spread` bitwise; clearing the touched faces of all
+    // sets in one pass leaves the field zero.
+    let mut one = MacVector::zeros(&grid);
+    t.spread_sets(1, |_| (&stencils[0], forces[0].as_slice()), &mut one);
+    let mut direct = MacVector::zeros(&grid);
+    t.spread(&stencils[0], &forces[0], &mut direct);
+    assert_eq!(one, direct);
+    let mut cleared = a.clone();
+    t.clear_touched_sets(stencils.len(), |c| &stencils[c], &mut cleared);
+    assert_eq!(cleared.max_abs(), 0.0);
+}

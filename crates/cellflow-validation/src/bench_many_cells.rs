@@ -6,7 +6,8 @@
 //! 2 warm-up steps, `reps` coupled steps are timed (whole step and its fluid part); then, on
 //! the same positions, `reps` evaluations of each piece of the cell part, exactly as the
 //! step calls them: membrane forces of every cell, the contact repulsion, locate + spread of
-//! the nodal forces, and locate + interpolation of the velocity. Cost per vertex-step is the
+//! the nodal forces (all cells in one slab-coloured parallel pass), and locate +
+//! interpolation of the velocity. Cost per vertex-step is the
 //! sum of the four over the total vertex count.
 
 use std::time::Instant;
@@ -123,9 +124,11 @@ pub fn bench_many_cells(
         let t_locate = t.elapsed().as_secs_f64() / reps as f64;
         let t = Instant::now();
         for _ in 0..reps {
-            for (st, f) in stencils.iter().zip(&forces) {
-                transfer.spread(st, f, &mut out);
-            }
+            transfer.spread_sets(
+                stencils.len(),
+                |c| (&stencils[c], forces[c].as_slice()),
+                &mut out,
+            );
         }
         let t_spread = t.elapsed().as_secs_f64() / reps as f64;
         let u = &state.fluid.u;

@@ -29,6 +29,16 @@
 //! `O(N)` for `N` vertices at bounded density. All buffers live in [`Contact`] and grow only
 //! when `N` grows: an evaluation allocates nothing after the first.
 //!
+//! **Parallel build.** The wrap and the bin of every vertex are computed in parallel. The
+//! counting sort is done in two stable passes: first (serial, one bucket per z layer of
+//! bins) by layer, then each layer on its own (in parallel over layers, split recursively
+//! with `rayon::join`): its bin counts, their prefix sum offset by the layer's first slot,
+//! the scatter into the sorted order (with the sorted positions and owners) and the bin
+//! owners. A layer owns a contiguous range of bins and of sorted slots, so tasks write
+//! disjoint memory; since both passes are stable, the order is exactly that of one global
+//! stable counting sort by bin index (bins ascending, vertices within a bin in global
+//! order), whatever the thread count.
+//!
 //! **Determinism.** Forces are *gathered*: each vertex sums its own pair forces in a fixed
 //! order (bins in index order, vertices within a bin in global order), independent of how
 //! the vertices are split among threads; energies and counts are reduced serially. Results
@@ -84,6 +94,10 @@ pub struct Contact {
     /// Per bin: the one cell owning all its vertices, [`EMPTY`] or [`MIXED`].
     bin_owner: Vec<u32>,
     sorted: Vec<u32>,
+    /// Vertices sorted by z layer of bins, and the layer boundaries in it.
+    by_layer: Vec<u32>,
+    layer_start: Vec<usize>,
+    layer_cursor: Vec<usize>,
     spos: Vec<Vec3>,
     sowner: Vec<u32>,
     sout: Vec<(Vec3, Real, Real, u32, u32)>,
@@ -149,6 +163,9 @@ impl Contact {
             bin_start: Vec::new(),
             bin_owner: Vec::new(),
             sorted: Vec::new(),
+            by_layer: Vec::new(),
+            layer_start: Vec::new(),
+            layer_cursor: Vec::new(),
             spos: Vec::new(),
             sowner: Vec::new(),
             sout: Vec::new(),
@@ -214,76 +231,77 @@ impl Contact {
     where
         I: IntoIterator<Item = &'a [Vec3]>,
     {
-        // Flatten with owners; positions wrapped into the box on periodic axes.
+        // Flatten with owners.
         self.offsets.clear();
         self.offsets.push(0);
         self.pos.clear();
         self.owner.clear();
         for (c, x) in cells.into_iter().enumerate() {
-            for p in x {
-                let mut q = p.to_array();
-                for a in 0..3 {
-                    if self.periodic[a] {
-                        let l = self.length[a];
-                        let mut t = (q[a] - self.origin[a]).rem_euclid(l);
-                        if t >= l {
-                            t = 0.0;
-                        }
-                        q[a] = self.origin[a] + t;
-                    }
-                }
-                self.pos.push(Vec3::from_array(q));
-                self.owner.push(c as u32);
-            }
+            self.pos.extend_from_slice(x);
+            self.owner.extend(std::iter::repeat_n(c as u32, x.len()));
             self.offsets.push(self.pos.len());
         }
         let n = self.pos.len();
         self.choose_bins(n);
-        let nbins = self.nb[0] * self.nb[1] * self.nb[2];
-        // Counting sort into bins.
-        self.bin_start.clear();
+        let geo = self.geometry();
+        let nbins = geo.nb[0] * geo.nb[1] * geo.nb[2];
+        let plane = geo.nb[0] * geo.nb[1];
+        let layers = geo.nb[2];
+        // Positions wrapped into the box on periodic axes, and their bins (parallel).
+        self.bin_of.resize(n, 0);
+        self.pos
+            .par_chunks_mut(CHUNK)
+            .zip(self.bin_of.par_chunks_mut(CHUNK))
+            .for_each(|(ps, bs)| {
+                for (p, b) in ps.iter_mut().zip(bs) {
+                    *p = geo.wrap(*p);
+                    *b = geo.bin_index(*p) as u32;
+                }
+            });
+        // Stable counting sort by z layer of bins (few buckets, serial).
+        self.layer_start.clear();
+        self.layer_start.resize(layers + 1, 0);
+        for &b in &self.bin_of {
+            self.layer_start[b as usize / plane + 1] += 1;
+        }
+        for z in 0..layers {
+            self.layer_start[z + 1] += self.layer_start[z];
+        }
+        self.layer_cursor.clear();
+        self.layer_cursor
+            .extend_from_slice(&self.layer_start[..layers]);
+        self.by_layer.resize(n, 0);
+        for (i, &b) in self.bin_of.iter().enumerate() {
+            let z = b as usize / plane;
+            self.by_layer[self.layer_cursor[z]] = i as u32;
+            self.layer_cursor[z] += 1;
+        }
+        // Within each layer (in parallel over layers, each writing its own bins and its own
+        // vertex range): stable counting sort into bins, sorted positions and owners, bin
+        // owners. The order is the one of a global stable counting sort by bin.
         self.bin_start.resize(nbins + 1, 0);
-        self.bin_of.clear();
-        for i in 0..n {
-            let b = self.bin_index(self.pos[i]);
-            self.bin_of.push(b as u32);
-            self.bin_start[b + 1] += 1;
-        }
-        for b in 0..nbins {
-            self.bin_start[b + 1] += self.bin_start[b];
-        }
-        self.sorted.clear();
-        self.sorted.resize(n, 0);
-        // Fill with a moving cursor per bin (use bin_start shifted, then restore).
-        for i in 0..n {
-            let b = self.bin_of[i] as usize;
-            let slot = self.bin_start[b] as usize;
-            self.sorted[slot] = i as u32;
-            self.bin_start[b] += 1;
-        }
-        for b in (1..=nbins).rev() {
-            self.bin_start[b] = self.bin_start[b - 1];
-        }
-        self.bin_start[0] = 0;
-        self.spos.clear();
-        self.sowner.clear();
-        for &i in &self.sorted {
-            self.spos.push(self.pos[i as usize]);
-            self.sowner.push(self.owner[i as usize]);
-        }
-        // Bins holding only one cell's vertices let that cell's vertices skip them.
-        self.bin_owner.clear();
         self.bin_owner.resize(nbins, EMPTY);
-        for b in 0..nbins {
-            let (lo, hi) = (self.bin_start[b] as usize, self.bin_start[b + 1] as usize);
-            if lo < hi {
-                let o = self.sowner[lo];
-                self.bin_owner[b] = if self.sowner[lo..hi].iter().all(|&x| x == o) {
-                    o
-                } else {
-                    MIXED
-                };
-            }
+        self.sorted.resize(n, 0);
+        self.spos.resize(n, Vec3::ZERO);
+        self.sowner.resize(n, 0);
+        self.bin_start[nbins] = n as u32;
+        {
+            let input = LayerInput {
+                pos: &self.pos,
+                owner: &self.owner,
+                bin_of: &self.bin_of,
+                by_layer: &self.by_layer,
+                layer_start: &self.layer_start,
+                plane,
+            };
+            let out = LayerOutput {
+                sorted: &mut self.sorted,
+                spos: &mut self.spos,
+                sowner: &mut self.sowner,
+                bin_start: &mut self.bin_start[..nbins],
+                bin_owner: &mut self.bin_owner,
+            };
+            input.sort_layers(0, layers, out);
         }
         // Gather per vertex, in parallel over chunks of the bin order.
         self.sout.clear();
@@ -342,25 +360,20 @@ impl Contact {
         }
     }
 
-    #[inline]
-    fn bin_coords(&self, p: Vec3) -> [usize; 3] {
-        let q = p.to_array();
-        let mut b = [0usize; 3];
-        for a in 0..3 {
-            let t = ((q[a] - self.origin[a]) / self.bin_size[a]).floor();
-            b[a] = if t <= 0.0 {
-                0
-            } else {
-                (t as usize).min(self.nb[a] - 1)
-            };
+    /// The box and bin layout of the current evaluation.
+    fn geometry(&self) -> Geometry {
+        Geometry {
+            origin: self.origin,
+            length: self.length,
+            periodic: self.periodic,
+            nb: self.nb,
+            bin_size: self.bin_size,
         }
-        b
     }
 
     #[inline]
-    fn bin_index(&self, p: Vec3) -> usize {
-        let b = self.bin_coords(p);
-        (b[2] * self.nb[1] + b[1]) * self.nb[0] + b[0]
+    fn bin_coords(&self, p: Vec3) -> [usize; 3] {
+        bin_coords(p, self.origin, self.bin_size, self.nb)
     }
 
     /// Neighbouring bin coordinates along axis `a` of bin `b` (each once), count.
@@ -504,5 +517,159 @@ impl Contact {
             }
         }
         e
+    }
+}
+
+/// Bin coordinates of `p` (clamped into the bin grid).
+#[inline]
+fn bin_coords(p: Vec3, origin: [Real; 3], bin_size: [Real; 3], nb: [usize; 3]) -> [usize; 3] {
+    let q = p.to_array();
+    let mut b = [0usize; 3];
+    for a in 0..3 {
+        let t = ((q[a] - origin[a]) / bin_size[a]).floor();
+        b[a] = if t <= 0.0 {
+            0
+        } else {
+            (t as usize).min(nb[a] - 1)
+        };
+    }
+    b
+}
+
+/// The box and bins, copied out of [`Contact`] for the parallel passes.
+#[derive(Debug, Clone, Copy)]
+struct Geometry {
+    origin: [Real; 3],
+    length: [Real; 3],
+    periodic: [bool; 3],
+    nb: [usize; 3],
+    bin_size: [Real; 3],
+}
+
+impl Geometry {
+    /// `p` wrapped into the box along periodic axes.
+    #[inline]
+    fn wrap(&self, p: Vec3) -> Vec3 {
+        let mut q = p.to_array();
+        for a in 0..3 {
+            if self.periodic[a] {
+                let l = self.length[a];
+                let mut t = (q[a] - self.origin[a]).rem_euclid(l);
+                if t >= l {
+                    t = 0.0;
+                }
+                q[a] = self.origin[a] + t;
+            }
+        }
+        Vec3::from_array(q)
+    }
+
+    #[inline]
+    fn bin_index(&self, p: Vec3) -> usize {
+        let b = bin_coords(p, self.origin, self.bin_size, self.nb);
+        (b[2] * self.nb[1] + b[1]) * self.nb[0] + b[0]
+    }
+}
+
+/// What the per-layer bin sort reads.
+struct LayerInput<'a> {
+    pos: &'a [Vec3],
+    owner: &'a [u32],
+    bin_of: &'a [u32],
+    by_layer: &'a [u32],
+    layer_start: &'a [usize],
+    plane: usize,
+}
+
+/// What the per-layer bin sort writes: for layers `z0..z1`, their vertex slots
+/// `layer_start[z0]..layer_start[z1]` and their bins `z0·plane..z1·plane`.
+struct LayerOutput<'a> {
+    sorted: &'a mut [u32],
+    spos: &'a mut [Vec3],
+    sowner: &'a mut [u32],
+    bin_start: &'a mut [u32],
+    bin_owner: &'a mut [u32],
+}
+
+/// Work (vertices + bins) below which layers are sorted in one task.
+const LAYER_TASK: usize = 1 << 15;
+
+impl LayerInput<'_> {
+    /// Sorts layers `z0..z1` into `out`, splitting the range in two halves run in parallel
+    /// while it is large.
+    fn sort_layers(&self, z0: usize, z1: usize, out: LayerOutput<'_>) {
+        let v0 = self.layer_start[z0];
+        let work = self.layer_start[z1] - v0 + (z1 - z0) * self.plane;
+        if z1 - z0 > 1 && work > LAYER_TASK {
+            let zm = (z0 + z1) / 2;
+            let dv = self.layer_start[zm] - v0;
+            let db = (zm - z0) * self.plane;
+            let (sa, sb) = out.sorted.split_at_mut(dv);
+            let (pa, pb) = out.spos.split_at_mut(dv);
+            let (oa, ob) = out.sowner.split_at_mut(dv);
+            let (ba, bb) = out.bin_start.split_at_mut(db);
+            let (wa, wb) = out.bin_owner.split_at_mut(db);
+            let lo = LayerOutput {
+                sorted: sa,
+                spos: pa,
+                sowner: oa,
+                bin_start: ba,
+                bin_owner: wa,
+            };
+            let hi = LayerOutput {
+                sorted: sb,
+                spos: pb,
+                sowner: ob,
+                bin_start: bb,
+                bin_owner: wb,
+            };
+            rayon::join(
+                || self.sort_layers(z0, zm, lo),
+                || self.sort_layers(zm, z1, hi),
+            );
+            return;
+        }
+        for z in z0..z1 {
+            let (lo, hi) = (self.layer_start[z], self.layer_start[z + 1]);
+            let bins = (z - z0) * self.plane..(z - z0 + 1) * self.plane;
+            let base = z * self.plane;
+            let starts = &mut out.bin_start[bins.clone()];
+            // `bin_owner` serves as the fill cursor, then receives the owners.
+            let cursor = &mut out.bin_owner[bins];
+            let vs = &self.by_layer[lo..hi];
+            starts.fill(0);
+            for &i in vs {
+                starts[self.bin_of[i as usize] as usize - base] += 1;
+            }
+            let mut run = lo as u32;
+            for (st, cu) in starts.iter_mut().zip(cursor.iter_mut()) {
+                let c = *st;
+                *st = run;
+                *cu = run;
+                run += c;
+            }
+            for &i in vs {
+                let b = self.bin_of[i as usize] as usize - base;
+                let slot = cursor[b] as usize - v0;
+                out.sorted[slot] = i;
+                out.spos[slot] = self.pos[i as usize];
+                out.sowner[slot] = self.owner[i as usize];
+                cursor[b] += 1;
+            }
+            // Now cursor[b] is the end of bin b: mark its owner.
+            for (st, cu) in starts.iter().zip(cursor.iter_mut()) {
+                let (a, e) = (*st as usize - v0, *cu as usize - v0);
+                *cu = if a == e {
+                    EMPTY
+                } else {
+                    let o = out.sowner[a];
+                    if out.sowner[a..e].iter().all(|&x| x == o) {
+                        o
+                    } else {
+                        MIXED
+                    }
+                };
+            }
+        }
     }
 }

@@ -52,6 +52,16 @@
 //! `F(Xⁿ) + F^a + F^c`; the DLM schemes add `F^c` to `F(X)` in the solid equation (held at
 //! its `Xⁿ` value). Its cell–cell part adds no net force; the wall part is the walls' push.
 //!
+//! **Parallel passes.** Per-cell work with per-cell output (membrane forces, predictor
+//! multiplier, active forcing, kernel weights, interpolation, slip sums) runs in parallel
+//! over the cells, one task per cell. The forces of all cells (and their active point
+//! forces) are spread onto the grid in one slab-coloured parallel pass
+//! ([`Transfer::spread_sets`]), the touched faces cleared the same way, and the DLM
+//! correction impulse likewise: each face sums its terms in an order fixed by the cells and
+//! slabs, so a step gives the same bits on any number of threads. Failures found in the
+//! parallel passes are reported for the first cell in cell order; net force, torque and slip
+//! are summed per cell, then over the cells in order.
+//!
 //! **Slip monitor** (every scheme): `‖Uⁿ⁺¹ − I(Xⁿ⁺¹)uⁿ⁺¹‖ / ‖Uⁿ⁺¹‖` (RMS over the vertices
 //! of all cells), `U = (Xⁿ⁺¹ − Xⁿ)/Δt`; choose Δt so it stays ≤ 1 %.
 
@@ -345,6 +355,12 @@ struct Work {
     st_points: Stencils,
     /// A placement failure found in the parallel per-cell passes (reported in cell order).
     located: Option<PlacementError>,
+    /// The first vertex with a non-finite predictor force, found in the parallel pass.
+    non_finite: Option<usize>,
+    /// Whether the cell has an active forcing this step.
+    forced: bool,
+    /// The cell's share `(ΣΛ*, Σ X × Λ*)` of the net force and torque.
+    net: (Vec3, Vec3),
     /// Per-cell slip sums `(Σ|U − Iu|², Σ|U|²)` of the last step.
     slip: (Real, Real),
 }
@@ -611,64 +627,75 @@ impl CoupledSolver {
         }
         // Per-cell work with no shared output, in parallel over the cells (each cell's
         // result is computed by one task, so it does not depend on the thread count): the
-        // elastic forces (IB) and the kernel weights at Xⁿ.
+        // predictor multiplier (IB: elastic + active + contact forces), the active forcing,
+        // the kernel weights at Xⁿ and the cell's share of the net force and torque.
         {
             let mechs = &self.cells;
+            let forcings = &self.forcings;
             let transfer = &self.transfer;
+            let contact = self.contact.as_ref();
+            let extrapolate = self.params.extrapolate;
             self.work
                 .par_iter_mut()
                 .zip(state.cells.par_iter())
-                .zip(mechs.par_iter())
-                .for_each(|((w, cs), mech)| {
+                .zip(mechs.par_iter().zip(forcings.par_iter()))
+                .enumerate()
+                .for_each(|(c, ((w, cs), (mech, forcing)))| {
                     let n = cs.x.len();
                     w.lambda_star.resize(n, Vec3::ZERO);
-                    if scheme == CouplingScheme::Ib {
-                        w.lambda_star.iter_mut().for_each(|v| *v = Vec3::ZERO);
-                        mech.add_forces(&cs.x, &mut w.lambda_star);
+                    match scheme {
+                        CouplingScheme::Ib => {
+                            w.lambda_star.iter_mut().for_each(|v| *v = Vec3::ZERO);
+                            mech.add_forces(&cs.x, &mut w.lambda_star);
+                        }
+                        _ if extrapolate => {
+                            for k in 0..n {
+                                w.lambda_star[k] = 2.0 * cs.lambda[k] - cs.lambda_prev[k];
+                            }
+                        }
+                        _ => w.lambda_star.copy_from_slice(&cs.lambda),
                     }
+                    // Active forcing at Xⁿ: IB spreads it with the membrane force; DLM adds
+                    // it to the solid equation (below) and its multiplier carries it.
+                    w.active.resize(n, Vec3::ZERO);
+                    w.active.iter_mut().for_each(|v| *v = Vec3::ZERO);
+                    w.forced = false;
+                    if let Some(fa) = forcing {
+                        fa.evaluate(&cs.x, &mut w.active, &mut w.points, &mut w.point_forces);
+                        if scheme == CouplingScheme::Ib {
+                            for (l, a) in w.lambda_star.iter_mut().zip(&w.active) {
+                                *l += *a;
+                            }
+                        }
+                        w.forced = true;
+                    }
+                    // Contact at Xⁿ: the same treatment as the active nodal forces.
+                    if let Some(ct) = contact {
+                        let fc = ct.forces(c);
+                        for (a, f) in w.active.iter_mut().zip(fc) {
+                            *a += *f;
+                        }
+                        if scheme == CouplingScheme::Ib {
+                            for (l, f) in w.lambda_star.iter_mut().zip(fc) {
+                                *l += *f;
+                            }
+                        }
+                    }
+                    w.non_finite = w.lambda_star.iter().position(|v| !v.is_finite());
                     w.located = transfer.locate(&cs.x, &mut w.st_old).err();
+                    let (mut fsum, mut tsum) = (Vec3::ZERO, Vec3::ZERO);
+                    for (p, l) in cs.x.iter().zip(&w.lambda_star) {
+                        fsum += *l;
+                        tsum += p.cross(*l);
+                    }
+                    w.net = (fsum, tsum);
                 });
         }
-        for (c, cs) in state.cells.iter().enumerate() {
+        // Failures in cell order; the active point forces located; the net force and
+        // torque summed in cell order.
+        for c in 0..state.cells.len() {
             let w = &mut self.work[c];
-            let n = cs.x.len();
-            match scheme {
-                CouplingScheme::Ib => {}
-                _ if self.params.extrapolate => {
-                    for k in 0..n {
-                        w.lambda_star[k] = 2.0 * cs.lambda[k] - cs.lambda_prev[k];
-                    }
-                }
-                _ => w.lambda_star.copy_from_slice(&cs.lambda),
-            }
-            // Active forcing at Xⁿ: IB spreads it with the membrane force; DLM adds it to
-            // the solid equation (below) and its multiplier carries it to the fluid.
-            w.active.resize(n, Vec3::ZERO);
-            w.active.iter_mut().for_each(|v| *v = Vec3::ZERO);
-            let forced = if let Some(fa) = &self.forcings[c] {
-                fa.evaluate(&cs.x, &mut w.active, &mut w.points, &mut w.point_forces);
-                if scheme == CouplingScheme::Ib {
-                    for (l, a) in w.lambda_star.iter_mut().zip(&w.active) {
-                        *l += *a;
-                    }
-                }
-                true
-            } else {
-                false
-            };
-            // Contact at Xⁿ: the same treatment as the active nodal forces.
-            if let Some(ct) = &self.contact {
-                let fc = ct.forces(c);
-                for (a, f) in w.active.iter_mut().zip(fc) {
-                    *a += *f;
-                }
-                if scheme == CouplingScheme::Ib {
-                    for (l, f) in w.lambda_star.iter_mut().zip(fc) {
-                        *l += *f;
-                    }
-                }
-            }
-            if let Some(k) = w.lambda_star.iter().position(|v| !v.is_finite()) {
+            if let Some(k) = w.non_finite {
                 return Err(CouplingError::NonFinite {
                     cell: c,
                     vertex: k,
@@ -678,13 +705,9 @@ impl CoupledSolver {
             if let Some(error) = w.located.take() {
                 return Err(CouplingError::Placement { cell: c, error });
             }
-            self.transfer
-                .spread(&w.st_old, &w.lambda_star, &mut self.forcing);
-            for (p, l) in cs.x.iter().zip(&w.lambda_star) {
-                stats.net_force += *l;
-                stats.net_torque += p.cross(*l);
-            }
-            if forced {
+            stats.net_force += w.net.0;
+            stats.net_torque += w.net.1;
+            if w.forced {
                 if let Some(k) = w.point_forces.iter().position(|v| !v.is_finite()) {
                     return Err(CouplingError::NonFinite {
                         cell: c,
@@ -695,8 +718,6 @@ impl CoupledSolver {
                 self.transfer
                     .locate(&w.points, &mut w.st_points)
                     .map_err(|error| CouplingError::ForcingPlacement { cell: c, error })?;
-                self.transfer
-                    .spread(&w.st_points, &w.point_forces, &mut self.forcing);
                 for (p, g) in w.points.iter().zip(&w.point_forces) {
                     stats.net_force += *g;
                     stats.net_torque += p.cross(*g);
@@ -704,6 +725,23 @@ impl CoupledSolver {
             } else {
                 w.st_points.clear();
             }
+        }
+        // All cells' nodal forces and point forces onto the grid in one slab-coloured
+        // parallel pass (set 2c: cell c's vertices, set 2c + 1: its active points).
+        {
+            let work = &self.work;
+            self.transfer.spread_sets(
+                2 * work.len(),
+                |i| {
+                    let w = &work[i / 2];
+                    if i % 2 == 0 {
+                        (&w.st_old, w.lambda_star.as_slice())
+                    } else {
+                        (&w.st_points, &w.point_forces[..w.st_points.len()])
+                    }
+                },
+                &mut self.forcing,
+            );
         }
         let t_transfer = t0.elapsed().as_secs_f64();
 
@@ -713,9 +751,20 @@ impl CoupledSolver {
         stats.seconds[0] = t1.elapsed().as_secs_f64();
         // Leave the forcing zero for the next step (only where it was written).
         let t_clear = Instant::now();
-        for w in &self.work {
-            self.transfer.clear_touched(&w.st_old, &mut self.forcing);
-            self.transfer.clear_touched(&w.st_points, &mut self.forcing);
+        {
+            let work = &self.work;
+            self.transfer.clear_touched_sets(
+                2 * work.len(),
+                |i| {
+                    let w = &work[i / 2];
+                    if i % 2 == 0 {
+                        &w.st_old
+                    } else {
+                        &w.st_points
+                    }
+                },
+                &mut self.forcing,
+            );
         }
         self.forcing_dirty = false;
         let t_transfer = t_transfer + t_clear.elapsed().as_secs_f64();
@@ -893,15 +942,19 @@ impl CoupledSolver {
         }
         if scheme != CouplingScheme::Ib {
             // uⁿ⁺¹ = u* + Δt S(Xⁿ⁺¹)(Λⁿ⁺¹ − Λ*): spread the impulse straight into u (ρ = 1).
-            for c in 0..self.cells.len() {
-                let w = &mut self.work[c];
-                // st_trial holds the stencils at Xⁿ⁺¹ (located after the solve).
+            // st_trial holds the stencils at Xⁿ⁺¹ (located after the solve); all cells
+            // in one slab-coloured pass.
+            self.work.par_iter_mut().for_each(|w| {
                 for k in 0..w.lambda_new.len() {
                     w.force[k] = dt * (w.lambda_new[k] - w.lambda_star[k]);
                 }
-                self.transfer
-                    .spread(&w.st_trial, &w.force, &mut state.fluid.u);
-            }
+            });
+            let work = &self.work;
+            self.transfer.spread_sets(
+                work.len(),
+                |c| (&work[c].st_trial, work[c].force.as_slice()),
+                &mut state.fluid.u,
+            );
             self.fluid.prepare(&mut state.fluid);
         }
         // Measure the slip (per cell in parallel, summed in cell order), commit the state.

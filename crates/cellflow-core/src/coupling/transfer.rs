@@ -31,12 +31,20 @@
 //!
 //! Data flow: [`Transfer::locate`] computes the weights of all vertices once into a
 //! [`Stencils`] buffer (reused, no allocation after the first call); [`Transfer::interpolate`]
-//! and [`Transfer::spread`] then use them. Interpolation parallelises over vertices (pure
-//! reads). Spreading parallelises without data races by colouring: vertices are binned into
-//! slabs of [`SLAB`] cells along the outermost non-flat axis; slabs of one parity touch
-//! disjoint grid rows (the stencil reaches at most 3 cells beyond its slab), so all even
-//! slabs run in parallel, then all odd ones. Within a slab vertices are processed in index
-//! order, so the result does not depend on the number of threads.
+//! and [`Transfer::spread`] then use them. Interpolation is a gather and parallelises over
+//! vertices (pure reads). Spreading parallelises without data races by colouring:
+//! [`Transfer::locate`] also sorts the vertices of its set by slab of [`SLAB`] cells along
+//! the outermost non-flat axis (a stable counting sort); slabs of one parity touch disjoint
+//! grid rows (the stencil reaches at most 3 cells beyond its slab), so all even slabs run in
+//! parallel, then all odd ones. [`Transfer::spread_sets`] spreads many sets (one per cell)
+//! in **one** such pass: the task of slab `s` spreads, for every set in index order, that
+//! set's vertices of slab `s` in index order. Each face value is therefore summed in an
+//! order fixed by the sets and the slabs alone, so the result does not depend on the number
+//! of threads (bitwise). It differs from spreading the sets one after the other only in the
+//! order of the sum at each face (even-slab terms before odd-slab terms): by at most
+//! `γ_K Σ|terms|`, `γ_K ≈ K ε`, for `K` terms at that face. Below [`PARALLEL_THRESHOLD`]
+//! vertices in all the sets are spread one after the other (serial, index order).
+//! [`Transfer::clear_touched_sets`] zeroes the touched faces with the same colouring.
 
 use rayon::prelude::*;
 
@@ -222,14 +230,23 @@ impl Transfer {
                     let mut w = [0.0; 4];
                     let first = kernel.weights(s - shift, &mut w);
                     let mut idx = [0u32; 4];
-                    for (m, im) in idx.iter_mut().enumerate() {
-                        let j = first + m as i64;
-                        *im = match topo[a] {
-                            Topology::Periodic => j.rem_euclid(n[a] as i64) as u32,
-                            // Within bounds by the clearance check (zero-weight points may
-                            // touch the ghost layer at −1 or n: stored as n+1 ⇒ clamp).
-                            _ => j.clamp(0, n[a] as i64) as u32,
-                        };
+                    let na = n[a] as i64;
+                    if topo[a] == Topology::Periodic {
+                        // One division per axis, then wrap by subtraction.
+                        let j0 = first.rem_euclid(na);
+                        for (m, im) in idx.iter_mut().enumerate() {
+                            let mut j = j0 + m as i64;
+                            while j >= na {
+                                j -= na;
+                            }
+                            *im = j as u32;
+                        }
+                    } else {
+                        // Within bounds by the clearance check (zero-weight points may
+                        // touch the ghost layer at −1 or n: stored as n+1 ⇒ clamp).
+                        for (m, im) in idx.iter_mut().enumerate() {
+                            *im = (first + m as i64).clamp(0, na) as u32;
+                        }
                     }
                     vs.index[a][align] = idx;
                     vs.weight[a][align] = w;
@@ -245,11 +262,12 @@ impl Transfer {
                 fill(p, vs);
             }
         }
-        // Slab colouring for the parallel spread.
+        // Slab colouring for the parallel spread: a stable counting sort of the vertices by
+        // slab (`counts` doubles as the fill cursor, so nothing is allocated once grown).
         st.order.clear();
         st.slab_start.clear();
         st.counts.clear();
-        if let (Some(a), true) = (self.slab_axis, x.len() >= PARALLEL_THRESHOLD) {
+        if let Some(a) = self.slab_axis {
             let nslab = (n[a] / SLAB) & !1; // even, ≥ 4
             let slab_of = |p: &Vec3| -> usize {
                 let c = ((p.to_array()[a] - o[a]) / h[a]).floor() as i64;
@@ -262,15 +280,15 @@ impl Transfer {
             }
             st.slab_start.push(0);
             for s in 0..nslab {
-                let last = *st.slab_start.last().unwrap_or(&0);
+                let last = st.slab_start[s];
                 st.slab_start.push(last + st.counts[s]);
+                st.counts[s] = last;
             }
             st.order.resize(x.len(), 0);
-            let mut fillp = st.slab_start[..nslab].to_vec();
             for (k, p) in x.iter().enumerate() {
                 let s = slab_of(p);
-                st.order[fillp[s]] = k as u32;
-                fillp[s] += 1;
+                st.order[st.counts[s]] = k as u32;
+                st.counts[s] += 1;
             }
         }
         Ok(())
@@ -301,25 +319,52 @@ impl Transfer {
     /// Spreads the nodal forces `force` (one per located vertex) to the faces: **adds**
     /// `S F` (force per unit volume) to `f`. Ghost and wall-face values are not touched.
     pub fn spread(&self, st: &Stencils, force: &[Vec3], f: &mut MacVector) {
-        assert_eq!(force.len(), st.v.len(), "spread: force length");
+        self.spread_sets(1, |_| (st, force), f);
+    }
+
+    /// Spreads `count` sets of located vertices and their nodal forces in one pass (set `i`
+    /// is `set(i)`, e.g. one per cell): **adds** `Σ_i S_i F_i` to `f`. With at least
+    /// [`PARALLEL_THRESHOLD`] vertices in all, every set's vertices of one slab are spread
+    /// by one task (sets in index order, vertices in index order), even slabs in parallel,
+    /// then odd ones (see the module notes): the result does not depend on the thread
+    /// count. Below the threshold, or on grids too small for slabs, sets and vertices are
+    /// spread one after the other in index order.
+    pub fn spread_sets<'a, S>(&self, count: usize, set: S, f: &mut MacVector)
+    where
+        S: Fn(usize) -> (&'a Stencils, &'a [Vec3]) + Sync,
+    {
         let inv_vol = 1.0 / self.grid.cell_volume();
-        if st.order.is_empty() {
-            for (vs, fk) in st.v.iter().zip(force) {
-                scatter(&mut f.x, vs, 0, fk.x * inv_vol);
-                scatter(&mut f.y, vs, 1, fk.y * inv_vol);
-                scatter(&mut f.z, vs, 2, fk.z * inv_vol);
+        let mut total = 0;
+        let mut coloured = self.slab_axis.is_some();
+        for i in 0..count {
+            let (st, force) = set(i);
+            assert_eq!(force.len(), st.v.len(), "spread: force length of set {i}");
+            total += st.v.len();
+            coloured &= st.order.len() == st.v.len();
+        }
+        if !coloured || total < PARALLEL_THRESHOLD {
+            for i in 0..count {
+                let (st, force) = set(i);
+                for (vs, fk) in st.v.iter().zip(force) {
+                    scatter(&mut f.x, vs, 0, fk.x * inv_vol);
+                    scatter(&mut f.y, vs, 1, fk.y * inv_vol);
+                    scatter(&mut f.z, vs, 2, fk.z * inv_vol);
+                }
             }
             return;
         }
-        let nslab = st.counts.len();
+        let nslab = self.slab_count();
         let px = SharedField::new(&mut f.x);
         let py = SharedField::new(&mut f.y);
         let pz = SharedField::new(&mut f.z);
         for parity in 0..2 {
-            (0..nslab)
-                .into_par_iter()
-                .filter(|s| s % 2 == parity)
-                .for_each(|s| {
+            (0..nslab / 2).into_par_iter().for_each(|half| {
+                let s = 2 * half + parity;
+                for i in 0..count {
+                    let (st, force) = set(i);
+                    if st.v.is_empty() {
+                        continue;
+                    }
                     for &k in &st.order[st.slab_start[s]..st.slab_start[s + 1]] {
                         let k = k as usize;
                         let vs = &st.v[k];
@@ -335,17 +380,69 @@ impl Transfer {
                             pz.scatter(vs, 2, fk.z * inv_vol);
                         }
                     }
-                });
+                }
+            });
         }
+    }
+
+    /// Number of spreading slabs (0 when the grid is too small to cut).
+    fn slab_count(&self) -> usize {
+        self.slab_axis.map_or(0, |a| (self.grid.n()[a] / SLAB) & !1)
     }
 
     /// Sets to zero every face value the located vertices' stencils touch (undoes a
     /// [`Transfer::spread`] into a field that was zero, at the cost of one spread).
     pub fn clear_touched(&self, st: &Stencils, f: &mut MacVector) {
-        for vs in &st.v {
-            scatter_zero(&mut f.x, vs, 0);
-            scatter_zero(&mut f.y, vs, 1);
-            scatter_zero(&mut f.z, vs, 2);
+        self.clear_touched_sets(1, |_| st, f);
+    }
+
+    /// [`Transfer::clear_touched`] for `count` sets at once (set `i` is `set(i)`), slab
+    /// coloured and parallel like [`Transfer::spread_sets`]; zeroing does not depend on
+    /// the order, so the result is the serial one exactly.
+    pub fn clear_touched_sets<'a, S>(&self, count: usize, set: S, f: &mut MacVector)
+    where
+        S: Fn(usize) -> &'a Stencils + Sync,
+    {
+        let mut total = 0;
+        let mut coloured = self.slab_axis.is_some();
+        for i in 0..count {
+            let st = set(i);
+            total += st.v.len();
+            coloured &= st.order.len() == st.v.len();
+        }
+        if !coloured || total < PARALLEL_THRESHOLD {
+            for i in 0..count {
+                for vs in &set(i).v {
+                    scatter_zero(&mut f.x, vs, 0);
+                    scatter_zero(&mut f.y, vs, 1);
+                    scatter_zero(&mut f.z, vs, 2);
+                }
+            }
+            return;
+        }
+        let nslab = self.slab_count();
+        let px = SharedField::new(&mut f.x);
+        let py = SharedField::new(&mut f.y);
+        let pz = SharedField::new(&mut f.z);
+        for parity in 0..2 {
+            (0..nslab / 2).into_par_iter().for_each(|half| {
+                let s = 2 * half + parity;
+                for i in 0..count {
+                    let st = set(i);
+                    if st.v.is_empty() {
+                        continue;
+                    }
+                    for &k in &st.order[st.slab_start[s]..st.slab_start[s + 1]] {
+                        let vs = &st.v[k as usize];
+                        // SAFETY: as in `spread_sets` (same slabs, same stencils).
+                        unsafe {
+                            px.zero(vs, 0);
+                            py.zero(vs, 1);
+                            pz.zero(vs, 2);
+                        }
+                    }
+                }
+            });
         }
     }
 
@@ -461,7 +558,8 @@ struct SharedField {
     stride: [usize; 3],
 }
 
-// SAFETY: only used by `Transfer::spread`, whose colouring guarantees disjoint writes.
+// SAFETY: only used by `Transfer::spread_sets` and `Transfer::clear_touched_sets`, whose
+// colouring guarantees disjoint writes.
 unsafe impl Sync for SharedField {}
 unsafe impl Send for SharedField {}
 
@@ -485,6 +583,18 @@ impl SharedField {
             // thread touches this element concurrently.
             unsafe {
                 *self.ptr.add(e) += value * w;
+            }
+        });
+    }
+
+    /// # Safety
+    /// As [`SharedField::scatter`].
+    unsafe fn zero(&self, vs: &VertexStencil, c: usize) {
+        for_each_point(self.stride, vs, c, |e, _| {
+            assert!(e < self.len);
+            // SAFETY: as in `scatter`.
+            unsafe {
+                *self.ptr.add(e) = 0.0;
             }
         });
     }
