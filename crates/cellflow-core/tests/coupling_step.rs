@@ -364,3 +364,27 @@ fn a_solid_solve_that_does_not_converge_names_cell_vertex_and_history() {
         "{msg}"
     );
 }
+
+#[test]
+fn kept_stencils_give_the_step_of_a_fresh_solver() {
+    // A step reuses the weights located at the last step's Xⁿ⁺¹ when the positions are
+    // unchanged: it must give the bits of a solver that locates afresh, and a state moved
+    // between steps must be located again.
+    for params in [CouplingParams::ib(), CouplingParams::dlm()] {
+        let dt = 2e-3;
+        let mut a = capsule(params, 16, 162, 1.0);
+        for step in 0..4 {
+            if step == 2 {
+                for p in &mut a.state.cells[0].x {
+                    p.x += 0.01;
+                }
+            }
+            let mut fresh = capsule(params, 16, 162, 1.0);
+            fresh.state = a.state.clone();
+            let sa = a.solver.step(&mut a.state, dt).unwrap();
+            let sf = fresh.solver.step(&mut fresh.state, dt).unwrap();
+            assert_eq!(a.state, fresh.state, "{:?} step {step}", params.scheme);
+            assert_eq!(sa.slip.to_bits(), sf.slip.to_bits());
+        }
+    }
+}

@@ -60,7 +60,9 @@
 //! correction impulse likewise: each face sums its terms in an order fixed by the cells and
 //! slabs, so a step gives the same bits on any number of threads. Failures found in the
 //! parallel passes are reported for the first cell in cell order; net force, torque and slip
-//! are summed per cell, then over the cells in order.
+//! are summed per cell, then over the cells in order. The kernel weights at `Xⁿ⁺¹` (located
+//! for the slip, or after the DLM solve) are kept as the next step's weights at `Xⁿ`, reused
+//! when the state's positions still equal them bit for bit (weights depend on `X` alone).
 //!
 //! **Slip monitor** (every scheme): `‖Uⁿ⁺¹ − I(Xⁿ⁺¹)uⁿ⁺¹‖ / ‖Uⁿ⁺¹‖` (RMS over the vertices
 //! of all cells), `U = (Xⁿ⁺¹ − Xⁿ)/Δt`; choose Δt so it stays ≤ 1 %.
@@ -363,6 +365,9 @@ struct Work {
     net: (Vec3, Vec3),
     /// Per-cell slip sums `(Σ|U − Iu|², Σ|U|²)` of the last step.
     slip: (Real, Real),
+    /// Whether `st_old` holds the stencils of `x_new` (set when a step commits `x_new`; the
+    /// next step then reuses them if the state's positions still equal `x_new`).
+    st_old_is_x_new: bool,
 }
 
 /// The coupled solver: a fluid solver, the transfer operators and the cells' mechanics.
@@ -682,7 +687,14 @@ impl CoupledSolver {
                         }
                     }
                     w.non_finite = w.lambda_star.iter().position(|v| !v.is_finite());
-                    w.located = transfer.locate(&cs.x, &mut w.st_old).err();
+                    // The last step located Xⁿ⁺¹ = these positions: reuse its stencils if
+                    // the state was not changed since (the stencils depend on x alone).
+                    let reuse = std::mem::take(&mut w.st_old_is_x_new) && w.x_new == cs.x;
+                    w.located = if reuse {
+                        None
+                    } else {
+                        transfer.locate(&cs.x, &mut w.st_old).err()
+                    };
                     let (mut fsum, mut tsum) = (Vec3::ZERO, Vec3::ZERO);
                     for (p, l) in cs.x.iter().zip(&w.lambda_star) {
                         fsum += *l;
@@ -997,6 +1009,9 @@ impl CoupledSolver {
             cs.x.copy_from_slice(&w.x_new);
             std::mem::swap(&mut cs.lambda_prev, &mut cs.lambda);
             cs.lambda.copy_from_slice(&w.lambda_new);
+            // st_trial holds the stencils at Xⁿ⁺¹ (both schemes): the next step's Xⁿ.
+            std::mem::swap(&mut w.st_old, &mut w.st_trial);
+            w.st_old_is_x_new = true;
         }
         let nv: usize = state.cells.iter().map(|c| c.x.len()).sum();
         stats.slip_rms = (num / nv.max(1) as Real).sqrt();
