@@ -763,7 +763,26 @@ impl CoupledSolver {
         stats.seconds[0] = t1.elapsed().as_secs_f64();
         // Leave the forcing zero for the next step (only where it was written).
         let t_clear = Instant::now();
-        {
+        // The forcing is written by spreading alone (ghost and wall faces stay zero): zero
+        // the faces the stencils touched, or the whole field when that is fewer writes.
+        let touched: usize = self
+            .work
+            .iter()
+            .map(|w| w.st_old.len() + w.st_points.len())
+            .sum::<usize>()
+            * 3
+            * 64;
+        let stored =
+            self.forcing.x.data().len() + self.forcing.y.data().len() + self.forcing.z.data().len();
+        if touched > stored / 2 {
+            for d in [
+                self.forcing.x.data_mut(),
+                self.forcing.y.data_mut(),
+                self.forcing.z.data_mut(),
+            ] {
+                d.par_chunks_mut(1 << 15).for_each(|c| c.fill(0.0));
+            }
+        } else {
             let work = &self.work;
             self.transfer.clear_touched_sets(
                 2 * work.len(),
