@@ -4,11 +4,12 @@
 //! The shipped `cases/many-cells.toml` (explicit IB, contact on, RBCs packed at random) on
 //! an `n³` grid in a cubic box of side `L` (walls in y), for each requested cell count. After
 //! 2 warm-up steps, `reps` coupled steps are timed (whole step and its fluid part); then, on
-//! the same positions, `reps` evaluations of each piece of the cell part, exactly as the
-//! step calls them: membrane forces of every cell, the contact repulsion, locate + spread of
-//! the nodal forces (all cells in one slab-coloured parallel pass), and locate +
-//! interpolation of the velocity. Cost per vertex-step is the
-//! sum of the four over the total vertex count.
+//! the same positions, one untimed and then `reps` timed evaluations of each piece of the
+//! cell part (the untimed one first touches the output buffers, as the step's persistent
+//! buffers are), exactly as the step calls them: membrane forces of every cell, the contact
+//! repulsion, locate + spread of the nodal forces (all cells in one slab-coloured parallel
+//! pass), and locate + interpolation of the velocity. Cost per vertex-step is the sum of the
+//! four over the total vertex count.
 
 use std::time::Instant;
 
@@ -88,8 +89,12 @@ pub fn bench_many_cells(
             .map(|c| vec![Vec3::ZERO; c.x.len()])
             .collect();
         let mechs = solver.cells();
-        let t = Instant::now();
-        for _ in 0..reps {
+        // One untimed evaluation first (first touch of the output buffers).
+        let mut t = Instant::now();
+        for r in 0..=reps {
+            if r == 1 {
+                t = Instant::now();
+            }
             forces
                 .par_iter_mut()
                 .zip(state.cells.par_iter())
@@ -104,8 +109,12 @@ pub fn bench_many_cells(
             .contact()
             .cloned()
             .ok_or("the case has no [contact] section")?;
-        let t = Instant::now();
-        for _ in 0..reps {
+        // One untimed evaluation first (first touch of the output buffers).
+        let mut t = Instant::now();
+        for r in 0..=reps {
+            if r == 1 {
+                t = Instant::now();
+            }
             contact.evaluate(state.cells.iter().map(|c| c.x.as_slice()));
         }
         let t_contact = t.elapsed().as_secs_f64() / reps as f64;
@@ -117,13 +126,21 @@ pub fn bench_many_cells(
                 .zip(state.cells.par_iter())
                 .try_for_each(|(s, cs)| transfer.locate(&cs.x, s).map_err(|e| e.to_string()))
         };
-        let t = Instant::now();
-        for _ in 0..reps {
+        // One untimed evaluation first (first touch of the output buffers).
+        let mut t = Instant::now();
+        for r in 0..=reps {
+            if r == 1 {
+                t = Instant::now();
+            }
             locate_all(&mut stencils)?;
         }
         let t_locate = t.elapsed().as_secs_f64() / reps as f64;
-        let t = Instant::now();
-        for _ in 0..reps {
+        // One untimed evaluation first (first touch of the output buffers).
+        let mut t = Instant::now();
+        for r in 0..=reps {
+            if r == 1 {
+                t = Instant::now();
+            }
             transfer.spread_sets(
                 stencils.len(),
                 |c| (&stencils[c], forces[c].as_slice()),
@@ -132,8 +149,12 @@ pub fn bench_many_cells(
         }
         let t_spread = t.elapsed().as_secs_f64() / reps as f64;
         let u = &state.fluid.u;
-        let t = Instant::now();
-        for _ in 0..reps {
+        // One untimed evaluation first (first touch of the output buffers).
+        let mut t = Instant::now();
+        for r in 0..=reps {
+            if r == 1 {
+                t = Instant::now();
+            }
             forces
                 .par_iter_mut()
                 .zip(stencils.par_iter())
