@@ -20,6 +20,11 @@
 //! transient, θ̄ within 2° of KS θ* (λ = 1) for the simulated ellipsoid, the frequency within
 //! 20 % of KS ν* (λ = 1), drifts below 2 % (5 % on the coarse quick grid); `--quick` also
 //! asserts its frequency within 25 % of the full run's at the same shear rate.
+//!
+//! The full run adds a physically-small-Reynolds-number variant at γ̇ = 30 1/s
+//! ([`PHYSICAL_RE`]): the medium's real density (Re = 1.7e-4), the backward-Euler viscous
+//! step (Crank–Nicolson's grid modes near −1 make explicit membranes marginal there) and the
+//! paper's global area and volume moduli, with the same criteria.
 
 use serde_json::json;
 
@@ -87,12 +92,25 @@ pub struct RateResult {
     pub trace: ShearTrace,
 }
 
-/// Runs one shear rate.
+/// Overrides of the physically-small-Reynolds-number variant (full run, γ̇ = 30 1/s): the
+/// real density of the medium (Re = 1.7e-4 instead of the paper's 0.01), the L-stable
+/// backward-Euler viscous step, and the paper's global area and volume moduli, which the
+/// Crank–Nicolson step could only carry at Δt ≤ 2.5e-5 s; `cellflow check` measures this
+/// set-up stable at 1e-4 and 2e-4 s.
+pub const PHYSICAL_RE: [&str; 4] = [
+    "fluid.density=\"1000 kg/m^3\"",
+    "fluid.viscous=\"backward-euler\"",
+    "cells.0.membrane.global_area_modulus=\"4359 uN/m\"",
+    "cells.0.membrane.volume_modulus=\"5.81e4 Pa\"",
+];
+
+/// Runs one shear rate, with `extra` case-file overrides after the rate's own.
 pub fn run_rate(
     gd: f64,
     res: Resolution,
     revolutions: f64,
     t_max: f64,
+    extra: &[&str],
 ) -> Result<RateResult, String> {
     let u = 0.5 * gd * LENGTH; // m/s
     let um_s = u * 1e6;
@@ -103,7 +121,10 @@ pub fn run_rate(
         format!("cells.0.vertices={}", res.vertices),
         format!("time.dt=\"{} s\"", res.dt),
         format!("time.end=\"{t_max} s\""),
-    ];
+    ]
+    .into_iter()
+    .chain(extra.iter().map(|s| s.to_string()))
+    .collect::<Vec<_>>();
     let every = ((2.5e-3 / res.dt).round() as u64).max(1);
     let run = run_shear_case(
         CASE,
@@ -226,8 +247,14 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
     };
     let mut results = Vec::new();
     for &gd in &rates {
-        results.push(run_rate(gd, res, revolutions, t_max)?);
+        results.push(run_rate(gd, res, revolutions, t_max, &[])?);
     }
+    let physical = if quick {
+        None
+    } else {
+        let r = Resolution { dt: 1e-4, ..res };
+        Some(run_rate(30.0, r, revolutions, t_max, &PHYSICAL_RE)?)
+    };
     report.case = json!({
         "case_file": CASE_FILE,
         "grid": [res.cells, res.cells, res.cells],
@@ -300,6 +327,56 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
                 0.25,
             );
         }
+    }
+    if let Some(r) = &physical {
+        let tag = "physical Re, γ̇ = 30";
+        report.metric(format!("{tag}: Reynolds number"), r.reynolds, "");
+        report.metric(format!("{tag}: TT frequency"), r.frequency, "rad/s");
+        report.metric(format!("{tag}: f/γ̇"), r.frequency / r.shear_rate, "");
+        report.metric(format!("{tag}: mean inclination"), r.theta_mean, "deg");
+        report.metric(format!("{tag}: KS θ* (λ = 1)"), r.ks[0].0, "deg");
+        report.metric(format!("{tag}: KS ν* (λ = 1)"), r.ks[0].1, "rad/s");
+        report.check_abs(
+            format!("{tag}: θ̄ vs KS θ* (λ = 1), deg"),
+            r.theta_mean,
+            r.ks[0].0,
+            2.0,
+        );
+        report.check_rel(
+            format!("{tag}: frequency vs KS ν* (λ = 1)"),
+            r.frequency,
+            r.ks[0].1,
+            0.2,
+        );
+        report.check_le(format!("{tag}: max |ΔV/V₀|"), r.drift[0], drift_bound);
+        report.check_le(format!("{tag}: max |ΔA/A₀|"), r.drift[1], drift_bound);
+        report.tables.push(Table {
+            title: format!(
+                "Physically small Reynolds number (γ̇ = 30 1/s, Re = {:.2e}): {}; Δt = 1e-4 s",
+                r.reynolds,
+                PHYSICAL_RE.join(", ")
+            ),
+            header: vec![
+                "f (rad/s) ± half marker spread".into(),
+                "f/γ̇".into(),
+                "θ̄ (deg)".into(),
+                "swing ± (deg)".into(),
+                "a1, a2, a3 (µm)".into(),
+                "KS λ=1: θ* / ν*".into(),
+                "max |ΔV/V|, |ΔA/A|".into(),
+                "steps / wall s".into(),
+            ],
+            rows: vec![vec![
+                format!("{:.3} ± {:.3}", r.frequency, 0.5 * r.frequency_spread),
+                format!("{:.4}", r.frequency / r.shear_rate),
+                format!("{:.2}", r.theta_mean),
+                format!("{:.2}", r.theta_amplitude),
+                format!("{:.2}, {:.2}, {:.2}", r.axes[0], r.axes[1], r.axes[2]),
+                format!("{:.2} / {:.3}", r.ks[0].0, r.ks[0].1),
+                format!("{:.1e} / {:.1e}", r.drift[0], r.drift[1]),
+                format!("{} / {:.0}", r.steps, r.wall),
+            ]],
+        });
     }
     report.tables.push(Table {
         title: "Simulated tank-treading (λ = 1) and Keller–Skalak for the simulated ellipsoid"
