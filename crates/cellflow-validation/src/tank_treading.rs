@@ -214,6 +214,25 @@ fn csv_rows(text: &str) -> Vec<Vec<String>> {
         .collect()
 }
 
+/// The criteria of one run against Keller–Skalak for its own ellipsoid (θ̄ within 2° of θ*,
+/// frequency within 20 % of ν*, both at λ = 1) and the drift bound.
+fn ks_and_drift_checks(report: &mut Report, tag: &str, r: &RateResult, drift_bound: f64) {
+    report.check_abs(
+        format!("{tag}: θ̄ vs KS θ* (λ = 1), deg"),
+        r.theta_mean,
+        r.ks[0].0,
+        2.0,
+    );
+    report.check_rel(
+        format!("{tag}: frequency vs KS ν* (λ = 1)"),
+        r.frequency,
+        r.ks[0].1,
+        0.2,
+    );
+    report.check_le(format!("{tag}: max |ΔV/V₀|"), r.drift[0], drift_bound);
+    report.check_le(format!("{tag}: max |ΔA/A₀|"), r.drift[1], drift_bound);
+}
+
 /// `cellflow validate tank-treading`.
 pub fn tank_treading(quick: bool) -> Result<Report, String> {
     let start = std::time::Instant::now();
@@ -290,20 +309,7 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
             r.revolutions,
             1.0,
         );
-        report.check_abs(
-            format!("{tag}: θ̄ vs KS θ* (λ = 1), deg"),
-            r.theta_mean,
-            r.ks[0].0,
-            2.0,
-        );
-        report.check_rel(
-            format!("{tag}: frequency vs KS ν* (λ = 1)"),
-            r.frequency,
-            r.ks[0].1,
-            0.2,
-        );
-        report.check_le(format!("{tag}: max |ΔV/V₀|"), r.drift[0], drift_bound);
-        report.check_le(format!("{tag}: max |ΔA/A₀|"), r.drift[1], drift_bound);
+        ks_and_drift_checks(&mut report, &tag, r, drift_bound);
         rows.push(vec![
             format!("{}", r.shear_rate),
             format!("{:.3} ± {:.3}", r.frequency, 0.5 * r.frequency_spread),
@@ -336,20 +342,7 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
         report.metric(format!("{tag}: mean inclination"), r.theta_mean, "deg");
         report.metric(format!("{tag}: KS θ* (λ = 1)"), r.ks[0].0, "deg");
         report.metric(format!("{tag}: KS ν* (λ = 1)"), r.ks[0].1, "rad/s");
-        report.check_abs(
-            format!("{tag}: θ̄ vs KS θ* (λ = 1), deg"),
-            r.theta_mean,
-            r.ks[0].0,
-            2.0,
-        );
-        report.check_rel(
-            format!("{tag}: frequency vs KS ν* (λ = 1)"),
-            r.frequency,
-            r.ks[0].1,
-            0.2,
-        );
-        report.check_le(format!("{tag}: max |ΔV/V₀|"), r.drift[0], drift_bound);
-        report.check_le(format!("{tag}: max |ΔA/A₀|"), r.drift[1], drift_bound);
+        ks_and_drift_checks(&mut report, tag, r, drift_bound);
         report.tables.push(Table {
             title: format!(
                 "Physically small Reynolds number (γ̇ = 30 1/s, Re = {:.2e}): {}; Δt = 1e-4 s",
