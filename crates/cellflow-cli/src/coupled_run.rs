@@ -278,14 +278,14 @@ pub fn run(
 pub fn check_stability(
     rc: &ResolvedCase,
     case: &Path,
+    solver: &mut CoupledSolver,
     steps: usize,
     force: bool,
 ) -> Result<(), String> {
     use cellflow_core::coupling::stability::{
         probe, ProbeOptions, ProbeOutcome, AMPLIFICATION_LIMIT,
     };
-    let mut solver = build_solver(rc, case)?;
-    let state = cellflow_io::solver::initial_coupled_state(rc, &solver)
+    let state = cellflow_io::solver::initial_coupled_state(rc, solver)
         .map_err(|e| format!("{}: {e}", case.display()))?;
     let ts = rc.derived.time_scale;
     let dimless = rc.file.case.units == UnitSystem::Dimensionless;
@@ -323,9 +323,9 @@ pub fn check_stability(
     println!(
         "# coupled bound    probed from the initial state ({steps} steps per probe, power iteration on the tangent map minus identity):"
     );
-    let at_dt = probe(&mut solver, &state, rc.dt, &options);
+    let at_dt = probe(solver, &state, rc.dt, &options);
     println!("#   dt   = {}: {}", fmt_dt(rc.dt), describe(&at_dt));
-    let twice = probe(&mut solver, &state, 2.0 * rc.dt, &options);
+    let twice = probe(solver, &state, 2.0 * rc.dt, &options);
     println!("#   2 dt = {}: {}", fmt_dt(2.0 * rc.dt), describe(&twice));
     if at_dt.is_stable() {
         if !twice.is_stable() {
@@ -339,7 +339,7 @@ pub fn check_stability(
     let mut dt = rc.dt;
     for _ in 0..6 {
         dt *= 0.5;
-        let o = probe(&mut solver, &state, dt, &options);
+        let o = probe(solver, &state, dt, &options);
         println!("#   dt   = {}: {}", fmt_dt(dt), describe(&o));
         if o.is_stable() {
             largest = Some(dt);

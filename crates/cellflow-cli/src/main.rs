@@ -190,9 +190,9 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             }
             if !rc.cells.is_empty() {
                 // Build the coupled solver too: refuses impossible set-ups before a run.
-                coupled_run::build_solver(&rc, &case)?;
+                let mut solver = coupled_run::build_solver(&rc, &case)?;
                 if !no_probe {
-                    coupled_run::check_stability(&rc, &case, probe_steps, force)?;
+                    coupled_run::check_stability(&rc, &case, &mut solver, probe_steps, force)?;
                 }
             }
             Ok(ExitCode::SUCCESS)

@@ -227,7 +227,10 @@ fn a_crease_folded_step_by_step_fails_as_a_fold_naming_the_edge() {
                     "{e} at {angle}°"
                 );
                 assert!(e.triangle == Some(0) || e.triangle == Some(ui), "{e}");
-                assert!(e.vertex == Some(a.min(b) as usize), "{e}");
+                assert!(
+                    e.vertex == Some(a as usize) || e.vertex == Some(b as usize),
+                    "{e}"
+                );
                 assert!(e.history.len() == passed.min(8) && e.history.iter().all(|h| *h <= 150.0));
                 return;
             }

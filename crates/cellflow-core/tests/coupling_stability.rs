@@ -3,6 +3,8 @@
 //! vertices) relaxing from a slightly prolate, noisy shape under explicit IB, on a √2
 //! ladder of time steps spanning the bound. Where the probe says stable, 400 steps run;
 //! where it says unstable, the run fails within 400 steps (or its vertex speed grows 100×).
+//! At k_s = 3000 the amplification near the bound follows the overdamped membrane mode,
+//! `1 − μ_min ∝ Δt`.
 //! The marginal regime, where the probe's amplification crosses −1 before anything fails
 //! within its steps, is exercised on the shipped platelet case by `cellflow check`
 //! (crates/cellflow-cli/tests/cli_check.rs).
@@ -106,6 +108,7 @@ fn probe_verdict_matches_the_run_on_a_time_step_ladder() {
     for ks in [300.0, 3000.0] {
         let (mut solver, state) = setup(ks);
         let mut verdicts = vec![];
+        let mut amplifications = vec![];
         for k in 0..8 {
             let dt = 0.032 / 2f64.powf(k as f64 / 2.0);
             let p = probe(&mut solver, &state, dt, &ProbeOptions::default());
@@ -123,6 +126,25 @@ fn probe_verdict_matches_the_run_on_a_time_step_ladder() {
                 disagree.push((ks, dt));
             }
             verdicts.push(p.is_stable());
+            amplifications.push((dt, p.amplification));
+        }
+        if ks == 3000.0 {
+            // The measured amplification itself: an overdamped membrane mode has
+            // μ = 1 − Δt λ, so 1 − μ_min scales with Δt on the first two stable rungs
+            // (a probe reporting a constant, or a fluid mode, fails this).
+            let s: Vec<(f64, f64)> = amplifications
+                .iter()
+                .zip(&verdicts)
+                .filter(|(_, v)| **v)
+                .map(|(a, _)| *a)
+                .take(2)
+                .collect();
+            let ratio = (1.0 - s[0].1) / (1.0 - s[1].1);
+            let expect = s[0].0 / s[1].0;
+            assert!(
+                (ratio / expect - 1.0).abs() < 0.05 && s[0].1 < -0.3,
+                "1 − μ_min ratio {ratio:.4} against the Δt ratio {expect:.4}:\n{table}"
+            );
         }
         // The ladder spans the bound: unstable at its top, stable at its bottom.
         spans.push(!verdicts[0] && verdicts[verdicts.len() - 1]);

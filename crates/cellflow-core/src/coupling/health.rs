@@ -41,6 +41,7 @@
 use super::cell::{enclosed_volume, surface_area};
 use super::stepper::{CoupledSolver, CoupledState, CoupledStepStats, CouplingError};
 use crate::error::BuildError;
+use crate::membrane::TriMesh;
 use crate::real::{Real, Vec3};
 
 /// Number of past values kept per monitored quantity.
@@ -260,7 +261,8 @@ impl std::fmt::Display for HealthIssue {
 #[derive(Debug, Clone)]
 struct CellMonitor {
     triangles: Vec<[u32; 3]>,
-    /// Interior edges: the two triangles sharing it and its first vertex.
+    /// Per edge: the two triangles sharing it and its first vertex
+    /// ([`TriMesh::edge_faces`], [`TriMesh::edges`]).
     edges: Vec<[u32; 3]>,
     rest_areas: Vec<Real>,
     rest_area: Real,
@@ -343,6 +345,18 @@ impl HealthMonitor {
                     format!("cell {c}: triangle {t} has zero rest area"),
                 ));
             }
+            let edges = if triangles.is_empty() {
+                Vec::new()
+            } else {
+                let mesh = TriMesh::new(x.to_vec(), triangles.clone()).map_err(|e| {
+                    BuildError::invalid("health", format!("cell {c}: rest mesh: {e}"))
+                })?;
+                mesh.edge_faces()
+                    .iter()
+                    .zip(mesh.edges())
+                    .map(|(f, e)| [f[0], f[1], e[0]])
+                    .collect()
+            };
             let rest_volume = enclosed_volume(&triangles, x);
             let volume_ok = rest_volume.is_finite() && rest_volume.abs() > 0.0;
             if !triangles.is_empty() && !volume_ok {
@@ -357,7 +371,7 @@ impl HealthMonitor {
                 normals: vec![Vec3::ZERO; triangles.len()],
                 pending: vec![Vec3::ZERO; triangles.len()],
                 measured: [0.0; 4],
-                edges: shared_edges(&triangles),
+                edges,
                 rest_areas,
                 triangles,
                 volume: History::default(),
@@ -646,32 +660,6 @@ impl HealthMonitor {
             }));
         }
     }
-}
-
-/// The edges shared by exactly two triangles, as `[triangle, triangle, first vertex]`,
-/// sorted by vertex pair (deterministic).
-fn shared_edges(triangles: &[[u32; 3]]) -> Vec<[u32; 3]> {
-    let mut half: Vec<(u32, u32, u32)> = Vec::with_capacity(3 * triangles.len());
-    for (t, tri) in triangles.iter().enumerate() {
-        for k in 0..3 {
-            let (a, b) = (tri[k], tri[(k + 1) % 3]);
-            half.push((a.min(b), a.max(b), t as u32));
-        }
-    }
-    half.sort_unstable();
-    let mut edges = Vec::with_capacity(half.len() / 2);
-    let mut i = 0;
-    while i < half.len() {
-        let mut j = i + 1;
-        while j < half.len() && (half[j].0, half[j].1) == (half[i].0, half[i].1) {
-            j += 1;
-        }
-        if j - i == 2 {
-            edges.push([half[i].2, half[i + 1].2, half[i].0]);
-        }
-        i = j;
-    }
-    edges
 }
 
 fn normal(t: &[u32; 3], x: &[Vec3]) -> Vec3 {

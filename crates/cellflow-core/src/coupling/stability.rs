@@ -55,6 +55,7 @@
 //!
 //! Cost: `2 × steps` coupled steps per probed `Δt` (plus two state copies). Pure: no I/O.
 
+use super::health::copy_state;
 use super::stepper::{CoupledSolver, CoupledState};
 use crate::field::MacVector;
 use crate::real::{Real, Vec3};
@@ -136,74 +137,52 @@ fn rms_distance(a: &CoupledState, b: &CoupledState, h: Real) -> Real {
     (sum / n.max(1) as Real).sqrt() / h
 }
 
-fn pull_slice(p: &mut [Real], b: &[Real], c: Real) {
-    for (pi, bi) in p.iter_mut().zip(b) {
-        *pi = bi + c * (*pi - bi);
+/// `p ← f(p, a, b)` element-wise on every floating-point array of the state (fluid
+/// velocity, pressure and Adams–Bashforth history; per cell positions, previous positions
+/// and multipliers), all three states of one shape.
+fn map_state(
+    p: &mut CoupledState,
+    a: &CoupledState,
+    b: &CoupledState,
+    f: impl Fn(Real, Real, Real) -> Real + Copy,
+) {
+    let reals = |p: &mut [Real], a: &[Real], b: &[Real]| {
+        for ((pi, ai), bi) in p.iter_mut().zip(a).zip(b) {
+            *pi = f(*pi, *ai, *bi);
+        }
+    };
+    let vecs = |p: &mut [Vec3], a: &[Vec3], b: &[Vec3]| {
+        for ((pi, ai), bi) in p.iter_mut().zip(a).zip(b) {
+            *pi = Vec3::new(
+                f(pi.x, ai.x, bi.x),
+                f(pi.y, ai.y, bi.y),
+                f(pi.z, ai.z, bi.z),
+            );
+        }
+    };
+    let macs = |p: &mut MacVector, a: &MacVector, b: &MacVector| {
+        reals(p.x.data_mut(), a.x.data(), b.x.data());
+        reals(p.y.data_mut(), a.y.data(), b.y.data());
+        reals(p.z.data_mut(), a.z.data(), b.z.data());
+    };
+    macs(&mut p.fluid.u, &a.fluid.u, &b.fluid.u);
+    reals(p.fluid.p.data_mut(), a.fluid.p.data(), b.fluid.p.data());
+    macs(
+        &mut p.fluid.advection_prev,
+        &a.fluid.advection_prev,
+        &b.fluid.advection_prev,
+    );
+    for ((cp, ca), cb) in p.cells.iter_mut().zip(&a.cells).zip(&b.cells) {
+        vecs(&mut cp.x, &ca.x, &cb.x);
+        vecs(&mut cp.x_prev, &ca.x_prev, &cb.x_prev);
+        vecs(&mut cp.lambda, &ca.lambda, &cb.lambda);
+        vecs(&mut cp.lambda_prev, &ca.lambda_prev, &cb.lambda_prev);
     }
-}
-
-fn pull_vec3(p: &mut [Vec3], b: &[Vec3], c: Real) {
-    for (pi, bi) in p.iter_mut().zip(b) {
-        *pi = *bi + (*pi - *bi) * c;
-    }
-}
-
-fn pull_mac(p: &mut MacVector, b: &MacVector, c: Real) {
-    pull_slice(p.x.data_mut(), b.x.data(), c);
-    pull_slice(p.y.data_mut(), b.y.data(), c);
-    pull_slice(p.z.data_mut(), b.z.data(), c);
 }
 
 /// `pert ← base + c (pert − base)` on every component of the state.
 fn pull_back(pert: &mut CoupledState, base: &CoupledState, c: Real) {
-    pull_mac(&mut pert.fluid.u, &base.fluid.u, c);
-    pull_slice(pert.fluid.p.data_mut(), base.fluid.p.data(), c);
-    pull_mac(
-        &mut pert.fluid.advection_prev,
-        &base.fluid.advection_prev,
-        c,
-    );
-    for (cp, cb) in pert.cells.iter_mut().zip(&base.cells) {
-        pull_vec3(&mut cp.x, &cb.x, c);
-        pull_vec3(&mut cp.x_prev, &cb.x_prev, c);
-        pull_vec3(&mut cp.lambda, &cb.lambda, c);
-        pull_vec3(&mut cp.lambda_prev, &cb.lambda_prev, c);
-    }
-}
-
-fn shift_slice(p: &mut [Real], a: &[Real], b: &[Real]) {
-    for ((pi, ai), bi) in p.iter_mut().zip(a).zip(b) {
-        *pi -= ai - bi;
-    }
-}
-
-fn shift_vec3(p: &mut [Vec3], a: &[Vec3], b: &[Vec3]) {
-    for ((pi, ai), bi) in p.iter_mut().zip(a).zip(b) {
-        *pi -= *ai - *bi;
-    }
-}
-
-fn shift_mac(p: &mut MacVector, a: &MacVector, b: &MacVector) {
-    shift_slice(p.x.data_mut(), a.x.data(), b.x.data());
-    shift_slice(p.y.data_mut(), a.y.data(), b.y.data());
-    shift_slice(p.z.data_mut(), a.z.data(), b.z.data());
-}
-
-/// `pert ← pert − (a − b)` on every component of the state.
-fn shift_back(pert: &mut CoupledState, a: &CoupledState, b: &CoupledState) {
-    shift_mac(&mut pert.fluid.u, &a.fluid.u, &b.fluid.u);
-    shift_slice(pert.fluid.p.data_mut(), a.fluid.p.data(), b.fluid.p.data());
-    shift_mac(
-        &mut pert.fluid.advection_prev,
-        &a.fluid.advection_prev,
-        &b.fluid.advection_prev,
-    );
-    for ((cp, ca), cb) in pert.cells.iter_mut().zip(&a.cells).zip(&b.cells) {
-        shift_vec3(&mut cp.x, &ca.x, &cb.x);
-        shift_vec3(&mut cp.x_prev, &ca.x_prev, &cb.x_prev);
-        shift_vec3(&mut cp.lambda, &ca.lambda, &cb.lambda);
-        shift_vec3(&mut cp.lambda_prev, &ca.lambda_prev, &cb.lambda_prev);
-    }
+    map_state(pert, base, base, |p, b, _| b + c * (p - b));
 }
 
 /// Probes the stability of `solver`'s step at `dt` from `start` (see the module header).
@@ -237,8 +216,9 @@ pub fn probe(
     let mut old_base = start.clone();
     let mut old_pert = start.clone();
     for n in 0..steps {
-        old_base.clone_from(&base);
-        old_pert.clone_from(&pert);
+        // Same shapes by construction: copy_state cannot fail here and allocates nothing.
+        let _ = copy_state(&mut old_base, &base);
+        let _ = copy_state(&mut old_pert, &pert);
         if let Err(e) = solver.step(&mut base, dt) {
             failure = Some(format!("step {} of the unperturbed run: {e}", n + 1));
             break;
@@ -248,7 +228,7 @@ pub fn probe(
             break;
         }
         // pert ← Φ(pert) − (old_pert − old_base): the difference becomes (DΦ − I) δ.
-        shift_back(&mut pert, &old_pert, &old_base);
+        map_state(&mut pert, &old_pert, &old_base, |p, a, b| p - (a - b));
         let d = rms_distance(&pert, &base, h);
         if !d.is_finite() {
             failure = Some(format!("step {}: non-finite positions", n + 1));
