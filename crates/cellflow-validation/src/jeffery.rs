@@ -14,13 +14,25 @@
 //! of the equivalent ellipsoid; and the rotation of a marker vertex against θ (rigid rotation
 //! means both turn by the same angle over a period).
 //!
+//! The rates `−dθ/dt` are fitted to Jeffery's law `ω_f sin²θ + ω_s cos²θ`
+//! ([`fit_jeffery_rates`]): `(ω_s/ω_f)^{1/2}` is the aspect ratio of the spheroid the flow
+//! sees and `ω_s + ω_f` the shear rate that turns it, so that a period excess can be traced
+//! to the shape (the hydrodynamic thickness of the immersed-boundary shell) or to the flow.
+//! The full run
+//! has a resolution ladder (40³, 48³, 64³, 80³ with the membrane refined alongside, edge ≈ h),
+//! extrapolated to h → 0 at first order (the immersed boundary's order at a sharp interface),
+//! and a confinement ladder (10, 15, 20 µm boxes at the same h and membrane).
+//!
 //! Criteria: the platelet flips (θ falls by π within the time limit), keeps its shape (aspect
 //! ratio within 3 %), rotates rigidly (marker turn within 5 % of θ's), and the period within
-//! 3 % of Jeffery's (full) or the half period within 10 % (quick) — the issue's targets.
+//! 3 % of Jeffery's (full) or the half period within 10 % (quick) — the issue's targets —
+//! and the fitted orbit's half period within 2 % of the measured one (the motion is a Jeffery
+//! orbit); the extrapolated half period within 3 % of Jeffery's, with the linear fit's
+//! residuals below 1 % (the first-order assumption holds over the ladder).
 
 use serde_json::json;
 
-use crate::keller_skalak::{jeffery_angle, jeffery_period};
+use crate::keller_skalak::{fit_jeffery_rates, jeffery_angle, jeffery_period, JefferyRates};
 use crate::report::{Plot, Report, Series, Table};
 use crate::shear_cell::{crossing_times, run_shear_case, ShearTrace, StopRule};
 
@@ -41,6 +53,8 @@ pub struct JefferyRun {
     pub dt: f64,
     /// Half-turns of θ to run (1 = one flip, 2 = a period).
     pub half_turns: f64,
+    /// Edge of the cubic box (µm); the walls move at ±γ̇ L/2. The case file's is 10.
+    pub box_um: f64,
 }
 
 /// One run's result.
@@ -62,6 +76,10 @@ pub struct JefferyResult {
     pub rigid_ratio: f64,
     /// θ's total decrease over the run, in units of π.
     pub half_turns_done: f64,
+    /// S2/S1 of the mesh's equivalent ellipsoid at t = 0 (the shape the fluid is given).
+    pub mesh_aspect: f64,
+    /// The rotation rates fitted to Jeffery's law (hydrodynamic aspect and shear rate).
+    pub rates: Option<JefferyRates>,
     /// The trace.
     pub trace: ShearTrace,
 }
@@ -71,9 +89,20 @@ pub fn run_platelet(j: JefferyRun) -> Result<JefferyResult, String> {
     let r = 1.0 / j.aspect;
     let t_j = jeffery_period(r, SHEAR_RATE);
     let t_max = 1.6 * t_j * j.half_turns / 2.0;
+    let u = 0.5 * SHEAR_RATE * j.box_um; // µm/s
     let overrides = vec![
         format!("cells.0.aspect={}", j.aspect),
         format!("domain.cells=[{0}, {0}, {0}]", j.cells),
+        format!(
+            "domain.length=[\"{0} um\", \"{0} um\", \"{0} um\"]",
+            j.box_um
+        ),
+        format!(
+            "domain.origin=[\"{0} um\", \"{0} um\", \"{0} um\"]",
+            -0.5 * j.box_um
+        ),
+        format!("walls.y_low=[\"{} um/s\", \"0 um/s\", \"0 um/s\"]", -u),
+        format!("walls.y_high=[\"{u} um/s\", \"0 um/s\", \"0 um/s\"]"),
         format!("cells.0.vertices={}", j.vertices),
         format!("time.dt=\"{} s\"", j.dt),
         format!("time.end=\"{t_max} s\""),
@@ -102,6 +131,7 @@ pub fn run_platelet(j: JefferyRun) -> Result<JefferyResult, String> {
         lo / hi
     };
     let aspect0 = aspect(&tr.ks_axes[0]);
+    let rates = fit_jeffery_rates(&tr.t, &tr.theta);
     let aspect_change = tr
         .ks_axes
         .iter()
@@ -119,8 +149,32 @@ pub fn run_platelet(j: JefferyRun) -> Result<JefferyResult, String> {
         aspect_change,
         rigid_ratio: if dth.abs() > 0.0 { dm / dth } else { f64::NAN },
         half_turns_done: dth / pi,
+        mesh_aspect: aspect0,
+        rates,
         trace: tr,
     })
+}
+
+/// Least-squares fit of `y = y₀ + c x` to `(x, y)` samples: `(y₀, largest |residual|)`, or
+/// `None` with fewer than 3 samples or coincident `x`.
+pub fn first_order_extrapolation(samples: &[(f64, f64)]) -> Option<(f64, f64)> {
+    if samples.len() < 3 {
+        return None;
+    }
+    let n = samples.len() as f64;
+    let mx = samples.iter().map(|s| s.0).sum::<f64>() / n;
+    let my = samples.iter().map(|s| s.1).sum::<f64>() / n;
+    let sxx: f64 = samples.iter().map(|s| (s.0 - mx).powi(2)).sum();
+    if sxx <= 0.0 {
+        return None;
+    }
+    let c = samples.iter().map(|s| (s.0 - mx) * (s.1 - my)).sum::<f64>() / sxx;
+    let y0 = my - c * mx;
+    let worst = samples
+        .iter()
+        .map(|s| (s.1 - y0 - c * s.0).abs())
+        .fold(0.0, f64::max);
+    Some((y0, worst))
 }
 
 /// `cellflow validate jeffery`.
@@ -137,6 +191,17 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
         vertices: 160,
         dt: 1e-6,
         half_turns: 2.0,
+        box_um: 10.0,
+    };
+    // One flip on the coarse 100-vertex membrane at h = 0.3125 µm (S2/h = 1.5), in boxes of
+    // 10, 15 and 20 µm: the confinement study.
+    let coarse = |cells: usize, box_um: f64| JefferyRun {
+        cells,
+        vertices: 100,
+        dt: 1.5e-6,
+        half_turns: 1.0,
+        box_um,
+        ..base
     };
     let runs: Vec<JefferyRun> = if quick {
         vec![JefferyRun {
@@ -147,12 +212,29 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
         vec![
             base,
             JefferyRun {
+                cells: 48,
+                vertices: 230,
+                dt: 7e-7,
+                half_turns: 1.0,
+                ..base
+            },
+            JefferyRun {
                 cells: 64,
                 vertices: 400,
                 dt: 4e-7,
                 half_turns: 1.0,
                 ..base
             },
+            JefferyRun {
+                cells: 80,
+                vertices: 625,
+                dt: 2.5e-7,
+                half_turns: 1.0,
+                ..base
+            },
+            coarse(32, 10.0),
+            coarse(48, 15.0),
+            coarse(64, 20.0),
             JefferyRun {
                 aspect: 0.7,
                 ..base
@@ -167,14 +249,67 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
         "case_file": CASE_FILE,
         "shear_rate_per_s": SHEAR_RATE,
         "runs": runs.iter().map(|j| json!({
-            "aspect_S2_over_S1": j.aspect, "grid": j.cells, "h_um": 10.0 / j.cells as f64,
+            "aspect_S2_over_S1": j.aspect, "grid": j.cells, "box_um": j.box_um,
+            "h_um": j.box_um / j.cells as f64,
             "vertices": j.vertices, "dt_s": j.dt, "half_turns": j.half_turns,
         })).collect::<Vec<_>>(),
     });
     let mut rows = Vec::new();
+    let mut shape_rows = Vec::new();
     for res in &results {
         let j = res.run;
-        let tag = format!("S2/S1 = {}, {}³", j.aspect, j.cells);
+        let h = j.box_um / j.cells as f64;
+        let tag = if j.box_um == 10.0 {
+            format!("S2/S1 = {}, {}³", j.aspect, j.cells)
+        } else {
+            format!("S2/S1 = {}, {}³, {} µm box", j.aspect, j.cells, j.box_um)
+        };
+        let measured_half = if res.period.is_finite() {
+            0.5 * res.period
+        } else {
+            res.half_period
+        };
+        let t_mesh = jeffery_period(1.0 / res.mesh_aspect, SHEAR_RATE);
+        report.metric(format!("{tag}: mesh S2/S1"), res.mesh_aspect, "");
+        if let Some(f) = res.rates {
+            report.metric(format!("{tag}: hydrodynamic S2/S1"), f.aspect(), "");
+            report.metric(
+                format!("{tag}: turning shear rate / γ̇"),
+                f.shear_rate() / SHEAR_RATE,
+                "",
+            );
+            report.check_rel(
+                format!("{tag}: Jeffery orbit of the fitted rates reproduces the half period"),
+                0.5 * f.period(),
+                measured_half,
+                0.02,
+            );
+        }
+        shape_rows.push(vec![
+            tag.clone(),
+            format!("{:.4}", res.mesh_aspect),
+            format!(
+                "{:.3} ({:+.1} %)",
+                0.5 * t_mesh * 1e3,
+                (2.0 * measured_half / t_mesh - 1.0) * 100.0
+            ),
+            res.rates
+                .map_or("—".into(), |f| format!("{:.1} / {:.1}", f.slow, f.fast)),
+            res.rates.map_or("—".into(), |f| {
+                format!("{:.4}", f.shear_rate() / SHEAR_RATE)
+            }),
+            res.rates
+                .map_or("—".into(), |f| format!("{:.4}", f.aspect())),
+            res.rates.map_or("—".into(), |f| {
+                format!(
+                    "{:.3} ({:+.1} %)",
+                    0.5 * f.period() * 1e3,
+                    (f.period() / (2.0 * measured_half) - 1.0) * 100.0
+                )
+            }),
+            res.rates
+                .map_or("—".into(), |f| format!("{:.3}", f.rms / SHEAR_RATE)),
+        ]);
         report.metric(format!("{tag}: Jeffery period"), res.jeffery * 1e3, "ms");
         report.metric(
             format!("{tag}: measured half period"),
@@ -216,12 +351,13 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
         rows.push(vec![
             format!("{}", j.aspect),
             format!(
-                "{}³ (h = {:.3} µm, S2/h = {:.1})",
+                "{}³, {} µm box (h = {:.3} µm, S2/h = {:.1})",
                 j.cells,
-                10.0 / j.cells as f64,
-                j.aspect * 1.0 / (10.0 / j.cells as f64)
+                j.box_um,
+                h,
+                j.aspect * 1.0 / h
             ),
-            format!("{} / {:.0e}", j.vertices, j.dt),
+            format!("{} / {:e}", j.vertices, j.dt),
             format!("{:.3}", res.jeffery * 1e3),
             format!(
                 "{:.3} ({:+.1} %)",
@@ -259,15 +395,138 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
         ],
         rows,
     });
+    report.tables.push(Table {
+        title: "The spheroid the flow sees: rotation rates fitted to Jeffery's law".into(),
+        header: vec![
+            "run".into(),
+            "mesh S2/S1 (t = 0)".into(),
+            "Jeffery T/2 of the mesh shape (ms; measured vs it)".into(),
+            "ω_s / ω_f fitted (rad/s)".into(),
+            "(ω_s + ω_f)/γ̇".into(),
+            "hydrodynamic S2/S1 = (ω_s/ω_f)^½".into(),
+            "Jeffery T/2 of the fit (ms; vs measured)".into(),
+            "fit RMS / γ̇".into(),
+        ],
+        rows: shape_rows,
+    });
+    // Grid convergence: the runs of the nominal platelet in the case's 10 µm box with the
+    // membrane refined alongside the grid (edge ≈ h), extrapolated to h → 0 at first order.
+    let ladder_h: Vec<(f64, f64)> = results
+        .iter()
+        .filter(|r| {
+            r.run.aspect == 0.47
+                && r.run.box_um == 10.0
+                && r.run.vertices != 100
+                && r.half_period.is_finite()
+        })
+        .map(|r| (r.run.box_um / r.run.cells as f64, r.half_period))
+        .collect();
+    let extrapolation = first_order_extrapolation(&ladder_h);
+    if let Some(fit) = extrapolation {
+        let t_half = 0.5 * jeffery_period(1.0 / 0.47, SHEAR_RATE);
+        report.metric(
+            "S2/S1 = 0.47: half period extrapolated to h → 0 (first order)",
+            fit.0 * 1e3,
+            "ms",
+        );
+        report.check_rel(
+            format!(
+                "S2/S1 = 0.47: half period extrapolated to h → 0 over {} grids vs Jeffery",
+                ladder_h.len()
+            ),
+            fit.0,
+            t_half,
+            0.03,
+        );
+        report.check_le(
+            "S2/S1 = 0.47: largest residual of the first-order fit / T_J/2",
+            fit.1 / t_half,
+            0.01,
+        );
+        report.notes.push(format!(
+            "Grid convergence: with the membrane refined alongside the grid, the half period \
+             is {} above Jeffery's at h = {} µm. The immersed boundary is first-order accurate \
+             at a sharp interface, so T/2(h) = T₀ + c h is fitted by least squares: T₀ = {:.4} ms \
+             ({:+.2} % of Jeffery's {:.4} ms), largest residual {:.2} % of T_J/2. The 10 µm box \
+             itself adds about 1 % (confinement ladder).",
+            ladder_h
+                .iter()
+                .map(|(_, t)| format!("{:+.1} %", (t / t_half - 1.0) * 100.0))
+                .collect::<Vec<_>>()
+                .join(", "),
+            ladder_h
+                .iter()
+                .map(|(h, _)| format!("{h:.4}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            fit.0 * 1e3,
+            (fit.0 / t_half - 1.0) * 100.0,
+            t_half * 1e3,
+            fit.1 / t_half * 100.0
+        ));
+    }
+    let fits: Vec<(f64, f64)> = results
+        .iter()
+        .filter_map(|r| {
+            r.rates
+                .map(|f| (f.aspect() / r.mesh_aspect, f.shear_rate() / SHEAR_RATE))
+        })
+        .collect();
+    let range = |v: &mut dyn Iterator<Item = f64>| {
+        v.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+            (lo.min(x), hi.max(x))
+        })
+    };
+    let thin = range(&mut fits.iter().map(|f| f.0));
+    let turn = range(&mut fits.iter().map(|f| f.1));
+    report.notes.push(format!(
+        "Rate fit: Jeffery's orbit obeys −dθ/dt = ω_f sin²θ + ω_s cos²θ with ω_s = γ̇/(1 + r²), \
+         ω_f = γ̇ r²/(1 + r²) (r = S1/S2), so a least-squares fit of the sampled rates gives the \
+         aspect ratio of the spheroid the fluid sees, (ω_s/ω_f)^½, and the shear rate that turns \
+         it, ω_s + ω_f, independently of the nominal shape. Over these runs the hydrodynamic \
+         S2/S1 is {:.2}–{:.2} of the mesh's and the turning shear {:.3}–{:.3} of γ̇; where the \
+         fitted orbit reproduces the half period (criterion), the period excess is the shape the \
+         flow sees — the immersed-boundary shell at S2/h = 1.5–3 acts as a thinner disc, which \
+         loses its time in the slow phase (disc along the flow) — not an error of the imposed \
+         flow or of the angle measurement.",
+        thin.0, thin.1, turn.0, turn.1
+    ));
+    let ladder: Vec<(f64, f64)> = results
+        .iter()
+        .filter(|r| r.run.vertices == 100 && r.half_period.is_finite())
+        .map(|r| (r.run.box_um, 2.0 * r.half_period / r.jeffery - 1.0))
+        .collect();
+    if ladder.len() >= 2 {
+        report.notes.push(format!(
+            "Confinement: in the 10 µm box the walls are 2.5 diameters from the platelet's \
+             centre and the periodic images 5 diameters apart. At fixed h = 0.3125 µm and the \
+             same 100-vertex membrane the half-period excess is {} in boxes of {} µm: most of \
+             the excess is not confinement.",
+            ladder
+                .iter()
+                .map(|(_, e)| format!("{:+.2} %", e * 100.0))
+                .collect::<Vec<_>>()
+                .join(", "),
+            ladder
+                .iter()
+                .map(|(b, _)| format!("{b}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
     report.notes.push(
         "Time step: explicit immersed boundary; with k_c = 1000 k_BT the bending modes at the membrane's edge length limit Δt (≈ k_c k³/μ, k = π/edge): 1e-6 s at edge ≈ 0.25 µm. The consistent DLM step (scheme \"dlm\") fails to converge in this regime (low Reynolds number, Δt ≫ √(M/K)), see the tank-treading report.".into(),
     );
     let mut series = Vec::new();
-    for res in &results {
+    // The confinement runs repeat the 10 µm-box curves; θ(t) shows the case's box only.
+    for res in results.iter().filter(|r| r.run.box_um == 10.0) {
         let j = res.run;
         let tr = &res.trace;
         series.push(Series::line(
-            format!("cellflow S2/S1 = {}, {}³", j.aspect, j.cells),
+            format!(
+                "cellflow S2/S1 = {}, {}³, {} vertices",
+                j.aspect, j.cells, j.vertices
+            ),
             tr.t.iter().map(|t| t * 1e3).collect(),
             tr.theta.iter().map(|v| v.to_degrees()).collect(),
         ));
@@ -301,6 +560,62 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
         log_y: false,
         series,
     });
+    if let Some((t0, _)) = extrapolation {
+        let t_half = 0.5 * jeffery_period(1.0 / 0.47, SHEAR_RATE);
+        let (mh, mt) = ladder_h
+            .iter()
+            .fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+        let n = ladder_h.len() as f64;
+        // The fitted line through (0, T₀) and the samples' centroid.
+        let slope = (mt / n - t0) / (mh / n);
+        let h_max = ladder_h.iter().map(|p| p.0).fold(0.0, f64::max);
+        let hs: Vec<f64> = (0..=20).map(|i| i as f64 * h_max / 20.0).collect();
+        report.plots.push(Plot {
+            title: "Half period vs grid spacing (S2/S1 = 0.47, 10 µm box)".into(),
+            x_label: "h (µm)".into(),
+            y_label: "T/2 (ms)".into(),
+            log_x: false,
+            log_y: false,
+            series: vec![
+                Series::points(
+                    "cellflow, membrane refined with h",
+                    ladder_h.iter().map(|p| p.0).collect(),
+                    ladder_h.iter().map(|p| p.1 * 1e3).collect(),
+                ),
+                Series::line(
+                    "first-order fit T₀ + c h",
+                    hs.clone(),
+                    hs.iter().map(|&h| (t0 + slope * h) * 1e3).collect(),
+                ),
+                Series::line(
+                    "Jeffery T/2",
+                    vec![0.0, h_max],
+                    vec![t_half * 1e3, t_half * 1e3],
+                ),
+            ],
+        });
+    }
     report.wall_seconds = start.elapsed().as_secs_f64();
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::first_order_extrapolation;
+
+    #[test]
+    fn first_order_extrapolation_recovers_a_line_and_reports_the_residual() {
+        let line: Vec<(f64, f64)> = [0.25, 0.2, 0.15, 0.1]
+            .iter()
+            .map(|&h| (h, 4.0 + 1.6 * h))
+            .collect();
+        let (y0, r) = first_order_extrapolation(&line).unwrap();
+        assert!((y0 - 4.0).abs() < 1e-12 && r < 1e-12, "{y0} {r}");
+        let mut bent = line.clone();
+        bent[1].1 += 0.01;
+        let (_, r) = first_order_extrapolation(&bent).unwrap();
+        assert!(r > 0.005, "{r}");
+        assert!(first_order_extrapolation(&line[..2]).is_none());
+        assert!(first_order_extrapolation(&[(1.0, 1.0); 3]).is_none());
+    }
 }

@@ -117,9 +117,116 @@ pub fn jeffery_angle(t: f64, r: f64, shear_rate: f64) -> f64 {
     -s.atan2(r * c) - two_pi * n
 }
 
+/// The rotation rates of a measured `θ(t)` fitted to Jeffery's law.
+///
+/// Jeffery's orbit of a spheroid with aspect ratio `r = S1/S2` (symmetry axis in the shear
+/// plane) obeys `−dθ/dt = ω_f sin²θ + ω_s cos²θ` with `ω_s = γ̇/(1 + r²)` (major axis along
+/// the flow, the slow phase) and `ω_f = γ̇ r²/(1 + r²)` (across it, the fast phase). A
+/// linear least-squares fit of the sampled rates (central differences) on `sin²θ`, `cos²θ`
+/// gives `ω_s`, `ω_f`; from them the **hydrodynamic** aspect ratio `1/r_h = (ω_s/ω_f)^{1/2}`
+/// (the spheroid the flow sees) and the shear rate `ω_s + ω_f` that reaches the particle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JefferyRates {
+    /// Slow-phase rate `ω_s` (rad/s).
+    pub slow: f64,
+    /// Fast-phase rate `ω_f` (rad/s).
+    pub fast: f64,
+    /// RMS residual of the fit (rad/s).
+    pub rms: f64,
+    /// Samples used.
+    pub samples: usize,
+}
+
+impl JefferyRates {
+    /// The hydrodynamic aspect ratio `S2/S1 = (ω_s/ω_f)^{1/2}`.
+    pub fn aspect(&self) -> f64 {
+        (self.slow / self.fast).sqrt()
+    }
+    /// The shear rate that turns the particle, `ω_s + ω_f`.
+    pub fn shear_rate(&self) -> f64 {
+        self.slow + self.fast
+    }
+    /// Jeffery's period of the fitted spheroid at the fitted shear rate.
+    pub fn period(&self) -> f64 {
+        jeffery_period(1.0 / self.aspect(), self.shear_rate())
+    }
+}
+
+/// Fits [`JefferyRates`] to samples `θ(t)` (unwrapped, decreasing); `None` with fewer than
+/// 8 samples or a degenerate fit (rates not positive).
+pub fn fit_jeffery_rates(t: &[f64], theta: &[f64]) -> Option<JefferyRates> {
+    let n = t.len().min(theta.len());
+    if n < 8 {
+        return None;
+    }
+    let mut rows = Vec::with_capacity(n - 2);
+    for i in 1..n - 1 {
+        let dt = t[i + 1] - t[i - 1];
+        if dt <= 0.0 {
+            continue;
+        }
+        let rate = -(theta[i + 1] - theta[i - 1]) / dt;
+        let (s, c) = theta[i].sin_cos();
+        rows.push((s * s, c * c, rate));
+    }
+    let (mut ss, mut sc, mut cc, mut bs, mut bc) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for &(s2, c2, r) in &rows {
+        ss += s2 * s2;
+        sc += s2 * c2;
+        cc += c2 * c2;
+        bs += s2 * r;
+        bc += c2 * r;
+    }
+    let det = ss * cc - sc * sc;
+    if det.abs() <= 1e-12 * (ss * cc).max(f64::MIN_POSITIVE) {
+        return None;
+    }
+    let fast = (bs * cc - bc * sc) / det;
+    let slow = (ss * bc - sc * bs) / det;
+    if !(fast > 0.0 && slow > 0.0) {
+        return None;
+    }
+    let rms = (rows
+        .iter()
+        .map(|&(s2, c2, r)| (fast * s2 + slow * c2 - r).powi(2))
+        .sum::<f64>()
+        / rows.len() as f64)
+        .sqrt();
+    Some(JefferyRates {
+        slow,
+        fast,
+        rms,
+        samples: rows.len(),
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Jeffery's own orbit gives back its aspect ratio and shear rate.
+    #[test]
+    fn jeffery_rate_fit_recovers_the_aspect_and_the_shear_rate() {
+        for (aspect, gd) in [(0.47, 2000.0), (0.7, 2000.0), (0.3, 10.0)] {
+            let r = 1.0 / aspect;
+            let tj = jeffery_period(r, gd);
+            let t: Vec<f64> = (0..=800).map(|i| i as f64 * tj / 800.0).collect();
+            let th: Vec<f64> = t.iter().map(|&t| jeffery_angle(t, r, gd)).collect();
+            let f = fit_jeffery_rates(&t, &th).expect("fit");
+            assert!((f.aspect() / aspect - 1.0).abs() < 2e-3, "{aspect}: {f:?}");
+            assert!((f.shear_rate() / gd - 1.0).abs() < 2e-3, "{aspect}: {f:?}");
+            assert!((f.period() / tj - 1.0).abs() < 2e-3, "{aspect}: {f:?}");
+            assert!(f.rms < 5e-3 * gd, "{aspect}: {f:?}");
+        }
+        // A thinner spheroid turned by a weaker shear is told apart.
+        let (r, gd) = (1.0 / 0.43, 1950.0);
+        let tj = jeffery_period(r, gd);
+        let t: Vec<f64> = (0..=400).map(|i| i as f64 * tj / 800.0).collect();
+        let th: Vec<f64> = t.iter().map(|&t| jeffery_angle(t, r, gd)).collect();
+        let f = fit_jeffery_rates(&t, &th).unwrap();
+        assert!((f.aspect() - 0.43).abs() < 2e-3 && (f.shear_rate() - gd).abs() < 5.0);
+        assert!(fit_jeffery_rates(&t[..5], &th[..5]).is_none());
+    }
 
     const TST_KS: &str =
         include_str!("../../../validation/data/keller_skalak_predictions_tst1984_geometry.csv");

@@ -99,14 +99,15 @@ mod tests {
     }
 
     /// The quick Jeffery run (40³, one flip of the S2/S1 = 0.47 platelet): it flips, keeps
-    /// its shape and rotates rigidly. Its half period is 11 % above Jeffery's at this
-    /// resolution (S2 = 1.9 h), so the 10 % criterion fails in the report; here the
-    /// deviation is held below 15 % so that a regression shows.
+    /// its shape, rotates rigidly, and its rotation rates fit a Jeffery orbit that gives back
+    /// its half period (2 %). The half period is 11 % above Jeffery's for the nominal shape at
+    /// this resolution (S2 = 1.9 h: the flow sees a thinner disc); the deviation is held
+    /// below 15 % so that a regression shows.
     #[test]
     fn jeffery_quick_flips_rigidly_and_tracks_the_period() {
         let r = crate::jeffery::jeffery(true).unwrap();
         for c in &r.criteria {
-            if c.name.contains("half period") {
+            if c.name.ends_with("half period vs Jeffery") {
                 let dev = (c.measured / c.reference - 1.0).abs();
                 assert!(dev < 0.15, "half period off by {dev}: {}", r.markdown());
             } else {

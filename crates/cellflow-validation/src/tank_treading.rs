@@ -21,6 +21,11 @@
 //! 20 % of KS ν* (λ = 1), drifts below 2 % (5 % on the coarse quick grid); `--quick` also
 //! asserts its frequency within 25 % of the full run's at the same shear rate.
 //!
+//! Resolution: the full run uses 60³ (h = 1/3 µm) with the paper's 1000-vertex membrane at
+//! Δt = 1e-4 s, and reruns γ̇ = 20 1/s on the shipped case's 40³ grid with 500 vertices to show
+//! how the shape and θ̄ move with h (on the coarse grid the cell stays thicker and lies about
+//! 3.6° flatter than KS predicts for it); the quick run uses 32³ with 300 vertices.
+//!
 //! The full run adds a physically-small-Reynolds-number variant at γ̇ = 30 1/s
 //! ([`PHYSICAL_RE`]): the medium's real density (Re = 1.7e-4), with the shipped case's
 //! backward-Euler viscous step (Crank–Nicolson's grid modes near −1 make explicit membranes
@@ -44,7 +49,7 @@ const LENGTH: f64 = 20e-6;
 const LAMBDA_EXP: f64 = 10.0 / 35.0;
 /// f/γ̇ of the full run at γ̇ = 45 s⁻¹ (docs/validation/tank-treading.json), the reference
 /// of the quick run.
-const FULL_F_OVER_GD_45: f64 = 0.2808;
+const FULL_F_OVER_GD_45: f64 = 0.2521;
 
 /// Resolution and time step of one variant.
 #[derive(Debug, Clone, Copy)]
@@ -255,9 +260,9 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
     } else {
         (
             Resolution {
-                cells: 40,
-                vertices: 500,
-                dt: 8e-5,
+                cells: 60,
+                vertices: 1000,
+                dt: 1e-4,
             },
             vec![20.0, 30.0, 45.0],
             2.5,
@@ -271,8 +276,18 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
     let physical = if quick {
         None
     } else {
-        let r = Resolution { dt: 1e-4, ..res };
-        Some(run_rate(30.0, r, revolutions, t_max, &PHYSICAL_RE)?)
+        Some(run_rate(30.0, res, revolutions, t_max, &PHYSICAL_RE)?)
+    };
+    // The shipped case's own resolution at the lowest rate: how θ̄ and the shape move with h.
+    let coarse = if quick {
+        None
+    } else {
+        let r = Resolution {
+            cells: 40,
+            vertices: 500,
+            dt: 1e-4,
+        };
+        Some((r, run_rate(20.0, r, revolutions, t_max, &[])?))
     };
     report.case = json!({
         "case_file": CASE_FILE,
@@ -332,6 +347,87 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
                 FULL_F_OVER_GD_45,
                 0.25,
             );
+        }
+    }
+    if let Some((cres, c)) = &coarse {
+        let mut rrows = Vec::new();
+        let fine = results.iter().find(|r| r.shear_rate == c.shear_rate);
+        for (label, r) in [
+            (
+                format!(
+                    "{}³ (h = {:.3} µm), {} vertices, Δt = {:.0e} s",
+                    cres.cells,
+                    20.0 / cres.cells as f64,
+                    cres.vertices,
+                    cres.dt
+                ),
+                Some(c),
+            ),
+            (
+                format!(
+                    "{}³ (h = {:.3} µm), {} vertices, Δt = {:.0e} s",
+                    res.cells,
+                    20.0 / res.cells as f64,
+                    res.vertices,
+                    res.dt
+                ),
+                fine,
+            ),
+        ] {
+            let Some(r) = r else { continue };
+            rrows.push(vec![
+                label,
+                format!("{:.3}", r.frequency),
+                format!("{:.2}", r.theta_mean),
+                format!("{:.2}", r.ks[0].0),
+                format!("{:+.2}", r.theta_mean - r.ks[0].0),
+                format!("{:.2}, {:.2}, {:.2}", r.axes[0], r.axes[1], r.axes[2]),
+                format!("{} / {:.0}", r.steps, r.wall),
+            ]);
+        }
+        report.metric(
+            format!("coarse grid ({}³), γ̇ = 20: mean inclination", cres.cells),
+            c.theta_mean,
+            "deg",
+        );
+        report.metric(
+            format!("coarse grid ({}³), γ̇ = 20: KS θ* (λ = 1)", cres.cells),
+            c.ks[0].0,
+            "deg",
+        );
+        report.tables.push(Table {
+            title: format!(
+                "Resolution: γ̇ = {} 1/s on the shipped case's grid and on the validation grid",
+                c.shear_rate
+            ),
+            header: vec![
+                "grid, membrane, Δt".into(),
+                "f (rad/s)".into(),
+                "θ̄ (deg)".into(),
+                "KS θ* λ=1 (deg)".into(),
+                "θ̄ − θ*".into(),
+                "a1, a2, a3 (µm)".into(),
+                "steps / wall s".into(),
+            ],
+            rows: rrows,
+        });
+        if let Some(f) = fine {
+            report.notes.push(format!(
+                "Resolution: Keller–Skalak's θ* depends on the thickness a2 of the ellipsoid (a \
+                 thinner one lies flatter). At γ̇ = {} 1/s, θ̄ − θ* is {:+.2}° with a2 = {:.2} µm on \
+                 the shipped case's grid ({}³, {} vertices) and {:+.2}° with a2 = {:.2} µm on the \
+                 validation grid ({}³, {} vertices, the paper's membrane); the criteria use the \
+                 validation grid (table 'Resolution').",
+                c.shear_rate,
+                c.theta_mean - c.ks[0].0,
+                c.axes[1],
+                cres.cells,
+                cres.vertices,
+                f.theta_mean - f.ks[0].0,
+                f.axes[1],
+                res.cells,
+                res.vertices
+            ));
         }
     }
     if let Some(r) = &physical {
