@@ -55,6 +55,20 @@ pub struct JefferyRun {
     pub half_turns: f64,
     /// Edge of the cubic box (µm); the walls move at ±γ̇ L/2. The case file's is 10.
     pub box_um: f64,
+    /// Which study of the full run the run belongs to.
+    pub study: Study,
+}
+
+/// The studies of the full run a [`JefferyRun`] belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Study {
+    /// The nominal platelet in the case's box, membrane refined with the grid (edge ≈ h):
+    /// extrapolated to h → 0.
+    Resolution,
+    /// Fixed h and membrane, growing box.
+    Confinement,
+    /// Neither (the second aspect ratio).
+    Other,
 }
 
 /// One run's result.
@@ -192,6 +206,7 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
         dt: 1e-6,
         half_turns: 2.0,
         box_um: 10.0,
+        study: Study::Resolution,
     };
     // One flip on the coarse 100-vertex membrane at h = 0.3125 µm (S2/h = 1.5), in boxes of
     // 10, 15 and 20 µm: the confinement study.
@@ -201,6 +216,7 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
         dt: 1.5e-6,
         half_turns: 1.0,
         box_um,
+        study: Study::Confinement,
         ..base
     };
     let runs: Vec<JefferyRun> = if quick {
@@ -237,6 +253,7 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
             coarse(64, 20.0),
             JefferyRun {
                 aspect: 0.7,
+                study: Study::Other,
                 ..base
             },
         ]
@@ -413,17 +430,12 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
     // membrane refined alongside the grid (edge ≈ h), extrapolated to h → 0 at first order.
     let ladder_h: Vec<(f64, f64)> = results
         .iter()
-        .filter(|r| {
-            r.run.aspect == 0.47
-                && r.run.box_um == 10.0
-                && r.run.vertices != 100
-                && r.half_period.is_finite()
-        })
+        .filter(|r| r.run.study == Study::Resolution && r.half_period.is_finite())
         .map(|r| (r.run.box_um / r.run.cells as f64, r.half_period))
         .collect();
+    let t_half = 0.5 * jeffery_period(1.0 / base.aspect, SHEAR_RATE);
     let extrapolation = first_order_extrapolation(&ladder_h);
     if let Some(fit) = extrapolation {
-        let t_half = 0.5 * jeffery_period(1.0 / 0.47, SHEAR_RATE);
         report.metric(
             "S2/S1 = 0.47: half period extrapolated to h → 0 (first order)",
             fit.0 * 1e3,
@@ -479,6 +491,11 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
     };
     let thin = range(&mut fits.iter().map(|f| f.0));
     let turn = range(&mut fits.iter().map(|f| f.1));
+    let s2h = range(
+        &mut results
+            .iter()
+            .map(|r| r.run.aspect * r.run.cells as f64 / r.run.box_um),
+    );
     report.notes.push(format!(
         "Rate fit: Jeffery's orbit obeys −dθ/dt = ω_f sin²θ + ω_s cos²θ with ω_s = γ̇/(1 + r²), \
          ω_f = γ̇ r²/(1 + r²) (r = S1/S2), so a least-squares fit of the sampled rates gives the \
@@ -486,14 +503,14 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
          it, ω_s + ω_f, independently of the nominal shape. Over these runs the hydrodynamic \
          S2/S1 is {:.2}–{:.2} of the mesh's and the turning shear {:.3}–{:.3} of γ̇; where the \
          fitted orbit reproduces the half period (criterion), the period excess is the shape the \
-         flow sees — the immersed-boundary shell at S2/h = 1.5–3 acts as a thinner disc, which \
+         flow sees — the immersed-boundary shell at S2/h = {:.1}–{:.1} acts as a thinner disc, which \
          loses its time in the slow phase (disc along the flow) — not an error of the imposed \
          flow or of the angle measurement.",
-        thin.0, thin.1, turn.0, turn.1
+        thin.0, thin.1, turn.0, turn.1, s2h.0, s2h.1
     ));
     let ladder: Vec<(f64, f64)> = results
         .iter()
-        .filter(|r| r.run.vertices == 100 && r.half_period.is_finite())
+        .filter(|r| r.run.study == Study::Confinement && r.half_period.is_finite())
         .map(|r| (r.run.box_um, 2.0 * r.half_period / r.jeffery - 1.0))
         .collect();
     if ladder.len() >= 2 {
@@ -561,7 +578,6 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
         series,
     });
     if let Some((t0, _)) = extrapolation {
-        let t_half = 0.5 * jeffery_period(1.0 / 0.47, SHEAR_RATE);
         let (mh, mt) = ladder_h
             .iter()
             .fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));

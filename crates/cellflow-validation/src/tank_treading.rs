@@ -386,12 +386,18 @@ pub fn tank_treading(quick: bool) -> Result<Report, String> {
             ]);
         }
         report.metric(
-            format!("coarse grid ({}³), γ̇ = 20: mean inclination", cres.cells),
+            format!(
+                "coarse grid ({}³), γ̇ = {}: mean inclination",
+                cres.cells, c.shear_rate
+            ),
             c.theta_mean,
             "deg",
         );
         report.metric(
-            format!("coarse grid ({}³), γ̇ = 20: KS θ* (λ = 1)", cres.cells),
+            format!(
+                "coarse grid ({}³), γ̇ = {}: KS θ* (λ = 1)",
+                cres.cells, c.shear_rate
+            ),
             c.ks[0].0,
             "deg",
         );
