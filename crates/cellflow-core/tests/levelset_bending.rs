@@ -4,7 +4,7 @@
 
 use cellflow_core::levelset::{
     force_density, CurvatureParams, Interpolation, LevelSetBending, LevelSetBendingParams,
-    LevelSetSurface, SurfaceCurvature,
+    LevelSetEvaluation, LevelSetSurface, SurfaceCurvature,
 };
 use cellflow_core::membrane::energy::{BendingModel, JulicherBending};
 use cellflow_core::membrane::generate::{ellipsoid, evans_fung_rbc, sphere};
@@ -174,6 +174,25 @@ fn level_set_and_julicher_forces_compared() {
     }
 }
 
+/// The exact normal force density `2k_c(Δ_Σ H + 2H(H² − K))` at the vertices `x` of the
+/// ellipsoid with semi-axes 3, 2, 1 along x, y, z (the 1,2,3 ellipsoid with x and z
+/// exchanged).
+fn exact_density_321(x: &[Vec3], kc: Real) -> Vec<Real> {
+    x.iter()
+        .map(|&p| {
+            let (hh, kk, lap) = ellipsoid_curvatures(Vec3::new(p.z, p.y, p.x));
+            2.0 * kc * (lap + 2.0 * hh * (hh * hh - kk))
+        })
+        .collect()
+}
+
+/// The level-set force density of `ev` along the mesh vertex normals `normal`.
+fn level_set_density_along(ev: &LevelSetEvaluation, normal: &[Vec3]) -> Vec<Real> {
+    (0..normal.len())
+        .map(|i| ev.density[i] * ev.curvatures[i].normal.dot(normal[i]))
+        .collect()
+}
+
 /// Both bending models against the exact normal force density `2k_c(Δ_Σ H + 2H(H² − K))`
 /// at every vertex of a triangulated ellipsoid with semi-axes 3, 2, 1 along x, y, z (the
 /// 1,2,3 ellipsoid with x and z exchanged, so that the generator's two spiral poles, the
@@ -197,7 +216,6 @@ fn level_set_and_julicher_forces_compared() {
 fn both_bending_models_against_the_exact_density_on_the_ellipsoid() {
     let kc = 1.0;
     let sigma = 0.12;
-    let swap = |p: Vec3| Vec3::new(p.z, p.y, p.x);
     let (mut nodal_ls, mut nodal_j, mut max_ls) = (vec![], vec![], vec![]);
     let (mut weak_ls, mut weak_j, mut weak_diff, mut hs) = (vec![], vec![], vec![], vec![]);
     for n in [2000usize, 8000, 32_000] {
@@ -211,17 +229,9 @@ fn both_bending_models_against_the_exact_density_on_the_ellipsoid() {
             .unwrap();
         let area = geometry::vertex_areas_barycentric(&mesh, x);
         let normal = geometry::vertex_normals(&mesh, x);
-        let exact: Vec<Real> = x
-            .iter()
-            .map(|&p| {
-                let (hh, kk, lap) = ellipsoid_curvatures(swap(p));
-                2.0 * kc * (lap + 2.0 * hh * (hh * hh - kk))
-            })
-            .collect();
+        let exact = exact_density_321(x, kc);
         let dj: Vec<Real> = (0..n).map(|i| fj[i].dot(normal[i]) / area[i]).collect();
-        let dl: Vec<Real> = (0..n)
-            .map(|i| ev.density[i] * ev.curvatures[i].normal.dot(normal[i]))
-            .collect();
+        let dl = level_set_density_along(&ev, &normal);
         let scale = rms(exact.iter().copied());
         nodal_ls.push(rms((0..n).map(|i| dl[i] - exact[i])) / scale);
         nodal_j.push(rms((0..n).map(|i| dj[i] - exact[i])) / scale);
@@ -366,4 +376,39 @@ fn bad_input_is_rejected_with_what_to_change() {
     // Wrong number of positions at evaluation: an error, and NaN forces through the trait.
     let m = LevelSetBending::new(&mesh, 1.0, 0.0, &LevelSetBendingParams::default()).unwrap();
     assert!(m.evaluate(&mesh.vertices()[..10]).is_err());
+}
+
+/// The bending density of the sextic-patch surface against the quartic one (the default)
+/// on the ellipsoid of `both_bending_models_against_the_exact_density_on_the_ellipsoid`,
+/// nodal relative RMS error against the exact density, N = 2000, 8000, 32 000, spacing =
+/// mean edge. Measured (release): quartic 0.913, 0.263, 0.061; sextic 0.583, 0.139,
+/// 0.023 (orders 2.07, 2.61; the level set's ENO error at the radius-1/3 tips, 2h, is
+/// part of both). Asserted: the sextic is more accurate at every N, and of order ≥ 1.8.
+#[test]
+fn sextic_patches_give_a_more_accurate_bending_density() {
+    let kc = 1.0;
+    let mut table = vec![];
+    for surface in [LevelSetSurface::Smooth, LevelSetSurface::SmoothSextic] {
+        let (mut errs, mut hs) = (vec![], vec![]);
+        for n in [2000usize, 8000, 32_000] {
+            let mesh = ellipsoid(n, 3.0, 2.0, 1.0).unwrap();
+            let x = mesh.vertices();
+            let h = cellflow_core::levelset::mean_edge_length(&mesh);
+            let ev = model(&mesh, h, 0.0, surface).evaluate(x).unwrap();
+            let normal = geometry::vertex_normals(&mesh, x);
+            let exact = exact_density_321(x, kc);
+            let dl = level_set_density_along(&ev, &normal);
+            let scale = rms(exact.iter().copied());
+            errs.push(rms((0..n).map(|i| dl[i] - exact[i])) / scale);
+            hs.push(h);
+        }
+        let p = orders(&errs, &hs);
+        table.push((surface, errs, p));
+    }
+    let msg = format!("{table:.3?}");
+    println!("{msg}");
+    for k in 0..3 {
+        assert!(table[1].1[k] < table[0].1[k], "{msg}");
+    }
+    assert!(table[1].2.iter().all(|&q| q >= 1.8), "{msg}");
 }

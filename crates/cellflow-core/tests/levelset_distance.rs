@@ -533,3 +533,65 @@ fn band_is_sparse_at_fine_spacing() {
         build.as_secs_f64() * 1e3
     );
 }
+
+/// The distance to the smooth surface of vertex patches through a sphere mesh's vertices
+/// converges to the exact `|p| − 1` at the order of the patches' fit: a height function
+/// of degree `p` fits the surface to `O(e^(p+1))`, so the RMS error over points within
+/// 0.05 of the sphere falls at order ≥ 5 (quartic) and ≥ 7 (sextic) in the mean edge `e`.
+/// Measured (release): 6.53, 5.81 and 8.52, 8.02 (the sphere's symmetric meshes do better
+/// than the general bound). Asserted: order ≥ 4 and ≥ 6 over N = 500, 2000, 8000, and the
+/// sextic more accurate than the quartic at every N.
+#[test]
+fn smooth_surface_distance_converges_at_the_patch_degree() {
+    use cellflow_core::levelset::patch::{PatchDegree, SmoothSurface};
+    let mut rng = Rng(7);
+    let points: Vec<Vec3> = (0..4000)
+        .map(|_| {
+            let d = loop {
+                let v = rng.vec(-1.0, 1.0);
+                if v.length() > 0.1 && v.length() <= 1.0 {
+                    break v.normalize();
+                }
+            };
+            d * (1.0 + rng.range(-0.05, 0.05))
+        })
+        .collect();
+    let ns = [500usize, 2000, 8000];
+    let mut table = vec![];
+    for degree in [PatchDegree::Quartic, PatchDegree::Sextic] {
+        let (mut es, mut errs) = (vec![], vec![]);
+        for &n in &ns {
+            let mesh = sphere(n, 1.0).unwrap();
+            let s = SmoothSurface::with_degree(&mesh, mesh.vertices(), degree);
+            let e2: Real = points
+                .iter()
+                .map(|&p| (s.signed_distance_within(p, 1.0).unwrap() - (p.length() - 1.0)).powi(2))
+                .sum();
+            es.push(mean_edge_length(&mesh));
+            errs.push((e2 / points.len() as Real).sqrt());
+        }
+        let orders: Vec<Real> = (0..2)
+            .map(|k| (errs[k] / errs[k + 1]).ln() / (es[k] / es[k + 1]).ln())
+            .collect();
+        table.push((degree, es, errs, orders));
+    }
+    let msg: String = table
+        .iter()
+        .map(|(d, es, errs, o)| {
+            let errs: Vec<String> = errs.iter().map(|e| format!("{e:.2e}")).collect();
+            format!("{d:?}: mean edges {es:.3?}, RMS errors {errs:?}, orders {o:.2?}\n")
+        })
+        .collect();
+    println!("{msg}");
+    for (degree, _, _, orders) in &table {
+        let min = if *degree == PatchDegree::Quartic {
+            4.0
+        } else {
+            6.0
+        };
+        assert!(orders.iter().all(|&o| o >= min), "{degree:?}: {msg}");
+    }
+    for k in 0..ns.len() {
+        assert!(table[1].2[k] < table[0].2[k], "{msg}");
+    }
+}

@@ -15,6 +15,7 @@
 use std::collections::{HashMap, HashSet};
 
 use cellflow_core::levelset::eno::NodeValues;
+use cellflow_core::levelset::patch::PatchDegree;
 use cellflow_core::levelset::{
     force_density, geometry_from_derivatives, surface_laplacian, BandLookup, CurvatureParams,
     Curvatures, Interpolation, LevelSetBending, LevelSetBendingParams, LevelSetSurface, NarrowBand,
@@ -317,6 +318,9 @@ mod reference {
         };
         let band = match params.surface {
             LevelSetSurface::Smooth => NarrowBand::build_smooth_at(mesh, x, &bp),
+            LevelSetSurface::SmoothSextic => {
+                NarrowBand::build_smooth_degree_at(mesh, x, &bp, PatchDegree::Sextic)
+            }
             LevelSetSurface::Mesh => NarrowBand::build_at(mesh, x, &bp),
         }
         .unwrap();
@@ -404,6 +408,17 @@ fn fast_bending_forces_equal_the_reference() {
                     extend_along_normals: true,
                     ..CurvatureParams::default()
                 },
+                ..base
+            },
+        ),
+        (
+            "perturbed RBC N = 300, h = 0.4, sextic patches",
+            &rbc,
+            perturbed(&rbc, 0.05),
+            0.0,
+            LevelSetBendingParams {
+                spacing: Some(0.4),
+                surface: LevelSetSurface::SmoothSextic,
                 ..base
             },
         ),

@@ -128,6 +128,32 @@ pub enum BendingName {
     Off,
 }
 
+/// The surface whose signed distance is the level set of the level-set bending force
+/// (`cellflow_core::levelset::LevelSetSurface`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LevelSetSurfaceName {
+    /// Quartic vertex patches: `Δ_Σ H` of first order in the edge length.
+    #[default]
+    QuarticPatches,
+    /// Sextic vertex patches: `Δ_Σ H` of third order, about 1.6× the cost per evaluation.
+    SexticPatches,
+    /// The flat triangles (the paper's construction; `Δ_Σ H` does not converge).
+    Triangles,
+}
+
+impl LevelSetSurfaceName {
+    /// The core's surface.
+    pub fn surface(self) -> cellflow_core::levelset::LevelSetSurface {
+        use cellflow_core::levelset::LevelSetSurface as S;
+        match self {
+            LevelSetSurfaceName::QuarticPatches => S::Smooth,
+            LevelSetSurfaceName::SexticPatches => S::SmoothSextic,
+            LevelSetSurfaceName::Triangles => S::Mesh,
+        }
+    }
+}
+
 /// `[cells.membrane]`: physical membrane parameters (defaults: the RBC of
 /// [`MembraneParameters::default`]).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -156,6 +182,10 @@ pub struct MembraneSpec {
     /// Bending model.
     #[serde(default)]
     pub bending: BendingName,
+    /// Surface of the level-set bending force's level set (only with `bending =
+    /// "level-set"`; default quartic patches).
+    #[serde(default)]
+    pub level_set_surface: Option<LevelSetSurfaceName>,
 }
 
 /// One `[[cells]]` entry.
@@ -355,6 +385,8 @@ pub struct ResolvedCell {
     pub force_unit: Real,
     /// The bending model.
     pub bending: BendingName,
+    /// The level set's surface (used with [`BendingName::LevelSet`]).
+    pub level_set_surface: LevelSetSurfaceName,
     /// Propulsion in solver units, if the cell swims.
     pub propulsion: Option<PropulsionParams>,
 }
@@ -580,6 +612,14 @@ pub fn resolve_cells(
             }
             p.reference_curvature = v;
         }
+        if m.level_set_surface.is_some() && m.bending != BendingName::LevelSet {
+            return Err(cerr(
+                file,
+                &mk("level_set_surface"),
+                "applies to the level-set bending force only: set bending = \"level-set\" \
+                 or remove the key",
+            ));
+        }
         if let Some(v) = opt_si(
             &m.local_area_modulus,
             file,
@@ -677,6 +717,7 @@ pub fn resolve_cells(
             length_unit,
             force_unit,
             bending: m.bending,
+            level_set_surface: m.level_set_surface.unwrap_or_default(),
             propulsion,
         });
     }

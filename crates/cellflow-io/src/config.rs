@@ -956,8 +956,9 @@ fn resolve(
         .any(|c| c.bending == crate::cells::BendingName::LevelSet)
     {
         warnings.push(
-            "cells use the level-set bending force: about 1 s per force evaluation for a \
-             1000-vertex cell, and its nodal forces differ from the Jülicher model's (see \
+            "cells use the level-set bending force: about 55 ms per force evaluation for a \
+             1000-vertex RBC at the default spacing, and \
+             its nodal forces differ from the Jülicher model's (see \
              docs/validation/ellipsoid-curvature.md); intended for experiments, not production runs"
                 .into(),
         );
@@ -1291,7 +1292,13 @@ fn core_reference() -> Vec<(&'static str, &'static str, &'static str, &'static s
             "cells[].membrane.bending",
             "julicher | level-set | off",
             "julicher",
-            "bending model: Jülicher's discrete energy, or the paper's level-set/ENO force (≈ 60 ms per evaluation for a 1000-vertex RBC at h = 0.25 µm; needs the membrane's sheets several level-set spacings apart, see docs/guide.md §5)",
+            "bending model: Jülicher's discrete energy, or the paper's level-set/ENO force (≈ 55 ms per evaluation for a 1000-vertex RBC at h = 0.25 µm; needs the membrane's sheets several level-set spacings apart, see docs/guide.md §5)",
+        ),
+        (
+            "cells[].membrane.level_set_surface",
+            "quartic-patches | sextic-patches | triangles",
+            "quartic-patches",
+            "with bending = \"level-set\": the surface whose signed distance is the level set; sextic patches give Δ_Σ H to third order in the edge length (first for quartic) at ≈ 1.6× the cost; the flat triangles (the paper) do not converge",
         ),
         (
             "cells[].propulsion.thrust",

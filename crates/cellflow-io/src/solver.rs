@@ -29,7 +29,10 @@ pub fn build_coupled_solver(rc: &ResolvedCase) -> Result<CoupledSolver, String> 
                 &c.mesh,
                 c.parameters.bending_modulus,
                 c.parameters.spontaneous_curvature,
-                &LevelSetBendingParams::default(),
+                &LevelSetBendingParams {
+                    surface: c.level_set_surface.surface(),
+                    ..LevelSetBendingParams::default()
+                },
             )
             .map_err(|e| format!("cells[{i}].membrane.bending: {e}"))?;
             model = model.with_bending_model(Some(Box::new(ls)));

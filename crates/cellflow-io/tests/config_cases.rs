@@ -114,3 +114,38 @@ fn malformed_toml_is_rejected_with_a_position() {
     let e = err("", &[]);
     assert!(e.contains("case"), "{e}");
 }
+
+#[test]
+fn level_set_surface_is_read_and_needs_the_level_set_bending() {
+    use cellflow_io::cells::LevelSetSurfaceName;
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../cases/tank-treading.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let surface = "cells.0.membrane.level_set_surface=\"sextic-patches\"";
+    let e = err(&text, &[surface]);
+    assert!(
+        e.contains("cells[0].membrane.level_set_surface") && e.contains("level-set"),
+        "{e}"
+    );
+    let o = vec![
+        surface.to_string(),
+        "cells.0.membrane.bending=\"level-set\"".to_string(),
+    ];
+    let rc = parse_case(&text, "case.toml", &o).unwrap();
+    assert_eq!(
+        rc.cells[0].level_set_surface,
+        LevelSetSurfaceName::SexticPatches
+    );
+    let rc = parse_case(&text, "case.toml", &o[1..]).unwrap();
+    assert_eq!(
+        rc.cells[0].level_set_surface,
+        LevelSetSurfaceName::QuarticPatches
+    );
+    let e = err(
+        &text,
+        &["cells.0.membrane.level_set_surface=\"cubic\"", &o[1]],
+    );
+    assert!(
+        e.contains("level_set_surface") || e.contains("cubic"),
+        "{e}"
+    );
+}

@@ -1,7 +1,8 @@
 //! Level-set bending benchmark: wall time of one evaluation of the level-set/ENO Helfrich
-//! forces ([`LevelSetBending`], default ENO 5/3, trilinear, smooth-patch surface, default
-//! band) for Evans–Fung RBC meshes, on the current rayon pool: the cost versus the spacing
-//! `h` and the vertex count `N` ([`CASES`]).
+//! forces ([`LevelSetBending`], default ENO 5/3, trilinear, default band) for Evans–Fung
+//! RBC meshes, on the current rayon pool: the cost versus the spacing `h` and the vertex
+//! count `N` with the default quartic-patch surface ([`CASES`]), and with the sextic
+//! patches ([`SEXTIC_CASES`]).
 //!
 //! Each case is evaluated once to warm up (the model keeps its caches between
 //! evaluations), then repeated until `min_seconds` have passed and at least `min_reps`
@@ -11,7 +12,7 @@
 
 use std::time::Instant;
 
-use cellflow_core::levelset::{LevelSetBending, LevelSetBendingParams};
+use cellflow_core::levelset::{LevelSetBending, LevelSetBendingParams, LevelSetSurface};
 use cellflow_core::membrane::energy::BendingModel;
 use cellflow_core::membrane::generate::{self, EvansFung};
 use cellflow_core::{Real, Vec3};
@@ -30,22 +31,46 @@ pub const CASES: [(usize, Real); 7] = [
     (5000, 0.1),
 ];
 
-/// Runs [`CASES`], each for at least 1 s and 5 evaluations.
+/// `(N, h in µm)` run with the sextic patches ([`LevelSetSurface::SmoothSextic`]).
+pub const SEXTIC_CASES: [(usize, Real); 3] = [(1000, 0.25), (5000, 0.25), (5000, 0.1)];
+
+/// Runs [`CASES`] (quartic patches) and [`SEXTIC_CASES`], each for at least 1 s and 5
+/// evaluations.
 pub fn bench_levelset() -> Table {
-    bench_levelset_cases(&CASES, 1.0, 5)
+    let mut cases: Vec<(usize, Real, LevelSetSurface)> = CASES
+        .iter()
+        .map(|&(n, h)| (n, h, LevelSetSurface::Smooth))
+        .collect();
+    cases.extend(
+        SEXTIC_CASES
+            .iter()
+            .map(|&(n, h)| (n, h, LevelSetSurface::SmoothSextic)),
+    );
+    bench_levelset_cases(&cases, 1.0, 5)
 }
 
-/// Runs the cases `(N, h)`: per case `N, h (µm), band nodes evaluated, box nodes, best ms,
-/// median ms, evaluations, threads`; a case that cannot be built reports its error.
-pub fn bench_levelset_cases(cases: &[(usize, Real)], min_seconds: f64, min_reps: usize) -> Table {
+/// Runs the cases `(N, h, surface)`: per case `surface, N, h (µm), band nodes evaluated,
+/// box nodes, best ms, median ms, evaluations, threads`; a case that cannot be built
+/// reports its error.
+pub fn bench_levelset_cases(
+    cases: &[(usize, Real, LevelSetSurface)],
+    min_seconds: f64,
+    min_reps: usize,
+) -> Table {
     let threads = rayon::current_num_threads();
     let mut rows = vec![];
-    for &(n, h) in cases {
+    for &(n, h, surface) in cases {
+        let name = match surface {
+            LevelSetSurface::Mesh => "flat triangles",
+            LevelSetSurface::Smooth => "quartic patches",
+            LevelSetSurface::SmoothSextic => "sextic patches",
+        };
         let row = (|| -> Result<Vec<String>, String> {
             let mesh =
                 generate::evans_fung_rbc(n, EvansFung::default()).map_err(|e| e.to_string())?;
             let params = LevelSetBendingParams {
                 spacing: Some(h),
+                surface,
                 ..LevelSetBendingParams::default()
             };
             let model =
@@ -64,6 +89,7 @@ pub fn bench_levelset_cases(cases: &[(usize, Real)], min_seconds: f64, min_reps:
             times.sort_by(f64::total_cmp);
             let median = times[times.len() / 2];
             Ok(vec![
+                name.to_string(),
                 n.to_string(),
                 format!("{h}"),
                 e.band_nodes.to_string(),
@@ -74,11 +100,12 @@ pub fn bench_levelset_cases(cases: &[(usize, Real)], min_seconds: f64, min_reps:
                 threads.to_string(),
             ])
         })();
-        rows.push(row.unwrap_or_else(|e| vec![n.to_string(), format!("{h}"), e]));
+        rows.push(row.unwrap_or_else(|e| vec![name.to_string(), n.to_string(), format!("{h}"), e]));
     }
     Table {
-        title: "Level-set bending forces (ENO 5/3, trilinear, smooth patches)".into(),
+        title: "Level-set bending forces (ENO 5/3, trilinear)".into(),
         header: [
+            "surface",
             "N",
             "h (µm)",
             "band nodes evaluated",

@@ -7,9 +7,12 @@
 //!   `Σ (aᵢ pᵢ/(t + aᵢ²))² = 1` (the largest root, bisection + Newton), evaluated on the
 //!   nodes within the stencil reach of the sample points;
 //! * **mesh** — the level set of a triangulated ellipsoid (`membrane::generate::ellipsoid`,
-//!   mean edge length ≈ `h`): the narrow band of the distance to the smooth quartic-patch
-//!   surface through the vertices ([`NarrowBand::build_smooth_at`]), and, at the three
-//!   coarsest `h`, of the distance to the flat triangles (the paper's construction).
+//!   mean edge length ≈ `h`): the narrow band of the distance to the smooth surface of
+//!   sextic vertex patches ([`NarrowBand::build_smooth_degree_at`], the route checked
+//!   against the paper), of quartic patches (the bending force's default, for comparison:
+//!   its `Δ_Σ H` is only first order, since a quartic fits the surface's fourth
+//!   derivatives to `O(e)`), and, at the three coarsest `h`, of the distance to the flat
+//!   triangles (the paper's construction).
 //!
 //! Exact values: `H`, `K` from the paper's closed forms (with `(a² + b² − 2c²) cos 2v`),
 //! `Δ_Σ H = ΔH − 2H ∂_n H − nᵀ(∇²H)n` with `H(x)` the mean curvature of the level sets of
@@ -27,6 +30,7 @@ use std::f64::consts::PI;
 use std::time::Instant;
 
 use cellflow_core::levelset::eno::NodeValues;
+use cellflow_core::levelset::patch::PatchDegree;
 use cellflow_core::levelset::{
     BandLookup, CurvatureParams, Interpolation, NarrowBand, NarrowBandParams, SurfaceCurvature,
 };
@@ -346,6 +350,38 @@ fn errors(sc: &SurfaceCurvature, s: &Samples) -> Option<([Real; 3], [Real; 3])> 
     Some((abs, std::array::from_fn(|q| (e2[q] / x2[q]).sqrt())))
 }
 
+/// Where the `Δ_Σ H` error of `sc` sits: the share of `∫ e² dA` and of the area on the
+/// part of the surface whose smaller principal radius `1/κ_max` is below `r` (the tips,
+/// under-resolved for the fourth derivatives when `r` is a few `h`), and the area-weighted
+/// RMS error over the rest. `None` when a point could not be interpolated.
+fn lap_error_split(sc: &SurfaceCurvature, s: &Samples, r: Real) -> Option<(Real, Real, Real)> {
+    let (mut e_tip, mut e_all, mut a_tip, mut a_all, mut e_rest, mut a_rest) =
+        (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    for ((p, ex), &w) in s.x.iter().zip(&s.exact).zip(&s.w) {
+        let c = sc.interpolate(*p)?;
+        let e2 = w * (c.lap_mean - ex[2]).powi(2);
+        let kmax = ex[0] + (ex[0] * ex[0] - ex[1]).max(0.0).sqrt();
+        e_all += e2;
+        a_all += w;
+        if 1.0 / kmax < r {
+            e_tip += e2;
+            a_tip += w;
+        } else {
+            e_rest += e2;
+            a_rest += w;
+        }
+    }
+    Some((
+        e_tip / e_all,
+        a_tip / a_all,
+        if a_rest > 0.0 {
+            (e_rest / a_rest).sqrt()
+        } else {
+            Real::NAN
+        },
+    ))
+}
+
 /// Paper Table 2: `(h, H, K, Δ_Σ H)`.
 const PAPER: [[Real; 4]; 5] = [
     [0.2, 2.03e-1, 1.52e-1, 3.91e-1],
@@ -396,14 +432,27 @@ fn study_distance(
     for &h in hs {
         let origin = origin_for(h, 0);
         let bricks = distance_bricks(origin, h, &s.x, reach, phi);
-        match SurfaceCurvature::compute(&bricks, origin, h, &s.x, params)
-            .ok()
-            .and_then(|sc| errors(&sc, s))
-        {
+        let sc = SurfaceCurvature::compute(&bricks, origin, h, &s.x, params).ok();
+        match sc.as_ref().and_then(|sc| errors(sc, s)) {
             Some((a, r)) => {
                 st.hs.push(h);
                 st.abs.push(a);
                 st.rel.push(r);
+                for cells in [3.0, 5.0] {
+                    if let Some((share, area, rest)) =
+                        sc.as_ref().and_then(|sc| lap_error_split(sc, s, cells * h))
+                    {
+                        if area > 0.0 && h >= 0.1 {
+                            st.notes.push(format!(
+                                "h = {h}: where the smaller radius of curvature is below \
+                                 {cells}h ({:.1} % of the area) lies {:.1} % of the squared \
+                                 Δ_Σ H error; over the rest the error is {rest:.3e}",
+                                100.0 * area,
+                                100.0 * share
+                            ));
+                        }
+                    }
+                }
             }
             None => st
                 .notes
@@ -413,14 +462,22 @@ fn study_distance(
     st
 }
 
-fn study_mesh(hs: &[Real], s: &Samples, params: &CurvatureParams, smooth: bool) -> Study {
+/// The level set of a triangulation of the ellipsoid with mean edge ≈ h: the distance to
+/// the smooth surface of vertex patches of degree `patches`, or (`None`) to the flat
+/// triangles.
+fn study_mesh(
+    hs: &[Real],
+    s: &Samples,
+    params: &CurvatureParams,
+    patches: Option<PatchDegree>,
+) -> Study {
     let mut st = Study {
         label: format!(
             "mesh ({}), ENO {}/{}",
-            if smooth {
-                "smooth patches"
-            } else {
-                "flat triangles"
+            match patches {
+                Some(PatchDegree::Quartic) => "quartic patches",
+                Some(PatchDegree::Sextic) => "sextic patches",
+                None => "flat triangles",
             },
             params.order,
             params.laplacian_order
@@ -449,10 +506,9 @@ fn study_mesh(hs: &[Real], s: &Samples, params: &CurvatureParams, smooth: bool) 
             band,
             extra_margin: 3,
         };
-        let nb = if smooth {
-            NarrowBand::build_smooth_at(&mesh, mesh.vertices(), &bp)
-        } else {
-            NarrowBand::build(&mesh, &bp)
+        let nb = match patches {
+            Some(degree) => NarrowBand::build_smooth_degree_at(&mesh, mesh.vertices(), &bp, degree),
+            None => NarrowBand::build(&mesh, &bp),
         };
         let nb = match nb {
             Ok(b) => b,
@@ -665,9 +721,15 @@ pub fn ellipsoid_curvature(quick: bool) -> Result<Report, String> {
             signed_distance,
             "distance (trilinear)",
         ));
-        let mesh = study_mesh(&hs, &s, &tricubic(5, 3), true);
+        let mesh = study_mesh(&hs, &s, &tricubic(5, 3), Some(PatchDegree::Sextic));
         check(&mut report, &mesh);
         studies.push(mesh);
+        studies.push(study_mesh(
+            &hs,
+            &s,
+            &tricubic(5, 3),
+            Some(PatchDegree::Quartic),
+        ));
         studies.push(study_mesh(
             &hs[..3],
             &s,
@@ -675,7 +737,7 @@ pub fn ellipsoid_curvature(quick: bool) -> Result<Report, String> {
                 extend_along_normals: false,
                 ..tricubic(5, 3)
             },
-            false,
+            None,
         ));
     }
     for st in &studies {

@@ -30,7 +30,7 @@
 
 use std::time::Instant;
 
-use cellflow_core::levelset::{LevelSetBending, LevelSetBendingParams};
+use cellflow_core::levelset::{LevelSetBending, LevelSetBendingParams, LevelSetSurface};
 use cellflow_core::membrane::energy::{BendingModel, JulicherBending};
 use cellflow_core::membrane::equilibrium::{
     minimise, minimise_with_explicit_force, ExplicitForceOptions, MinimiserOptions,
@@ -140,6 +140,8 @@ pub enum StretchBending {
     LevelSet {
         /// Level-set grid spacing (µm).
         spacing: Option<Real>,
+        /// The level set's surface.
+        surface: LevelSetSurface,
     },
 }
 
@@ -218,13 +220,14 @@ pub fn stretch_curve_with(
     let mut out = Vec::with_capacity(forces.len());
     let level_set = match bending {
         StretchBending::Julicher => None,
-        StretchBending::LevelSet { spacing } => Some((
+        StretchBending::LevelSet { spacing, surface } => Some((
             LevelSetBending::new(
                 &mesh,
                 parameters.bending_modulus,
                 parameters.spontaneous_curvature,
                 &LevelSetBendingParams {
                     spacing,
+                    surface,
                     ..LevelSetBendingParams::default()
                 },
             )
@@ -574,32 +577,42 @@ mod tests {
     }
 
     /// The level-set bending in the stretching protocol (`cargo test --release -p
-    /// cellflow-validation level_set_stretching -- --ignored --nocapture`, ≈ 8 min):
-    /// N = 2000, level-set spacing 0.2 µm, forces 0, 38.4, 108.9, 192.7 pN. Measured: the
-    /// unloaded equilibrium converges, then at 38.4 pN the level set fails at outer
-    /// iteration 15 ("too few band nodes", vertex at x = 5.33 µm): the stretched cell's ends
-    /// are ≈ 1.0 µm thick (Jülicher equilibrium at 38 pN, N = 2000), 5 h, and the ENO
-    /// stencils of one sheet reach the other. With the default spacing (the mean edge,
-    /// 0.28 µm) it fails at outer iteration 1. The test asserts that the failure is the
-    /// level set's, reported with the vertex, not a panic or a silent wrong curve.
+    /// cellflow-validation level_set_stretching -- --ignored --nocapture`, ≈ 13 min):
+    /// N = 2000, level-set spacing 0.2 µm, forces 0, 38.4, 108.9, 192.7 pN, with the quartic
+    /// and the sextic patch surfaces. Measured: the unloaded equilibrium converges, then at
+    /// 38.4 pN the level set fails — quartic at outer iteration 15 ("too few band nodes",
+    /// vertex at x = 5.33 µm: the stretched cell's ends are ≈ 1.0 µm thick, Jülicher
+    /// equilibrium at 38 pN, N = 2000, so 5 h, and the ENO stencils of one sheet reach the
+    /// other), sextic at outer iteration 4 (vertex at (0.42, 2.05, 0.76) µm, on the upper
+    /// sheet 2.1 µm from the axis: the fixed point drives the membrane into a shape where a
+    /// node the stencils need has no value; not diagnosed further). With the default
+    /// spacing (the mean edge, 0.28 µm) the quartic fails at outer iteration 1; the sextic
+    /// at h = 0.1 µm fails already unloaded (outer iteration 3). The test asserts that a
+    /// failure is the level set's, reported with the vertex, not a panic or a silent wrong
+    /// curve.
     #[test]
     #[ignore]
     fn level_set_stretching_fails_at_the_thin_pulled_ends() {
         let params = stretching_parameters();
-        let r = stretch_curve_with(
-            2000,
-            &params,
-            &[0.0, 38.365, 108.9, 192.7],
-            StretchBending::LevelSet { spacing: Some(0.2) },
-        );
-        eprintln!("{r:?}");
-        match r {
-            Err(e) => assert!(e.contains("level-set") && e.contains("vertex"), "{e}"),
-            Ok((curve, _, _)) => {
-                for p in &curve {
-                    eprintln!("{p:?}");
+        for surface in [LevelSetSurface::Smooth, LevelSetSurface::SmoothSextic] {
+            let r = stretch_curve_with(
+                2000,
+                &params,
+                &[0.0, 38.365, 108.9, 192.7],
+                StretchBending::LevelSet {
+                    spacing: Some(0.2),
+                    surface,
+                },
+            );
+            eprintln!("{surface:?}: {r:?}");
+            match r {
+                Err(e) => assert!(e.contains("level-set") && e.contains("vertex"), "{e}"),
+                Ok((curve, _, _)) => {
+                    for p in &curve {
+                        eprintln!("{p:?}");
+                    }
+                    assert!(curve.iter().all(|p| p.converged));
                 }
-                assert!(curve.iter().all(|p| p.converged));
             }
         }
     }

@@ -23,8 +23,10 @@
 //!
 //! 1. the signed distance on a narrow band of a Cartesian grid of spacing `h`: by default to
 //!    the smooth surface of quartic vertex patches through the vertices
-//!    ([`LevelSetSurface::Smooth`], the values of [`NarrowBand::build_smooth_at`]);
-//!    optionally, as the paper, the exact distance to the flat triangles
+//!    ([`LevelSetSurface::Smooth`], the values of [`NarrowBand::build_smooth_at`]), whose
+//!    `Δ_Σ H` is of first order in the edge length; or of sextic patches
+//!    ([`LevelSetSurface::SmoothSextic`], [`NarrowBand::build_smooth_degree_at`]), third
+//!    order, at about 1.6× the cost; optionally, as the paper, the exact distance to the flat triangles
 //!    ([`LevelSetSurface::Mesh`], the values of [`NarrowBand::build_at`]), whose `Δ_Σ H`
 //!    does not converge when `h` is comparable to the edge length ([`super::patch`]);
 //! 2. `n`, `H`, `K` at the grid nodes around the vertices from ENO derivatives of the distance
@@ -77,7 +79,7 @@ use super::curvature::{CurvatureParams, Curvatures, Interpolation};
 use super::distance::SignedDistance;
 use super::eno::{check_order, MAX_ENO_ORDER};
 use super::lazy::{Pipeline, Workspace};
-use super::patch::SmoothSurface;
+use super::patch::{PatchDegree, SmoothSurface};
 use super::{mean_edge_length, BandGrid, BandSource, NarrowBand, NarrowBandParams};
 use crate::error::{BuildError, SolveError};
 use crate::membrane::energy::bending::BendingModel;
@@ -112,9 +114,23 @@ pub enum LevelSetSurface {
     /// converge when `h` is comparable to the edge length (see [`super::patch`]).
     Mesh,
     /// The smooth surface of quartic vertex patches through the vertices
-    /// ([`super::patch::SmoothSurface`]).
+    /// ([`super::patch::SmoothSurface`]): `Δ_Σ H` of first order in the edge length.
     #[default]
     Smooth,
+    /// The smooth surface of sextic vertex patches ([`PatchDegree::Sextic`]): `Δ_Σ H` of
+    /// third order in the edge length, at a higher cost per node.
+    SmoothSextic,
+}
+
+impl LevelSetSurface {
+    /// The patch degree of a smooth surface, `None` for the flat triangles.
+    pub fn patch_degree(self) -> Option<PatchDegree> {
+        match self {
+            LevelSetSurface::Mesh => None,
+            LevelSetSurface::Smooth => Some(PatchDegree::Quartic),
+            LevelSetSurface::SmoothSextic => Some(PatchDegree::Sextic),
+        }
+    }
 }
 
 /// The scalar normal force density `2k_c [Δ_Σ H + 2(H − H₀)(H² − K + H H₀)]` (pN/µm² for
@@ -350,7 +366,14 @@ impl LevelSetBending {
         let params = self.band_params();
         match self.surface {
             LevelSetSurface::Mesh => NarrowBand::build_at(&self.mesh, x, &params),
-            LevelSetSurface::Smooth => NarrowBand::build_smooth_at(&self.mesh, x, &params),
+            LevelSetSurface::Smooth | LevelSetSurface::SmoothSextic => {
+                NarrowBand::build_smooth_degree_at(
+                    &self.mesh,
+                    x,
+                    &params,
+                    self.surface.patch_degree().unwrap_or_default(),
+                )
+            }
         }
         .map_err(band_error)
     }
@@ -416,8 +439,9 @@ impl LevelSetBending {
                     };
                     self.interpolate_all(ws, &src, x)
                 }
-                LevelSetSurface::Smooth => {
-                    let surface = SmoothSurface::new(mesh, x);
+                LevelSetSurface::Smooth | LevelSetSurface::SmoothSextic => {
+                    let degree = self.surface.patch_degree().unwrap_or_default();
+                    let surface = SmoothSurface::with_degree(mesh, x, degree);
                     candidates.build(mesh, x, &grid, ws.distance_slots(), &|n| {
                         ws.distance_slot(n)
                     });

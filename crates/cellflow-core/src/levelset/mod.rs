@@ -185,8 +185,21 @@ impl NarrowBand {
         x: &[Vec3],
         params: &NarrowBandParams,
     ) -> Result<NarrowBand, BuildError> {
+        Self::build_smooth_degree_at(mesh, x, params, patch::PatchDegree::Quartic)
+    }
+
+    /// As [`NarrowBand::build_smooth_at`], with vertex patches of the given degree.
+    ///
+    /// # Errors
+    /// As [`NarrowBand::build_at`].
+    pub fn build_smooth_degree_at(
+        mesh: &TriMesh,
+        x: &[Vec3],
+        params: &NarrowBandParams,
+        degree: patch::PatchDegree,
+    ) -> Result<NarrowBand, BuildError> {
         check_position_count(mesh, x)?;
-        let surface = patch::SmoothSurface::new(mesh, x);
+        let surface = patch::SmoothSurface::with_degree(mesh, x, degree);
         Self::build_with(mesh, x, params, |p, r| surface.signed_distance_within(p, r))
     }
 

@@ -7,19 +7,24 @@
 //! unit sphere with `e ≈ h`: RMS `Δ_Σ H` 9, 75, 315 at `h` = 0.2, 0.1, 0.05, where the
 //! exact value is 0). The level set needs a reconstruction that is accurate to high order.
 //!
-//! # Construction (per vertex `i`, [`SmoothSurface::new`])
+//! # Construction (per vertex `i`, [`SmoothSurface::with_degree`])
 //!
-//! A local frame `(t₁, t₂, nᵢ)` at `xᵢ` and a least-squares **quartic height function**
+//! A local frame `(t₁, t₂, nᵢ)` at `xᵢ` and a least-squares **height function** of degree
+//! `p` ([`PatchDegree`]: quartic `p = 4`, the default, or sextic `p = 6`)
 //!
 //! ```text
-//! w(u, v) = Σ_{1 ≤ a+b ≤ 4} c_ab (u/s)ᵃ (v/s)ᵇ,     X_i(u, v) = xᵢ + u t₁ + v t₂ + w(u, v) nᵢ
+//! w(u, v) = Σ_{1 ≤ a+b ≤ p} c_ab (u/s)ᵃ (v/s)ᵇ,     X_i(u, v) = xᵢ + u t₁ + v t₂ + w(u, v) nᵢ
 //! ```
 //!
-//! (14 coefficients, `s` the mean neighbour distance, `w(0,0) = 0` so the patch passes
-//! through the vertex) fitted to the vertices of the 2-ring (the 3-ring where the 2-ring has
-//! fewer than 20 vertices), by Householder QR. `nᵢ` starts as the angle-weighted normal; the
-//! fit is repeated once in the frame of the fitted patch normal at `(0,0)`. The fit error is
-//! `O(e⁵)` for a smooth membrane.
+//! (14 or 27 coefficients, `s` the mean neighbour distance, `w(0,0) = 0` so the patch
+//! passes through the vertex), fitted by Householder QR to the vertices of the 2-ring (the
+//! 3-ring where the 2-ring has fewer than 20 vertices) for the quartic, of the 3-ring (the
+//! 4-ring where it has at most 32) for the sextic. `nᵢ` starts as the angle-weighted
+//! normal; the fit is repeated once in the frame of the fitted patch normal at `(0,0)`.
+//! The fit error is `O(e^(p+1))` for a smooth membrane, and the patch's `k`-th derivatives
+//! are accurate to `O(e^(p+1−k))`: `Δ_Σ H` (fourth derivatives) to first order with the
+//! quartic and to third with the sextic (measured on the 1,2,3 ellipsoid with `h ≈ e`:
+//! `docs/validation/ellipsoid-curvature.md`).
 //!
 //! # Distance ([`SmoothSurface::signed_distance_within`])
 //!
@@ -38,9 +43,10 @@
 //! with kinks of size `O(e⁴)` in slope. Where Newton fails (a patch too tilted, a point
 //! beyond a focal distance) the mesh distance is used for that corner.
 //!
-//! Cost: O(Nv) fits of 14 unknowns (parallel over vertices); per query one nearest-triangle
-//! search (the BVH here; the bending force uses per-node candidate lists that give the same
-//! triangle) and up to three Newton solves (≤ 8 steps).
+//! Cost: O(Nv) fits of 14 or 27 unknowns (parallel over vertices); per query one
+//! nearest-triangle search (the BVH here; the bending force uses per-node candidate lists
+//! that give the same triangle) and up to three Newton solves (≤ 8 steps). The sextic costs
+//! about 1.6× the quartic per bending evaluation at N = 1000 (`BENCHMARKS.md`).
 
 use rayon::prelude::*;
 
@@ -49,9 +55,12 @@ use crate::membrane::TriMesh;
 use crate::real::{Real, Vec3};
 
 /// Coefficients of the quartic height function.
-const NC: usize = 14;
-/// Exponents `(a, b)` of the monomials `uᵃ vᵇ`, `1 ≤ a + b ≤ 4`.
-const POWERS: [(u8, u8); NC] = [
+const NC4: usize = 14;
+/// Coefficients of the sextic height function.
+const NC6: usize = 27;
+/// Exponents `(a, b)` of the monomials `uᵃ vᵇ`, `1 ≤ a + b ≤ 6`, by total degree; the
+/// first [`NC4`] are those of the quartic.
+const POWERS: [(u8, u8); NC6] = [
     (1, 0),
     (0, 1),
     (2, 0),
@@ -66,7 +75,38 @@ const POWERS: [(u8, u8); NC] = [
     (2, 2),
     (1, 3),
     (0, 4),
+    (5, 0),
+    (4, 1),
+    (3, 2),
+    (2, 3),
+    (1, 4),
+    (0, 5),
+    (6, 0),
+    (5, 1),
+    (4, 2),
+    (3, 3),
+    (2, 4),
+    (1, 5),
+    (0, 6),
 ];
+
+/// Degree of the least-squares height functions of the vertex patches of a
+/// [`SmoothSurface`].
+///
+/// A height function of degree `p` fitted to vertices `e` apart has derivatives of order
+/// `k` accurate to `O(e^(p+1−k))`. `Δ_Σ H` involves the surface's fourth derivatives, so
+/// the quartic gives it to first order and the sextic to third; `n` (first derivatives)
+/// is of order `p`, `H` and `K` (second derivatives) of order `p − 1`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PatchDegree {
+    /// 14 coefficients, fitted to the 2-ring (the 3-ring where the 2-ring has fewer than
+    /// 20 vertices).
+    #[default]
+    Quartic,
+    /// 27 coefficients, fitted to the 3-ring (the 4-ring where the 3-ring has at most 32
+    /// vertices besides the centre).
+    Sextic,
+}
 
 /// Adds the monomial `c xᴬ yᴮ` and its first and second derivatives (in the scaled
 /// coordinates) to `out = [w, w_x, w_y, w_xx, w_xy, w_yy]`; `px[k] = xᵏ`, `py[k] = yᵏ`,
@@ -74,10 +114,10 @@ const POWERS: [(u8, u8); NC] = [
 /// ([`Patch::c`]): `out[1] += (c·a)·x^(a−1)·y^b`, the same product as `c·a·x^(a−1)·y^b`
 /// evaluated left to right.
 #[inline(always)]
-fn term<const I: usize, const A: usize, const B: usize, const ALL: bool>(
+fn term<const NC: usize, const I: usize, const A: usize, const B: usize, const ALL: bool>(
     c: &[[Real; NC]; 6],
-    px: &[Real; 5],
-    py: &[Real; 5],
+    px: &[Real; 7],
+    py: &[Real; 7],
     out: &mut [Real; 6],
 ) {
     out[0] += c[0][I] * px[A] * py[B];
@@ -102,9 +142,9 @@ fn term<const I: usize, const A: usize, const B: usize, const ALL: bool>(
 }
 
 /// The derivative tables of [`Patch::c`] from the coefficients `c`.
-fn derivative_coefficients(c: [Real; NC]) -> [[Real; NC]; 6] {
+fn derivative_coefficients<const NC: usize>(c: [Real; NC]) -> [[Real; NC]; 6] {
     let mut t = [c; 6];
-    for (i, &(a, b)) in POWERS.iter().enumerate() {
+    for (i, &(a, b)) in POWERS.iter().enumerate().take(NC) {
         let (af, bf) = (a as Real, b as Real);
         t[1][i] = c[i] * af;
         t[2][i] = c[i] * bf;
@@ -115,9 +155,10 @@ fn derivative_coefficients(c: [Real; NC]) -> [[Real; NC]; 6] {
     t
 }
 
-/// One vertex's quartic patch.
+/// One vertex's patch, with the `NC` coefficients of [`NC4`] (quartic) or [`NC6`]
+/// (sextic).
 #[derive(Debug, Clone, Copy)]
-struct Patch {
+struct Patch<const NC: usize> {
     origin: Vec3,
     t1: Vec3,
     t2: Vec3,
@@ -130,35 +171,48 @@ struct Patch {
     c: [[Real; NC]; 6],
 }
 
-impl Patch {
+impl<const NC: usize> Patch<NC> {
     /// `w`, `w_u`, `w_v`, `w_uu`, `w_uv`, `w_vv` at `(u, v)` (unscaled): the sums over the
-    /// monomials in the order of [`POWERS`], unrolled (one [`term`] per monomial); with
-    /// `ALL = false` only `w`, `w_u`, `w_v` (the others are returned as 0).
+    /// monomials in the order of [`POWERS`], unrolled (one [`term`] per monomial) for the
+    /// quartic, a loop over the monomials for the sextic; with `ALL = false` only `w`,
+    /// `w_u`, `w_v` (the others are returned as 0).
     #[inline]
     fn eval_with<const ALL: bool>(&self, u: Real, v: Real) -> [Real; 6] {
         let (x, y) = (u * self.inv_scale, v * self.inv_scale);
-        let mut px = [1.0; 5];
-        let mut py = [1.0; 5];
-        for k in 1..5 {
+        let mut px = [1.0; 7];
+        let mut py = [1.0; 7];
+        let top = if NC == NC4 { 5 } else { 7 };
+        for k in 1..top {
             px[k] = px[k - 1] * x;
             py[k] = py[k - 1] * y;
         }
         let mut out = [0.0; 6];
         let c = &self.c;
-        term::<0, 1, 0, ALL>(c, &px, &py, &mut out);
-        term::<1, 0, 1, ALL>(c, &px, &py, &mut out);
-        term::<2, 2, 0, ALL>(c, &px, &py, &mut out);
-        term::<3, 1, 1, ALL>(c, &px, &py, &mut out);
-        term::<4, 0, 2, ALL>(c, &px, &py, &mut out);
-        term::<5, 3, 0, ALL>(c, &px, &py, &mut out);
-        term::<6, 2, 1, ALL>(c, &px, &py, &mut out);
-        term::<7, 1, 2, ALL>(c, &px, &py, &mut out);
-        term::<8, 0, 3, ALL>(c, &px, &py, &mut out);
-        term::<9, 4, 0, ALL>(c, &px, &py, &mut out);
-        term::<10, 3, 1, ALL>(c, &px, &py, &mut out);
-        term::<11, 2, 2, ALL>(c, &px, &py, &mut out);
-        term::<12, 1, 3, ALL>(c, &px, &py, &mut out);
-        term::<13, 0, 4, ALL>(c, &px, &py, &mut out);
+        if NC == NC4 {
+            Self::quartic_terms::<ALL>(c, &px, &py, &mut out);
+        } else {
+            for (i, &(a, b)) in POWERS.iter().enumerate().take(NC) {
+                let (a, b) = (a as usize, b as usize);
+                out[0] += c[0][i] * px[a] * py[b];
+                if a >= 1 {
+                    out[1] += c[1][i] * px[a - 1] * py[b];
+                }
+                if b >= 1 {
+                    out[2] += c[2][i] * px[a] * py[b - 1];
+                }
+                if ALL {
+                    if a >= 2 {
+                        out[3] += c[3][i] * px[a - 2] * py[b];
+                    }
+                    if a >= 1 && b >= 1 {
+                        out[4] += c[4][i] * px[a - 1] * py[b - 1];
+                    }
+                    if b >= 2 {
+                        out[5] += c[5][i] * px[a] * py[b - 2];
+                    }
+                }
+            }
+        }
         let s = self.inv_scale;
         [
             out[0],
@@ -168,6 +222,30 @@ impl Patch {
             out[4] * s * s,
             out[5] * s * s,
         ]
+    }
+
+    /// The quartic's 14 monomials, unrolled.
+    #[inline(always)]
+    fn quartic_terms<const ALL: bool>(
+        c: &[[Real; NC]; 6],
+        px: &[Real; 7],
+        py: &[Real; 7],
+        out: &mut [Real; 6],
+    ) {
+        term::<NC, 0, 1, 0, ALL>(c, px, py, out);
+        term::<NC, 1, 0, 1, ALL>(c, px, py, out);
+        term::<NC, 2, 2, 0, ALL>(c, px, py, out);
+        term::<NC, 3, 1, 1, ALL>(c, px, py, out);
+        term::<NC, 4, 0, 2, ALL>(c, px, py, out);
+        term::<NC, 5, 3, 0, ALL>(c, px, py, out);
+        term::<NC, 6, 2, 1, ALL>(c, px, py, out);
+        term::<NC, 7, 1, 2, ALL>(c, px, py, out);
+        term::<NC, 8, 0, 3, ALL>(c, px, py, out);
+        term::<NC, 9, 4, 0, ALL>(c, px, py, out);
+        term::<NC, 10, 3, 1, ALL>(c, px, py, out);
+        term::<NC, 11, 2, 2, ALL>(c, px, py, out);
+        term::<NC, 12, 1, 3, ALL>(c, px, py, out);
+        term::<NC, 13, 0, 4, ALL>(c, px, py, out);
     }
 
     /// `w`, `w_u`, `w_v`, `w_uu`, `w_uv`, `w_vv` at `(u, v)` (unscaled).
@@ -219,7 +297,7 @@ impl Patch {
 /// Least squares `min |A c − b|` by Householder QR; `a` is column-major `m × NC` (column
 /// `j` is `a[j m..(j + 1) m]`). `None` when `A` is rank deficient (relative pivot below
 /// 1e-10).
-fn least_squares(a: &mut [Real], b: &mut [Real], m: usize) -> Option<[Real; NC]> {
+fn least_squares<const NC: usize>(a: &mut [Real], b: &mut [Real], m: usize) -> Option<[Real; NC]> {
     if m < NC {
         return None;
     }
@@ -280,7 +358,7 @@ struct FitScratch {
 }
 
 /// Fits the patch of a vertex at `o` with normal guess `n` to the points `q`.
-fn fit(o: Vec3, n: Vec3, q: &[Vec3], s: &mut FitScratch) -> Option<Patch> {
+fn fit<const NC: usize>(o: Vec3, n: Vec3, q: &[Vec3], s: &mut FitScratch) -> Option<Patch<NC>> {
     let (t1, t2) = frame(n);
     s.local.clear();
     s.local.extend(q.iter().map(|&p| {
@@ -303,7 +381,7 @@ fn fit(o: Vec3, n: Vec3, q: &[Vec3], s: &mut FitScratch) -> Option<Patch> {
     s.b.resize(m, 0.0);
     for (i, &(u, v, w)) in s.local.iter().enumerate() {
         let (x, y) = (u / sc, v / sc);
-        for (j, &(pa, pb)) in POWERS.iter().enumerate() {
+        for (j, &(pa, pb)) in POWERS.iter().enumerate().take(NC) {
             s.a[j * m + i] = x.powi(pa as i32) * y.powi(pb as i32);
         }
         s.b[i] = w;
@@ -319,22 +397,97 @@ fn fit(o: Vec3, n: Vec3, q: &[Vec3], s: &mut FitScratch) -> Option<Patch> {
     })
 }
 
-/// The smooth surface of quartic vertex patches blended over the mesh triangles; see the
+/// The patches of a [`SmoothSurface`], one per vertex (`None` where the fit failed).
+#[derive(Debug, Clone)]
+enum Patches {
+    Quartic(Vec<Option<Patch<NC4>>>),
+    Sextic(Vec<Option<Patch<NC6>>>),
+}
+
+/// The smooth surface of vertex patches blended over the mesh triangles; see the
 /// [module documentation](self).
 #[derive(Debug, Clone)]
 pub struct SmoothSurface {
     sd: SignedDistance,
     triangles: Vec<[u32; 3]>,
     x: Vec<Vec3>,
-    patches: Vec<Option<Patch>>,
+    patches: Patches,
+}
+
+/// Fits every vertex's patch of `NC` coefficients to the rings around it: rings are added
+/// until the `min_ring`-ring is reached and at least `min_points` neighbours are held, or
+/// the `max_ring`-ring is taken.
+fn fit_all<const NC: usize>(
+    mesh: &TriMesh,
+    x: &[Vec3],
+    normals: &[Vec3],
+    rings: (usize, usize, usize),
+) -> Vec<Option<Patch<NC>>> {
+    let (min_ring, max_ring, min_points) = rings;
+    let nv = x.len();
+    // Independent per vertex: parallel, each worker with its own marks and buffers.
+    (0..nv)
+        .into_par_iter()
+        .with_min_len(32)
+        .map_init(FitScratch::default, |s, i| {
+            if s.mark.len() != nv {
+                s.mark.clear();
+                s.mark.resize(nv, u32::MAX);
+            }
+            // Rings around i.
+            s.ring.clear();
+            s.ring.push(i as u32);
+            s.mark[i] = i as u32;
+            let mut start = 0;
+            for depth in 0..max_ring {
+                if depth >= min_ring && s.ring.len() > min_points {
+                    break;
+                }
+                let end = s.ring.len();
+                for r in start..end {
+                    let v = s.ring[r] as usize;
+                    for w in mesh.neighbours(v) {
+                        if s.mark[w as usize] != i as u32 {
+                            s.mark[w as usize] = i as u32;
+                            s.ring.push(w);
+                        }
+                    }
+                }
+                start = end;
+            }
+            let mut q = std::mem::take(&mut s.q);
+            q.clear();
+            q.extend(s.ring[1..].iter().map(|&v| x[v as usize]));
+            let n0 = normals[i].normalize_or_zero();
+            let patch = if n0 == Vec3::ZERO {
+                None
+            } else {
+                fit::<NC>(x[i], n0, &q, s).and_then(|p| {
+                    let [_, wu, wv, ..] = p.eval_with::<false>(0.0, 0.0);
+                    let n1 = (p.n - wu * p.t1 - wv * p.t2).normalize_or_zero();
+                    fit::<NC>(x[i], n1, &q, s).or(Some(p))
+                })
+            };
+            s.q = q;
+            patch
+        })
+        .collect()
 }
 
 impl SmoothSurface {
-    /// Fits the patches of `mesh`'s topology at the positions `x`.
+    /// Fits the quartic patches of `mesh`'s topology at the positions `x`.
     ///
     /// # Panics
     /// If `x.len()` differs from the vertex count.
     pub fn new(mesh: &TriMesh, x: &[Vec3]) -> SmoothSurface {
+        Self::with_degree(mesh, x, PatchDegree::Quartic)
+    }
+
+    /// Fits the patches of the given degree of `mesh`'s topology at the positions `x`.
+    ///
+    /// # Panics
+    /// If `x.len()` differs from the vertex count.
+    pub fn with_degree(mesh: &TriMesh, x: &[Vec3], degree: PatchDegree) -> SmoothSurface {
         assert_eq!(x.len(), mesh.vertex_count(), "one position per vertex");
         let nv = x.len();
         // Angle-weighted vertex normals.
@@ -349,53 +502,11 @@ impl SmoothSurface {
                 }
             }
         }
-        // Independent per vertex: parallel, each worker with its own marks and buffers.
-        let patches = (0..nv)
-            .into_par_iter()
-            .with_min_len(32)
-            .map_init(FitScratch::default, |s, i| {
-                if s.mark.len() != nv {
-                    s.mark.clear();
-                    s.mark.resize(nv, u32::MAX);
-                }
-                // Rings around i.
-                s.ring.clear();
-                s.ring.push(i as u32);
-                s.mark[i] = i as u32;
-                let mut start = 0;
-                for depth in 0..3 {
-                    if depth == 2 && s.ring.len() >= 21 {
-                        break;
-                    }
-                    let end = s.ring.len();
-                    for r in start..end {
-                        let v = s.ring[r] as usize;
-                        for w in mesh.neighbours(v) {
-                            if s.mark[w as usize] != i as u32 {
-                                s.mark[w as usize] = i as u32;
-                                s.ring.push(w);
-                            }
-                        }
-                    }
-                    start = end;
-                }
-                let mut q = std::mem::take(&mut s.q);
-                q.clear();
-                q.extend(s.ring[1..].iter().map(|&v| x[v as usize]));
-                let n0 = normals[i].normalize_or_zero();
-                let patch = if n0 == Vec3::ZERO {
-                    None
-                } else {
-                    fit(x[i], n0, &q, s).and_then(|p| {
-                        let [_, wu, wv, ..] = p.eval_with::<false>(0.0, 0.0);
-                        let n1 = (p.n - wu * p.t1 - wv * p.t2).normalize_or_zero();
-                        fit(x[i], n1, &q, s).or(Some(p))
-                    })
-                };
-                s.q = q;
-                patch
-            })
-            .collect();
+        let patches = match degree {
+            // The 2-ring, or the 3-ring below 21 vertices (20 neighbours).
+            PatchDegree::Quartic => Patches::Quartic(fit_all(mesh, x, &normals, (2, 3, 20))),
+            PatchDegree::Sextic => Patches::Sextic(fit_all(mesh, x, &normals, (3, 4, 32))),
+        };
         SmoothSurface {
             sd: SignedDistance::with_positions(mesh, x),
             triangles: mesh.triangles().to_vec(),
@@ -430,10 +541,16 @@ impl SmoothSurface {
             if lambda[k] == 0.0 {
                 continue;
             }
-            let dk = self.patches[tri[k] as usize]
-                .as_ref()
-                .and_then(|patch| patch.signed_distance(p, c.point))
-                .unwrap_or(c.signed_distance);
+            let v = tri[k] as usize;
+            let dk = match &self.patches {
+                Patches::Quartic(ps) => ps[v]
+                    .as_ref()
+                    .and_then(|patch| patch.signed_distance(p, c.point)),
+                Patches::Sextic(ps) => ps[v]
+                    .as_ref()
+                    .and_then(|patch| patch.signed_distance(p, c.point)),
+            }
+            .unwrap_or(c.signed_distance);
             d += lambda[k] * dk;
         }
         d
