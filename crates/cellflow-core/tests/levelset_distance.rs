@@ -595,3 +595,39 @@ fn smooth_surface_distance_converges_at_the_patch_degree() {
         assert!(table[1].2[k] < table[0].2[k], "{msg}");
     }
 }
+
+/// A patch's Newton iteration can converge to a stationary point of the polynomial far from
+/// the vertex (inside thin or strongly deformed cells): before the closest point of a patch
+/// was required to lie within 2s of the mesh's, the smooth distance reached 1.5e8 on
+/// these thin spheroids where the mesh distance is below 0.6 (and 7237 µm against −1.04 µm
+/// inside a stretched RBC, which stopped the level-set bending with "too few band nodes").
+/// Now the difference is bounded by the patch scale and a possible sign flip (measured
+/// 1.23–1.39 on a 40³ grid of points); asserted < 2 for both patch degrees.
+#[test]
+fn smooth_distance_ignores_far_stationary_points_of_the_patches() {
+    use cellflow_core::levelset::patch::{PatchDegree, SmoothSurface};
+    for (n, c) in [(500usize, 0.15), (2000, 0.1)] {
+        let mesh = ellipsoid(n, 1.0, 1.0, c).unwrap();
+        let sd = SignedDistance::new(&mesh);
+        for degree in [PatchDegree::Quartic, PatchDegree::Sextic] {
+            let s = SmoothSurface::with_degree(&mesh, mesh.vertices(), degree);
+            let m = 40;
+            let mut worst: Real = 0.0;
+            for k in 0..m {
+                for j in 0..m {
+                    for i in 0..m {
+                        let f = |q: usize, lo: Real, len: Real| lo + len * q as Real / m as Real;
+                        let p = Vec3::new(f(i, -1.5, 3.0), f(j, -1.5, 3.0), f(k, -0.6, 1.2));
+                        if let (Some(a), Some(b)) =
+                            (s.signed_distance_within(p, 0.6), sd.closest_within(p, 0.6))
+                        {
+                            worst = worst.max((a - b.signed_distance).abs());
+                        }
+                    }
+                }
+            }
+            println!("N = {n}, c = {c}, {degree:?}: max |d_smooth − d_mesh| = {worst:.3e}");
+            assert!(worst < 2.0, "N = {n}, c = {c}, {degree:?}: {worst}");
+        }
+    }
+}

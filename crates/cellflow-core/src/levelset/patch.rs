@@ -41,7 +41,9 @@
 //! The weights are continuous in `p` (across edges and vertices of the mesh the closest
 //! point moves continuously), and the `d_k` agree to the fit error, so `d` is continuous
 //! with kinks of size `O(e⁴)` in slope. Where Newton fails (a patch too tilted, a point
-//! beyond a focal distance) the mesh distance is used for that corner.
+//! beyond a focal distance) or ends farther than `2s` from the mesh's closest point (a
+//! spurious stationary point of the polynomial far from the vertex) the mesh distance is
+//! used for that corner.
 //!
 //! Cost: O(Nv) fits of 14 or 27 unknowns (parallel over vertices); per query one
 //! nearest-triangle search (the BVH here; the bending force uses per-node candidate lists
@@ -56,6 +58,9 @@ use crate::real::{Real, Vec3};
 
 /// Coefficients of the quartic height function.
 const NC4: usize = 14;
+/// Largest distance, in units of the patch scale `s`, between the closest point of a
+/// patch and the closest point of the mesh that [`Patch::signed_distance`] accepts.
+const MAX_CLOSEST_POINT_SHIFT: Real = 2.0;
 /// Coefficients of the sextic height function.
 const NC6: usize = 27;
 /// Exponents `(a, b)` of the monomials `uᵃ vᵇ`, `1 ≤ a + b ≤ 6`, by total degree; the
@@ -287,7 +292,12 @@ impl<const NC: usize> Patch<NC> {
         let x = self.origin + u * self.t1 + v * self.t2 + w * self.n;
         let normal = self.n - wu * self.t1 - wv * self.t2;
         let d = (p - x).length();
-        if !d.is_finite() {
+        // The closest point of the smooth surface lies within O(e²κ) of the mesh's
+        // (`start`); one farther than the patch's own scale is a spurious stationary point
+        // of the polynomial's extension (met inside thin or strongly deformed cells, where
+        // Newton converged to |d| of 10–7000 µm against a mesh distance of 1 µm).
+        let reach = MAX_CLOSEST_POINT_SHIFT / self.inv_scale;
+        if !d.is_finite() || (x - start).length_squared() > reach * reach {
             return None;
         }
         Some(if (p - x).dot(normal) < 0.0 { -d } else { d })
