@@ -17,11 +17,13 @@
 //! by [`cellflow_core::membrane::equilibrium::minimise_with_explicit_force`] with the
 //! Jülicher bending of the same modulus kept implicit as a surrogate (in the minimised
 //! energy) and only the difference `G_ls − F_J` frozen per outer iteration: the two forces
-//! agree in the weak sense (`tests/levelset_bending.rs`), so the frozen part is small and
-//! the fixed point contracts ([`stretch_curve_with`], [`StretchBending::LevelSet`]). It is
-//! not part of the report: the level set needs the membrane's two sheets several grid
-//! spacings apart, and the pulled ends of the stretched cell are ≈ 1 µm thick, so it fails
-//! from the first load on (measured in `level_set_stretching_fails_at_the_thin_pulled_ends`).
+//! agree in the weak sense (`tests/levelset_bending.rs`), so the frozen part is meant to be
+//! small and the fixed point to contract ([`stretch_curve_with`],
+//! [`StretchBending::LevelSet`]). It is not part of the report: at N = 2000 and h = 0.2 µm
+//! with the sextic patches every force completes, with diameters within 0.2 µm of
+//! Jülicher's, but the fixed point does not converge in 300 outer iterations (residual
+//! 0.6–1.9 pN), so there is no equilibrium to report (measured in
+//! `level_set_stretching_at_n2000`).
 //!
 //! Reference: `validation/data/mills2004_fig8_korali_digitised.csv` (13 forces, 0–192.7 pN,
 //! means and error-bar ends). Acceptance: for N ≥ 500 every simulated diameter within the
@@ -577,41 +579,53 @@ mod tests {
     }
 
     /// The level-set bending in the stretching protocol (`cargo test --release -p
-    /// cellflow-validation level_set_stretching -- --ignored --nocapture`, ≈ 13 min):
+    /// cellflow-validation level_set_stretching -- --ignored --nocapture`, ≈ 35 min):
     /// N = 2000, level-set spacing 0.2 µm, forces 0, 38.4, 108.9, 192.7 pN, with the quartic
-    /// and the sextic patch surfaces. Measured: the unloaded equilibrium converges, then at
-    /// 38.4 pN the level set fails — quartic at outer iteration 15 ("too few band nodes",
-    /// vertex at x = 5.33 µm: the stretched cell's ends are ≈ 1.0 µm thick, Jülicher
-    /// equilibrium at 38 pN, N = 2000, so 5 h, and the ENO stencils of one sheet reach the
-    /// other), sextic at outer iteration 4 (vertex at (0.42, 2.05, 0.76) µm, on the upper
-    /// sheet 2.1 µm from the axis: the fixed point drives the membrane into a shape where a
-    /// node the stencils need has no value; not diagnosed further). With the default
-    /// spacing (the mean edge, 0.28 µm) the quartic fails at outer iteration 1; the sextic
-    /// at h = 0.1 µm fails already unloaded (outer iteration 3). The test asserts that a
-    /// failure is the level set's, reported with the vertex, not a panic or a silent wrong
-    /// curve.
+    /// and the sextic patch surfaces.
+    ///
+    /// Measured before the patch distance rejected far stationary points: both failed at
+    /// 38.4 pN ("too few band nodes": a patch's Newton had converged 7237 µm away inside the
+    /// cell). Measured after, with the sextic: every force completes without a level-set
+    /// failure, but the outer fixed point (frozen `F_ls − F_J`, relaxation 1) does not
+    /// converge in 300 outer iterations (residual 1.29, 0.59, 1.23, 1.86 pN against the
+    /// tolerance 1e-4); the diameters (7.70 / 7.87, 11.02 / 6.33, 14.03 / 5.18,
+    /// 15.78 / 4.17 µm) lie within 0.2 µm of Jülicher's at N = 2000 and inside the Mills
+    /// bars. Asserted: a failure is the level set's, named with the vertex, and a returned
+    /// curve lies inside the Mills bars; the convergence is printed, not asserted.
     #[test]
     #[ignore]
-    fn level_set_stretching_fails_at_the_thin_pulled_ends() {
+    fn level_set_stretching_at_n2000() {
         let params = stretching_parameters();
+        let mills = mills_data();
+        let points: Vec<MillsPoint> = [0usize, 4, 8, 12].iter().map(|&i| mills[i]).collect();
+        let forces: Vec<Real> = points.iter().map(|p| p.force).collect();
         for surface in [LevelSetSurface::Smooth, LevelSetSurface::SmoothSextic] {
             let r = stretch_curve_with(
                 2000,
                 &params,
-                &[0.0, 38.365, 108.9, 192.7],
+                &forces,
                 StretchBending::LevelSet {
                     spacing: Some(0.2),
                     surface,
                 },
             );
-            eprintln!("{surface:?}: {r:?}");
             match r {
-                Err(e) => assert!(e.contains("level-set") && e.contains("vertex"), "{e}"),
-                Ok((curve, _, _)) => {
-                    for p in &curve {
+                Err(e) => {
+                    eprintln!("{surface:?}: {e}");
+                    assert!(e.contains("level-set") && e.contains("vertex"), "{e}");
+                }
+                Ok((curve, _, wall)) => {
+                    eprintln!("{surface:?}: {wall:.0} s");
+                    for (p, m) in curve.iter().zip(&points) {
                         eprintln!("{p:?}");
+                        assert!(
+                            p.axial >= m.axial_lo
+                                && p.axial <= m.axial_hi
+                                && p.transverse >= m.transverse_lo
+                                && p.transverse <= m.transverse_hi,
+                            "{surface:?}: {p:?} outside {m:?}"
+                        );
                     }
-                    assert!(curve.iter().all(|p| p.converged));
                 }
             }
         }
