@@ -19,7 +19,7 @@
 //! (14 or 27 coefficients, `s` the mean neighbour distance, `w(0,0) = 0` so the patch
 //! passes through the vertex), fitted by Householder QR to the vertices of the 2-ring (the
 //! 3-ring where the 2-ring has fewer than 20 vertices) for the quartic, of the 3-ring (the
-//! 4-ring where it has at most 32) for the sextic. `nᵢ` starts as the angle-weighted
+//! 4-ring where it has fewer than 32) for the sextic. `nᵢ` starts as the angle-weighted
 //! normal; the fit is repeated once in the frame of the fitted patch normal at `(0,0)`.
 //! The fit error is `O(e^(p+1))` for a smooth membrane, and the patch's `k`-th derivatives
 //! are accurate to `O(e^(p+1−k))`: `Δ_Σ H` (fourth derivatives) to first order with the
@@ -108,7 +108,7 @@ pub enum PatchDegree {
     /// 20 vertices).
     #[default]
     Quartic,
-    /// 27 coefficients, fitted to the 3-ring (the 4-ring where the 3-ring has at most 32
+    /// 27 coefficients, fitted to the 3-ring (the 4-ring where the 3-ring has fewer than 32
     /// vertices besides the centre).
     Sextic,
 }
