@@ -136,7 +136,7 @@ pub enum LevelSetSurfaceName {
     /// Quartic vertex patches: `Δ_Σ H` of first order in the edge length.
     #[default]
     QuarticPatches,
-    /// Sextic vertex patches: `Δ_Σ H` of third order, about 1.6× the cost per evaluation.
+    /// Sextic vertex patches: `Δ_Σ H` of third order, about 1.3× the cost per evaluation (N = 1000).
     SexticPatches,
     /// The flat triangles (the paper's construction; `Δ_Σ H` does not converge).
     Triangles,

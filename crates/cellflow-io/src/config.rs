@@ -1298,7 +1298,7 @@ fn core_reference() -> Vec<(&'static str, &'static str, &'static str, &'static s
             "cells[].membrane.level_set_surface",
             "quartic-patches | sextic-patches | triangles",
             "quartic-patches",
-            "with bending = \"level-set\": the surface whose signed distance is the level set; sextic patches give Δ_Σ H to third order in the edge length (first for quartic) at ≈ 1.6× the cost; the flat triangles (the paper) do not converge",
+            "with bending = \"level-set\": the surface whose signed distance is the level set; sextic patches give Δ_Σ H to third order in the edge length (first for quartic) at ≈ 1.3× the cost; the flat triangles (the paper) do not converge",
         ),
         (
             "cells[].propulsion.thrust",

@@ -26,7 +26,8 @@
 //!    ([`LevelSetSurface::Smooth`], the values of [`NarrowBand::build_smooth_at`]), whose
 //!    `Δ_Σ H` is of first order in the edge length; or of sextic patches
 //!    ([`LevelSetSurface::SmoothSextic`], [`NarrowBand::build_smooth_degree_at`]), third
-//!    order, at about 1.6× the cost; optionally, as the paper, the exact distance to the flat triangles
+//!    order, at about 1.3× the cost; optionally, as the paper, the exact distance to the
+//!    flat triangles
 //!    ([`LevelSetSurface::Mesh`], the values of [`NarrowBand::build_at`]), whose `Δ_Σ H`
 //!    does not converge when `h` is comparable to the edge length ([`super::patch`]);
 //! 2. `n`, `H`, `K` at the grid nodes around the vertices from ENO derivatives of the distance
@@ -364,16 +365,9 @@ impl LevelSetBending {
     pub fn band_at(&self, x: &[Vec3]) -> Result<NarrowBand, SolveError> {
         self.check_positions(x)?;
         let params = self.band_params();
-        match self.surface {
-            LevelSetSurface::Mesh => NarrowBand::build_at(&self.mesh, x, &params),
-            LevelSetSurface::Smooth | LevelSetSurface::SmoothSextic => {
-                NarrowBand::build_smooth_degree_at(
-                    &self.mesh,
-                    x,
-                    &params,
-                    self.surface.patch_degree().unwrap_or_default(),
-                )
-            }
+        match self.surface.patch_degree() {
+            None => NarrowBand::build_at(&self.mesh, x, &params),
+            Some(degree) => NarrowBand::build_smooth_degree_at(&self.mesh, x, &params, degree),
         }
         .map_err(band_error)
     }
@@ -421,8 +415,8 @@ impl LevelSetBending {
                 grid.brick_seeded(seeded, b)
             });
             let mesh = &self.mesh;
-            let curvatures = match self.surface {
-                LevelSetSurface::Mesh => {
+            let curvatures = match self.surface.patch_degree() {
+                None => {
                     let sd = SignedDistance::with_positions(mesh, x);
                     candidates.build(mesh, x, &grid, ws.distance_slots(), &|n| {
                         ws.distance_slot(n)
@@ -439,8 +433,7 @@ impl LevelSetBending {
                     };
                     self.interpolate_all(ws, &src, x)
                 }
-                LevelSetSurface::Smooth | LevelSetSurface::SmoothSextic => {
-                    let degree = self.surface.patch_degree().unwrap_or_default();
+                Some(degree) => {
                     let surface = SmoothSurface::with_degree(mesh, x, degree);
                     candidates.build(mesh, x, &grid, ws.distance_slots(), &|n| {
                         ws.distance_slot(n)

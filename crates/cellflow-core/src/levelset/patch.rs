@@ -48,7 +48,7 @@
 //! Cost: O(Nv) fits of 14 or 27 unknowns (parallel over vertices); per query one
 //! nearest-triangle search (the BVH here; the bending force uses per-node candidate lists
 //! that give the same triangle) and up to three Newton solves (≤ 8 steps). The sextic costs
-//! about 1.6× the quartic per bending evaluation at N = 1000 (`BENCHMARKS.md`).
+//! about 1.3× the quartic per bending evaluation at N = 1000 (`BENCHMARKS.md`).
 
 use rayon::prelude::*;
 
@@ -178,9 +178,8 @@ struct Patch<const NC: usize> {
 
 impl<const NC: usize> Patch<NC> {
     /// `w`, `w_u`, `w_v`, `w_uu`, `w_uv`, `w_vv` at `(u, v)` (unscaled): the sums over the
-    /// monomials in the order of [`POWERS`], unrolled (one [`term`] per monomial) for the
-    /// quartic, a loop over the monomials for the sextic; with `ALL = false` only `w`,
-    /// `w_u`, `w_v` (the others are returned as 0).
+    /// monomials in the order of [`POWERS`], unrolled (one [`term`] per monomial); with
+    /// `ALL = false` only `w`, `w_u`, `w_v` (the others are returned as 0).
     #[inline]
     fn eval_with<const ALL: bool>(&self, u: Real, v: Real) -> [Real; 6] {
         let (x, y) = (u * self.inv_scale, v * self.inv_scale);
@@ -193,30 +192,9 @@ impl<const NC: usize> Patch<NC> {
         }
         let mut out = [0.0; 6];
         let c = &self.c;
-        if NC == NC4 {
-            Self::quartic_terms::<ALL>(c, &px, &py, &mut out);
-        } else {
-            for (i, &(a, b)) in POWERS.iter().enumerate().take(NC) {
-                let (a, b) = (a as usize, b as usize);
-                out[0] += c[0][i] * px[a] * py[b];
-                if a >= 1 {
-                    out[1] += c[1][i] * px[a - 1] * py[b];
-                }
-                if b >= 1 {
-                    out[2] += c[2][i] * px[a] * py[b - 1];
-                }
-                if ALL {
-                    if a >= 2 {
-                        out[3] += c[3][i] * px[a - 2] * py[b];
-                    }
-                    if a >= 1 && b >= 1 {
-                        out[4] += c[4][i] * px[a - 1] * py[b - 1];
-                    }
-                    if b >= 2 {
-                        out[5] += c[5][i] * px[a] * py[b - 2];
-                    }
-                }
-            }
+        Self::quartic_terms::<ALL>(c, &px, &py, &mut out);
+        if NC == NC6 {
+            Self::sextic_terms::<ALL>(c, &px, &py, &mut out);
         }
         let s = self.inv_scale;
         [
@@ -251,6 +229,30 @@ impl<const NC: usize> Patch<NC> {
         term::<NC, 11, 2, 2, ALL>(c, px, py, out);
         term::<NC, 12, 1, 3, ALL>(c, px, py, out);
         term::<NC, 13, 0, 4, ALL>(c, px, py, out);
+    }
+
+    /// The sextic's 13 monomials of degree 5 and 6 (after [`Self::quartic_terms`]),
+    /// unrolled.
+    #[inline(always)]
+    fn sextic_terms<const ALL: bool>(
+        c: &[[Real; NC]; 6],
+        px: &[Real; 7],
+        py: &[Real; 7],
+        out: &mut [Real; 6],
+    ) {
+        term::<NC, 14, 5, 0, ALL>(c, px, py, out);
+        term::<NC, 15, 4, 1, ALL>(c, px, py, out);
+        term::<NC, 16, 3, 2, ALL>(c, px, py, out);
+        term::<NC, 17, 2, 3, ALL>(c, px, py, out);
+        term::<NC, 18, 1, 4, ALL>(c, px, py, out);
+        term::<NC, 19, 0, 5, ALL>(c, px, py, out);
+        term::<NC, 20, 6, 0, ALL>(c, px, py, out);
+        term::<NC, 21, 5, 1, ALL>(c, px, py, out);
+        term::<NC, 22, 4, 2, ALL>(c, px, py, out);
+        term::<NC, 23, 3, 3, ALL>(c, px, py, out);
+        term::<NC, 24, 2, 4, ALL>(c, px, py, out);
+        term::<NC, 25, 1, 5, ALL>(c, px, py, out);
+        term::<NC, 26, 0, 6, ALL>(c, px, py, out);
     }
 
     /// `w`, `w_u`, `w_v`, `w_uu`, `w_uv`, `w_vv` at `(u, v)` (unscaled).
