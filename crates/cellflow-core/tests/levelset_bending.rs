@@ -4,7 +4,7 @@
 
 use cellflow_core::levelset::{
     force_density, CurvatureParams, Interpolation, LevelSetBending, LevelSetBendingParams,
-    LevelSetEvaluation, LevelSetSurface, SurfaceCurvature,
+    LevelSetEvaluation, LevelSetSurface, Stencil, SurfaceCurvature,
 };
 use cellflow_core::membrane::energy::{BendingModel, JulicherBending};
 use cellflow_core::membrane::generate::{ellipsoid, evans_fung_rbc, sphere};
@@ -409,6 +409,207 @@ fn sextic_patches_give_a_more_accurate_bending_density() {
     println!("{msg}");
     for k in 0..3 {
         assert!(table[1].1[k] < table[0].1[k], "{msg}");
+    }
+    assert!(table[1].2.iter().all(|&q| q >= 1.8), "{msg}");
+}
+
+/// The level-set grid used to be anchored at the mesh's bounding box, so moving an extreme
+/// vertex shifted every node and changed the force at every vertex (the outer fixed point
+/// of the level-set stretching stalled at ~1 pN because of it). The nodes now lie on the
+/// fixed lattice `h ℤ³`: moving the vertex of smallest x changes the forces beyond the
+/// stencils' reach (3 µm) only as much as moving a vertex in the middle of the cell does.
+/// 2000-vertex Evans–Fung RBC, h = 0.2 µm, displacement 1e-3 µm.
+#[test]
+fn level_set_force_does_not_follow_the_extreme_vertex_through_the_grid() {
+    let mesh = evans_fung_rbc(2000, EvansFung::default()).unwrap();
+    let m = model(&mesh, 0.2, 0.0, LevelSetSurface::Smooth);
+    let x0 = mesh.vertices().to_vec();
+    let e0 = m.evaluate(&x0).unwrap();
+    let f0: Vec<Vec3> = (0..x0.len()).map(|i| e0.force(i)).collect();
+    let fmax = f0.iter().map(|f| f.length()).fold(0.0, Real::max);
+    let extreme = (0..x0.len())
+        .min_by(|&a, &b| x0[a].x.total_cmp(&x0[b].x))
+        .unwrap();
+    let middle = (0..x0.len())
+        .min_by(|&a, &b| x0[a].length().total_cmp(&x0[b].length()))
+        .unwrap();
+    let far_change = |i: usize| {
+        let mut x = x0.clone();
+        x[i] += Vec3::new(1e-3, 0.7e-3, 0.0);
+        let e = m.evaluate(&x).unwrap();
+        (0..x.len())
+            .filter(|&j| (x0[j] - x0[i]).length() > 3.0)
+            .map(|j| (e.force(j) - f0[j]).length())
+            .fold(0.0, Real::max)
+    };
+    let (fe, fm) = (far_change(extreme), far_change(middle));
+    eprintln!(
+        "largest |F| {fmax:.3e}; change beyond 3 µm: extreme vertex moved {fe:.3e}, \
+         middle vertex moved {fm:.3e}"
+    );
+    assert!(
+        fe < 1e-3 * fmax,
+        "extreme vertex: {fe:.3e} (largest |F| {fmax:.3e})"
+    );
+    assert!(
+        fm < 1e-3 * fmax,
+        "middle vertex: {fm:.3e} (largest |F| {fmax:.3e})"
+    );
+}
+
+/// `v·(F(x₀ + ε v) − F(x₀))/ε` for the unit normal modes `v` of [`stiffness_modes`].
+fn mode_stiffness(
+    force: &dyn Fn(&[Vec3]) -> Vec<Vec3>,
+    x0: &[Vec3],
+    modes: &[Vec<Vec3>],
+    eps: Real,
+) -> Vec<Real> {
+    let f0 = force(x0);
+    modes
+        .iter()
+        .map(|v| {
+            let x: Vec<Vec3> = x0.iter().zip(v).map(|(p, vi)| *p + eps * *vi).collect();
+            let f = force(&x);
+            (0..x0.len()).map(|i| v[i].dot(f[i] - f0[i])).sum::<Real>() / eps
+        })
+        .collect()
+}
+
+/// Unit (Euclidean over all vertices) normal displacement modes of the RBC `x0`:
+/// `cos(k φ)` for k = 3, 6, 16 and a pseudo-random one.
+fn stiffness_modes(mesh: &TriMesh) -> Vec<Vec<Vec3>> {
+    let x0 = mesh.vertices();
+    let normals = geometry::vertex_normals(mesh, x0);
+    let mut seed: u64 = 12345;
+    let mut rnd = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as Real / (1u64 << 53) as Real - 0.5
+    };
+    let mut amplitudes: Vec<Vec<Real>> = [3.0, 6.0, 16.0]
+        .iter()
+        .map(|&k: &Real| x0.iter().map(|p| (k * p.y.atan2(p.x)).cos()).collect())
+        .collect();
+    amplitudes.push((0..x0.len()).map(|_| rnd()).collect());
+    amplitudes
+        .into_iter()
+        .map(|a| {
+            let norm = a.iter().map(|v| v * v).sum::<Real>().sqrt();
+            a.iter()
+                .zip(&normals)
+                .map(|(ai, n)| *ai / norm * *n)
+                .collect()
+        })
+        .collect()
+}
+
+/// With the adaptive (ENO) stencils the level-set force jumps wherever a stencil switches,
+/// so its response to a displacement `ε v` is not linear in `ε` and an equilibrium solver
+/// stalls (the level-set stretching did). With [`Stencil::Centred`] the force is smooth:
+/// the mode stiffness `v·ΔF/ε` is the same at ε = 1e-3, 1e-4 and 1e-5 µm to 1e-3, and it
+/// is restoring (negative) on every mode. 2000-vertex RBC, h = 0.2 µm, sextic patches,
+/// k_c = 1; the adaptive stiffnesses are printed for comparison.
+#[test]
+fn centred_stencils_make_the_level_set_force_smooth_in_the_positions() {
+    let mesh = evans_fung_rbc(2000, EvansFung::default()).unwrap();
+    let modes = stiffness_modes(&mesh);
+    let x0 = mesh.vertices();
+    let julicher = JulicherBending::new(&mesh, 1.0, 0.0);
+    let fj = |x: &[Vec3]| {
+        let mut f = vec![Vec3::ZERO; x.len()];
+        julicher.add_forces(x, &mut f);
+        f
+    };
+    let kj = mode_stiffness(&fj, x0, &modes, 1e-4);
+    let row = |k: &[Real]| k.iter().map(|v| format!("{v:11.4e}")).collect::<String>();
+    let mut table = format!("Jülicher (ε = 1e-4):  {}\n", row(&kj));
+    let mut centred = vec![];
+    for stencil in [Stencil::Adaptive, Stencil::Centred] {
+        let model = LevelSetBending::new(
+            &mesh,
+            1.0,
+            0.0,
+            &LevelSetBendingParams {
+                spacing: Some(0.2),
+                surface: LevelSetSurface::SmoothSextic,
+                curvature: CurvatureParams {
+                    stencil,
+                    ..CurvatureParams::default()
+                },
+                ..LevelSetBendingParams::default()
+            },
+        )
+        .unwrap();
+        let fls = |x: &[Vec3]| {
+            let e = model.evaluate(x).unwrap();
+            (0..x.len()).map(|i| e.force(i)).collect::<Vec<_>>()
+        };
+        for eps in [1e-3, 1e-4, 1e-5] {
+            let k = mode_stiffness(&fls, x0, &modes, eps);
+            table += &format!("{stencil:?} ε = {eps:.0e}: {}\n", row(&k));
+            if stencil == Stencil::Centred {
+                centred.push(k);
+            }
+        }
+    }
+    eprintln!("mode stiffness v·ΔF/ε (modes cos 3φ, cos 6φ, cos 16φ, random):\n{table}");
+    for m in 0..modes.len() {
+        let ks: Vec<Real> = centred.iter().map(|k| k[m]).collect();
+        for k in &ks {
+            assert!(*k < 0.0, "mode {m}: not restoring\n{table}");
+            assert!(
+                ((k - ks[0]) / ks[0]).abs() < 1e-3,
+                "mode {m}: stiffness depends on ε\n{table}"
+            );
+        }
+    }
+}
+
+/// The centred stencils keep the accuracy of the adaptive ones on smooth data: nodal
+/// relative RMS error of the force density on the 3,2,1 ellipsoid (sextic patches, h =
+/// mean edge), N = 2000, 8000, 32 000; asserted within 1.5× of the adaptive error at every
+/// N and of order ≥ 1.8.
+#[test]
+fn centred_stencils_keep_the_accuracy_of_the_bending_density() {
+    let kc = 1.0;
+    let mut table = vec![];
+    for stencil in [Stencil::Adaptive, Stencil::Centred] {
+        let (mut errs, mut hs) = (vec![], vec![]);
+        for n in [2000usize, 8000, 32_000] {
+            let mesh = ellipsoid(n, 3.0, 2.0, 1.0).unwrap();
+            let x = mesh.vertices();
+            let h = cellflow_core::levelset::mean_edge_length(&mesh);
+            let model = LevelSetBending::new(
+                &mesh,
+                kc,
+                0.0,
+                &LevelSetBendingParams {
+                    spacing: Some(h),
+                    surface: LevelSetSurface::SmoothSextic,
+                    curvature: CurvatureParams {
+                        stencil,
+                        ..CurvatureParams::default()
+                    },
+                    ..LevelSetBendingParams::default()
+                },
+            )
+            .unwrap();
+            let ev = model.evaluate(x).unwrap();
+            let normal = geometry::vertex_normals(&mesh, x);
+            let exact = exact_density_321(x, kc);
+            let dl = level_set_density_along(&ev, &normal);
+            let scale = rms(exact.iter().copied());
+            errs.push(rms((0..n).map(|i| dl[i] - exact[i])) / scale);
+            hs.push(h);
+        }
+        let p = orders(&errs, &hs);
+        table.push((stencil, errs, p));
+    }
+    let msg = format!("{table:.3?}");
+    println!("{msg}");
+    for k in 0..3 {
+        assert!(table[1].1[k] < 1.5 * table[0].1[k], "{msg}");
     }
     assert!(table[1].2.iter().all(|&q| q >= 1.8), "{msg}");
 }

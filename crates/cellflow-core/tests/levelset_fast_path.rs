@@ -19,7 +19,7 @@ use cellflow_core::levelset::patch::PatchDegree;
 use cellflow_core::levelset::{
     force_density, geometry_from_derivatives, surface_laplacian, BandLookup, CurvatureParams,
     Curvatures, Interpolation, LevelSetBending, LevelSetBendingParams, LevelSetSurface, NarrowBand,
-    NarrowBandParams, SurfaceCurvature,
+    NarrowBandParams, Stencil, SurfaceCurvature,
 };
 use cellflow_core::membrane::generate::{ellipsoid, evans_fung_rbc, sphere};
 use cellflow_core::membrane::geometry::vertex_areas_barycentric;
@@ -484,6 +484,8 @@ fn fast_curvatures_equal_the_reference_on_an_implicit_level_set() {
                 laplacian_order,
                 interpolation,
                 extend_along_normals: false,
+                // The reference implements the adaptive rule.
+                stencil: Stencil::Adaptive,
             };
             let h = 0.15;
             let origin = Vec3::new(-2.0, -3.0, -4.0) - h * Vec3::new(0.37, 0.23, 0.11);

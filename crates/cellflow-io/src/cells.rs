@@ -154,6 +154,28 @@ impl LevelSetSurfaceName {
     }
 }
 
+/// The stencil rule of the level-set bending force's ENO reconstructions
+/// (`cellflow_core::levelset::Stencil`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LevelSetStencilName {
+    /// Adaptive ENO stencils (the paper's): the force jumps where a stencil switches.
+    #[default]
+    Eno,
+    /// Fixed central stencils of the same order: a force smooth in the positions.
+    Centred,
+}
+
+impl LevelSetStencilName {
+    /// The core's stencil rule.
+    pub fn stencil(self) -> cellflow_core::levelset::Stencil {
+        match self {
+            LevelSetStencilName::Eno => cellflow_core::levelset::Stencil::Adaptive,
+            LevelSetStencilName::Centred => cellflow_core::levelset::Stencil::Centred,
+        }
+    }
+}
+
 /// `[cells.membrane]`: physical membrane parameters (defaults: the RBC of
 /// [`MembraneParameters::default`]).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -186,6 +208,10 @@ pub struct MembraneSpec {
     /// "level-set"`; default quartic patches).
     #[serde(default)]
     pub level_set_surface: Option<LevelSetSurfaceName>,
+    /// Stencil rule of the level-set bending force (only with `bending = "level-set"`;
+    /// default ENO).
+    #[serde(default)]
+    pub level_set_stencil: Option<LevelSetStencilName>,
 }
 
 /// One `[[cells]]` entry.
@@ -387,6 +413,8 @@ pub struct ResolvedCell {
     pub bending: BendingName,
     /// The level set's surface (used with [`BendingName::LevelSet`]).
     pub level_set_surface: LevelSetSurfaceName,
+    /// The level-set force's stencil rule (used with [`BendingName::LevelSet`]).
+    pub level_set_stencil: LevelSetStencilName,
     /// Propulsion in solver units, if the cell swims.
     pub propulsion: Option<PropulsionParams>,
 }
@@ -612,13 +640,18 @@ pub fn resolve_cells(
             }
             p.reference_curvature = v;
         }
-        if m.level_set_surface.is_some() && m.bending != BendingName::LevelSet {
-            return Err(cerr(
-                file,
-                &mk("level_set_surface"),
-                "applies to the level-set bending force only: set bending = \"level-set\" \
-                 or remove the key",
-            ));
+        for (key, given) in [
+            ("level_set_surface", m.level_set_surface.is_some()),
+            ("level_set_stencil", m.level_set_stencil.is_some()),
+        ] {
+            if given && m.bending != BendingName::LevelSet {
+                return Err(cerr(
+                    file,
+                    &mk(key),
+                    "applies to the level-set bending force only: set bending = \"level-set\" \
+                     or remove the key",
+                ));
+            }
         }
         if let Some(v) = opt_si(
             &m.local_area_modulus,
@@ -718,6 +751,7 @@ pub fn resolve_cells(
             force_unit,
             bending: m.bending,
             level_set_surface: m.level_set_surface.unwrap_or_default(),
+            level_set_stencil: m.level_set_stencil.unwrap_or_default(),
             propulsion,
         });
     }

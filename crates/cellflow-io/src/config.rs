@@ -1301,6 +1301,12 @@ fn core_reference() -> Vec<(&'static str, &'static str, &'static str, &'static s
             "with bending = \"level-set\": the surface whose signed distance is the level set; sextic patches give Δ_Σ H to third order in the edge length (first for quartic) at ≈ 1.3× the cost; the flat triangles (the paper) do not converge",
         ),
         (
+            "cells[].membrane.level_set_stencil",
+            "eno | centred",
+            "eno",
+            "with bending = \"level-set\": the stencils of the derivatives; eno (the paper) adapts them to the data, so the force jumps where a stencil switches; centred keeps them fixed (same order and accuracy on smooth data), so the force is smooth in the positions, as a static equilibrium solver needs",
+        ),
+        (
             "cells[].propulsion.thrust",
             "force",
             "required",

@@ -10,6 +10,7 @@ use cellflow_core::coupling::{
 };
 use cellflow_core::fluid::FluidSolver;
 use cellflow_core::levelset::bending::{LevelSetBending, LevelSetBendingParams};
+use cellflow_core::levelset::CurvatureParams;
 use cellflow_core::membrane::MembraneModel;
 
 use crate::cells::BendingName;
@@ -31,6 +32,10 @@ pub fn build_coupled_solver(rc: &ResolvedCase) -> Result<CoupledSolver, String> 
                 c.parameters.spontaneous_curvature,
                 &LevelSetBendingParams {
                     surface: c.level_set_surface.surface(),
+                    curvature: CurvatureParams {
+                        stencil: c.level_set_stencil.stencil(),
+                        ..CurvatureParams::default()
+                    },
                     ..LevelSetBendingParams::default()
                 },
             )

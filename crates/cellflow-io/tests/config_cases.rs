@@ -149,3 +149,29 @@ fn level_set_surface_is_read_and_needs_the_level_set_bending() {
         "{e}"
     );
 }
+
+#[test]
+fn level_set_stencil_is_read_and_needs_the_level_set_bending() {
+    use cellflow_io::cells::LevelSetStencilName;
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../cases/tank-treading.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let stencil = "cells.0.membrane.level_set_stencil=\"centred\"";
+    let e = err(&text, &[stencil]);
+    assert!(
+        e.contains("cells[0].membrane.level_set_stencil") && e.contains("level-set"),
+        "{e}"
+    );
+    let o = vec![
+        stencil.to_string(),
+        "cells.0.membrane.bending=\"level-set\"".to_string(),
+    ];
+    let rc = parse_case(&text, "case.toml", &o).unwrap();
+    assert_eq!(rc.cells[0].level_set_stencil, LevelSetStencilName::Centred);
+    let rc = parse_case(&text, "case.toml", &o[1..]).unwrap();
+    assert_eq!(rc.cells[0].level_set_stencil, LevelSetStencilName::Eno);
+    let e = err(
+        &text,
+        &["cells.0.membrane.level_set_stencil=\"weno\"", &o[1]],
+    );
+    assert!(e.contains("level_set_stencil") || e.contains("weno"), "{e}");
+}

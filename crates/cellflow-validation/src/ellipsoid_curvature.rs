@@ -683,6 +683,7 @@ pub fn ellipsoid_curvature(quick: bool) -> Result<Report, String> {
         laplacian_order: lap,
         interpolation: Interpolation::Tricubic,
         extend_along_normals: true,
+        ..CurvatureParams::default()
     };
     let mut studies = vec![];
     let main = study_distance(&hs, &s, &tricubic(5, 3), signed_distance, "distance");

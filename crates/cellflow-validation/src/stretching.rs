@@ -20,10 +20,10 @@
 //! agree in the weak sense (`tests/levelset_bending.rs`), so the frozen part is meant to be
 //! small and the fixed point to contract ([`stretch_curve_with`],
 //! [`StretchBending::LevelSet`]). It is not part of the report: at N = 2000 and h = 0.2 µm
-//! with the sextic patches every force completes, with diameters within 0.2 µm of
-//! Jülicher's, but the fixed point does not converge in 300 outer iterations (residual
-//! 0.6–1.9 pN), so there is no equilibrium to report (measured in
-//! `level_set_stretching_at_n2000`).
+//! (sextic patches) the fixed point converges at F = 0 only with the centred stencils
+//! ([`Stencil::Centred`], a force smooth in the positions); under load it stalls at
+//! 0.020 pN at 38.4 pN (adaptive stencils: 3.5 pN), with diameters within 0.02 µm of
+//! Jülicher's (measured in `level_set_stretching_at_n2000`).
 //!
 //! Reference: `validation/data/mills2004_fig8_korali_digitised.csv` (13 forces, 0–192.7 pN,
 //! means and error-bar ends). Acceptance: for N ≥ 500 every simulated diameter within the
@@ -32,7 +32,9 @@
 
 use std::time::Instant;
 
-use cellflow_core::levelset::{LevelSetBending, LevelSetBendingParams, LevelSetSurface};
+use cellflow_core::levelset::{
+    CurvatureParams, LevelSetBending, LevelSetBendingParams, LevelSetSurface, Stencil,
+};
 use cellflow_core::membrane::energy::{BendingModel, JulicherBending};
 use cellflow_core::membrane::equilibrium::{
     minimise, minimise_with_explicit_force, ExplicitForceOptions, MinimiserOptions,
@@ -144,6 +146,9 @@ pub enum StretchBending {
         spacing: Option<Real>,
         /// The level set's surface.
         surface: LevelSetSurface,
+        /// The stencil rule of the reconstructions ([`Stencil::Centred`]: a force smooth in
+        /// the positions).
+        stencil: Stencil,
     },
 }
 
@@ -222,7 +227,11 @@ pub fn stretch_curve_with(
     let mut out = Vec::with_capacity(forces.len());
     let level_set = match bending {
         StretchBending::Julicher => None,
-        StretchBending::LevelSet { spacing, surface } => Some((
+        StretchBending::LevelSet {
+            spacing,
+            surface,
+            stencil,
+        } => Some((
             LevelSetBending::new(
                 &mesh,
                 parameters.bending_modulus,
@@ -230,6 +239,10 @@ pub fn stretch_curve_with(
                 &LevelSetBendingParams {
                     spacing,
                     surface,
+                    curvature: CurvatureParams {
+                        stencil,
+                        ..CurvatureParams::default()
+                    },
                     ..LevelSetBendingParams::default()
                 },
             )
@@ -579,19 +592,20 @@ mod tests {
     }
 
     /// The level-set bending in the stretching protocol (`cargo test --release -p
-    /// cellflow-validation level_set_stretching -- --ignored --nocapture`, ≈ 35 min):
-    /// N = 2000, level-set spacing 0.2 µm, forces 0, 38.4, 108.9, 192.7 pN, with the quartic
-    /// and the sextic patch surfaces.
+    /// cellflow-validation level_set_stretching -- --ignored --nocapture`): N = 2000,
+    /// level-set spacing 0.2 µm, forces 0, 38.4, 108.9, 192.7 pN, sextic patches, with the
+    /// centred and the adaptive (ENO) stencils.
     ///
-    /// Measured before the patch distance rejected far stationary points: both failed at
-    /// 38.4 pN ("too few band nodes": a patch's Newton had converged 7237 µm away inside the
-    /// cell). Measured after, with the sextic: every force completes without a level-set
-    /// failure, but the outer fixed point (frozen `F_ls − F_J`, relaxation 1) does not
-    /// converge in 300 outer iterations (residual 1.29, 0.59, 1.23, 1.86 pN against the
-    /// tolerance 1e-4); the diameters (7.70 / 7.87, 11.02 / 6.33, 14.03 / 5.18,
-    /// 15.78 / 4.17 µm) lie within 0.2 µm of Jülicher's at N = 2000 and inside the Mills
-    /// bars. Asserted: a failure is the level set's, named with the vertex, and a returned
-    /// curve lies inside the Mills bars; the convergence is printed, not asserted.
+    /// Measured (one thread, forces 0 and 38.4 pN only; the full test was not rerun):
+    /// * adaptive stencils, grid anchored at the bounding box (before the fixed lattice):
+    ///   the outer fixed point stalls at 1.29 and 0.59 pN after 300 outer iterations;
+    /// * adaptive, fixed lattice: 0.34 and 3.53 pN;
+    /// * centred, fixed lattice: **converged at F = 0** (9.9e-5 pN in 66 level-set
+    ///   evaluations, diameters 7.95 / 7.94 µm); at 38.4 pN it stalls at 0.020 pN (relaxation
+    ///   halved to 1/64), with diameters 10.99 / 6.50 µm against Jülicher's 11.00 / 6.51.
+    ///
+    /// Asserted: a failure is the level set's, named with the vertex, and a returned curve
+    /// lies inside the Mills bars; the convergence is printed, not asserted.
     #[test]
     #[ignore]
     fn level_set_stretching_at_n2000() {
@@ -599,7 +613,8 @@ mod tests {
         let mills = mills_data();
         let points: Vec<MillsPoint> = [0usize, 4, 8, 12].iter().map(|&i| mills[i]).collect();
         let forces: Vec<Real> = points.iter().map(|p| p.force).collect();
-        for surface in [LevelSetSurface::Smooth, LevelSetSurface::SmoothSextic] {
+        let surface = LevelSetSurface::SmoothSextic;
+        for stencil in [Stencil::Centred, Stencil::Adaptive] {
             let r = stretch_curve_with(
                 2000,
                 &params,
@@ -607,15 +622,16 @@ mod tests {
                 StretchBending::LevelSet {
                     spacing: Some(0.2),
                     surface,
+                    stencil,
                 },
             );
             match r {
                 Err(e) => {
-                    eprintln!("{surface:?}: {e}");
+                    eprintln!("{stencil:?}: {e}");
                     assert!(e.contains("level-set") && e.contains("vertex"), "{e}");
                 }
                 Ok((curve, _, wall)) => {
-                    eprintln!("{surface:?}: {wall:.0} s");
+                    eprintln!("{stencil:?}: {wall:.0} s");
                     for (p, m) in curve.iter().zip(&points) {
                         eprintln!("{p:?}");
                         assert!(
@@ -623,7 +639,7 @@ mod tests {
                                 && p.axial <= m.axial_hi
                                 && p.transverse >= m.transverse_lo
                                 && p.transverse <= m.transverse_hi,
-                            "{surface:?}: {p:?} outside {m:?}"
+                            "{stencil:?}: {p:?} outside {m:?}"
                         );
                     }
                 }

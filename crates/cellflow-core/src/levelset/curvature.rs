@@ -84,7 +84,7 @@ type NodeMap<V> = HashMap<[isize; 3], V, BuildHasherDefault<NodeHasher>>;
 
 use rayon::prelude::*;
 
-use super::eno::{check_order, NodeValues, MAX_ENO_ORDER};
+use super::eno::{check_order, NodeValues, Stencil, MAX_ENO_ORDER};
 use super::lazy::{cell_of, interpolate_with, Pipeline, Workspace};
 use super::NarrowBand;
 use crate::error::BuildError;
@@ -106,6 +106,9 @@ pub struct CurvatureParams {
     /// the node. Nodes with `1 − d κᵢ(d) ≤ 0.05` (near a focal point or the medial axis,
     /// where `H_d` is singular) keep `H_d`, `K_d`. Default `false`.
     pub extend_along_normals: bool,
+    /// Stencil rule of every reconstruction: [`Stencil::Adaptive`] (ENO, default, the
+    /// paper's) or [`Stencil::Centred`] (fixed stencils: a force smooth in the positions).
+    pub stencil: Stencil,
 }
 
 /// Interpolation of the nodal `n`, `H`, `K`, `Δ_Σ H` to arbitrary points.
@@ -126,6 +129,7 @@ impl Default for CurvatureParams {
             laplacian_order: 3,
             interpolation: Interpolation::Trilinear,
             extend_along_normals: false,
+            stencil: Stencil::Adaptive,
         }
     }
 }

@@ -34,6 +34,21 @@
 //! interpolant stops at the degree reached (accuracy degrades gracefully at the edge of a
 //! band); at least degree 1 (first) and 2 (second) is required, else `None`.
 //!
+//! # Centred stencils ([`Stencil::Centred`])
+//!
+//! The adaptive choice makes the derivative a discontinuous function of the data: where
+//! the two candidate divided differences exchange their order, the stencil switches and
+//! the value jumps by the difference of two truncation errors. On smooth data (the
+//! distance to the smooth-patch surfaces, away from the medial axis) the bending force then
+//! jumps under vertex displacements of any size (measured on the 2000-vertex RBC at
+//! h = 0.2 µm: `v·ΔF/ε` of a fixed mode changes by 7× between ε = 1e-3 and 1e-5 µm), and an
+//! equilibrium solver that needs a continuous force stalls. [`Stencil::Centred`] grows the
+//! stencil by the tie rule alone — right at odd levels, left at even ones (`{0, +1, −1, +2,
+//! −2, …}`), the stencil ENO picks when all candidates are equal — so the derivative is a
+//! fixed linear combination of the samples and a smooth function of the data, with the
+//! same order and reach. Where a side runs out of available nodes, it grows on the other
+//! side as the adaptive stencil does.
+//!
 //! # Mixed derivatives ([`eno_gradient_hessian`])
 //!
 //! `∂²f/∂x_a∂x_b` (a ≠ b) is the **ENO first derivative along `a` of the ENO first
@@ -96,6 +111,18 @@ impl NodeValues for DenseNodes<'_> {
     }
 }
 
+/// How a one-dimensional reconstruction grows its stencil (see the [module
+/// documentation](self)).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Stencil {
+    /// ENO: towards the smaller divided difference in magnitude (the paper's choice).
+    #[default]
+    Adaptive,
+    /// Alternately right and left from the node: a fixed (central) stencil, smooth in the
+    /// data.
+    Centred,
+}
+
 /// Checks an ENO order: `1 ≤ order ≤ MAX_ENO_ORDER`.
 pub fn check_order(order: usize) -> bool {
     (1..=MAX_ENO_ORDER).contains(&order)
@@ -113,7 +140,18 @@ pub fn eno_axis(
     order: usize,
     second: bool,
 ) -> Option<[Real; 2]> {
-    eno_line(g, h, order, second)
+    eno_line(g, h, order, second, Stencil::Adaptive)
+}
+
+/// [`eno_axis`] with the stencil rule `stencil`.
+pub fn eno_axis_with(
+    g: impl Fn(isize) -> Option<Real>,
+    h: Real,
+    order: usize,
+    second: bool,
+    stencil: Stencil,
+) -> Option<[Real; 2]> {
+    eno_line(g, h, order, second, stencil)
 }
 
 /// Most levels of an interpolant: `MAX_ENO_ORDER + 1` (the second derivative).
@@ -153,7 +191,8 @@ const FACT: [Real; MAX_LEVELS + 1] = {
     t
 };
 
-/// [`eno_axis`] for any sampler (monomorphised: no dynamic dispatch per sample).
+/// [`eno_axis`] for any sampler (monomorphised: no dynamic dispatch per sample), with the
+/// stencil rule `stencil`.
 ///
 /// The stencil `[l, r]` only ever holds available samples, so at each level only the two
 /// new end nodes `l − 1` and `r + 1` are fetched (each at most once: an end node not taken
@@ -165,6 +204,7 @@ pub(crate) fn eno_line(
     h: Real,
     order: usize,
     second: bool,
+    stencil: Stencil,
 ) -> Option<[Real; 2]> {
     if !check_order(order) {
         return None;
@@ -207,7 +247,11 @@ pub(crate) fn eno_line(
         let right = hi_ok.then(|| ar / FACT[k]);
         let (ck, xnew) = match (left, right) {
             (Some(a), Some(b)) => {
-                if a.abs() < b.abs() || (a.abs() == b.abs() && -l < r) {
+                let left_first = match stencil {
+                    Stencil::Adaptive => a.abs() < b.abs() || (a.abs() == b.abs() && -l < r),
+                    Stencil::Centred => -l < r,
+                };
+                if left_first {
                     (a, l - 1)
                 } else {
                     (b, r + 1)

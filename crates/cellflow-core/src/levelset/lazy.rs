@@ -435,6 +435,7 @@ impl<S: NodeValues + Sync + ?Sized> Pipeline<'_, S> {
                 self.h,
                 self.params.order,
                 false,
+                self.params.stencil,
             )
             .map(|r| r[0])
         })
@@ -455,6 +456,7 @@ impl<S: NodeValues + Sync + ?Sized> Pipeline<'_, S> {
                 h,
                 order,
                 true,
+                self.params.stencil,
             )?;
             g[a] = d1;
             hess[a][a] = d2;
@@ -476,6 +478,7 @@ impl<S: NodeValues + Sync + ?Sized> Pipeline<'_, S> {
                 h,
                 order,
                 false,
+                self.params.stencil,
             )
         };
         for (a, b) in [(0, 1), (0, 2), (1, 2)] {
@@ -551,6 +554,7 @@ impl<S: NodeValues + Sync + ?Sized> Pipeline<'_, S> {
                 self.h,
                 self.params.laplacian_order,
                 false,
+                self.params.stencil,
             )
             .map(|r| r[0])
         })
@@ -575,6 +579,7 @@ impl<S: NodeValues + Sync + ?Sized> Pipeline<'_, S> {
                 h,
                 order,
                 true,
+                self.params.stencil,
             )?;
             g[a] = d1;
             hess[a][a] = d2;
@@ -594,6 +599,7 @@ impl<S: NodeValues + Sync + ?Sized> Pipeline<'_, S> {
                 h,
                 order,
                 false,
+                self.params.stencil,
             )
         };
         for (a, b) in [(0, 1), (0, 2), (1, 2)] {

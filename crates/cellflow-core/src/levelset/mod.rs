@@ -25,11 +25,18 @@
 //!
 //! Nodes `x_ijk = origin + h (i, j, k)`, `0 ≤ i < nx`, … — a node-centred grid independent
 //! of the fluid grid. The box covers the mesh's bounding box enlarged by
-//! `(band + extra_margin)·h` on every side; the default spacing `h` is the mesh's mean
-//! edge length ([`mean_edge_length`]). A node belongs to the band when `|d(x_ijk)| ≤
-//! band·h` (Euclidean distance, in units of `h`); only those nodes are stored, as a sorted
-//! list of linear indices `i + nx (j + ny k)` with their values: memory O(band nodes) ≈
-//! O(2·band·area/h²), independent of the box volume.
+//! `(band + extra_margin)·h` on every side, rounded outwards to the fixed lattice `h ℤ³`
+//! (`origin` is a multiple of `h` on every axis): the nodes do not move when the mesh does,
+//! so a node's value depends on the surface alone. A box anchored at the bounding box
+//! itself would shift every node whenever an extreme vertex moves, coupling the force at
+//! every vertex to the extreme ones (2000-vertex RBC, h = 0.2 µm, k_c = 1: moving the
+//! vertex of smallest x by 1.2e-3 µm changed the forces more than 3 µm away by 0.27, 37 %
+//! of the largest nodal force; on the fixed lattice by 8e-11, test
+//! `level_set_force_does_not_follow_the_extreme_vertex_through_the_grid`). The default
+//! spacing `h` is the mesh's mean edge length ([`mean_edge_length`]). A node belongs to the
+//! band when `|d(x_ijk)| ≤ band·h` (Euclidean distance, in units of `h`); only those
+//! nodes are stored, as a sorted list of linear indices `i + nx (j + ny k)` with their
+//! values: memory O(band nodes) ≈ O(2·band·area/h²), independent of the box volume.
 //!
 //! # Construction, O(band nodes · log Nt)
 //!
@@ -76,6 +83,7 @@ pub use distance::{
     closest_point_triangle, MeshClosest, MeshFeature, SignedDistance, TriangleBvh, TriangleClosest,
     TriangleFeature,
 };
+pub use eno::Stencil;
 
 use std::sync::atomic::{AtomicU8, Ordering};
 
@@ -387,10 +395,12 @@ impl BandGrid {
             |(lo, hi), &p| (lo.min(p), hi.max(p)),
         );
         let margin = (params.band + params.extra_margin) as Real * h;
-        let origin = lo - Vec3::splat(margin);
+        // Nodes on the fixed lattice h·ℤ³: a node's value depends on the surface only,
+        // not on where the extreme vertices are.
+        let origin = ((lo - Vec3::splat(margin)) / h).floor() * h;
         let mut dims = [0usize; 3];
         for a in 0..3 {
-            let n = ((hi[a] - lo[a] + 2.0 * margin) / h).ceil() + 1.0;
+            let n = ((hi[a] + margin - origin[a]) / h).ceil() + 1.0;
             if !(n <= MAX_AXIS_NODES as Real) {
                 return Err(BuildError::invalid(
                     "levelset.spacing",
