@@ -106,7 +106,8 @@ fn minimiser_and_damped_dynamics_reach_the_same_equilibrium() {
 /// The frozen-force fixed point with an energy-derived "explicit" force: half of the
 /// Jülicher bending is implicit (in the model), the other half is fed in from outside as
 /// `G`; the fixed point must reach the minimiser's equilibrium of the model with the whole
-/// bending term. The rigid-motion projection removes nothing from a consistent force.
+/// bending term, with the relaxed Picard update and with Anderson acceleration. The
+/// rigid-motion projection removes nothing from a consistent force.
 #[test]
 fn explicit_force_fixed_point_equals_the_minimiser_with_the_same_force_as_energy() {
     use cellflow_core::membrane::energy::{BendingModel, JulicherBending};
@@ -141,47 +142,58 @@ fn explicit_force_fixed_point_equals_the_minimiser_with_the_same_force_as_energy
         },
     )
     .unwrap();
-    let mut xp = mesh.vertices().to_vec();
-    let rp = minimise_with_explicit_force(
-        &half,
-        |x: &[Vec3], g: &mut [Vec3]| -> Result<(), std::fmt::Error> {
-            g.iter_mut().for_each(|v| *v = Vec3::ZERO);
-            BendingModel::add_forces(&other_half, x, g);
-            Ok(())
-        },
-        &load,
-        &mut xp,
-        &ExplicitForceOptions {
-            inner: MinimiserOptions {
-                force_tolerance: 1e-9,
+    // The relaxed Picard update, and the same with Anderson acceleration (measured: 52 and
+    // 29 outer iterations).
+    let mut outers = vec![];
+    for anderson in [0, 4] {
+        let mut xp = mesh.vertices().to_vec();
+        let rp = minimise_with_explicit_force(
+            &half,
+            |x: &[Vec3], g: &mut [Vec3]| -> Result<(), std::fmt::Error> {
+                g.iter_mut().for_each(|v| *v = Vec3::ZERO);
+                BendingModel::add_forces(&other_half, x, g);
+                Ok(())
+            },
+            &load,
+            &mut xp,
+            &ExplicitForceOptions {
+                inner: MinimiserOptions {
+                    force_tolerance: 1e-9,
+                    ..Default::default()
+                },
+                force_tolerance: 1e-7,
+                max_outer: 100,
+                anderson,
                 ..Default::default()
             },
-            force_tolerance: 1e-7,
-            max_outer: 100,
-            ..Default::default()
-        },
-    )
-    .unwrap();
-    eprintln!("minimiser: {rm:?}\nfixed point: {rp:?}");
-    assert!(rm.converged && rp.converged, "{rp:?}");
-    assert!(rp.outer >= 2, "the fixed point iterated: {rp:?}");
+        )
+        .unwrap();
+        eprintln!("minimiser: {rm:?}\nfixed point (Anderson depth {anderson}): {rp:?}");
+        assert!(rm.converged && rp.converged, "{rp:?}");
+        assert!(rp.outer >= 2, "the fixed point iterated: {rp:?}");
+        assert!(
+            rp.removed_force < 1e-9 && rp.removed_torque < 1e-9,
+            "{rp:?}"
+        );
+        // Same loads, same start, both converged: compare modulo the rigid motions.
+        let cm: Vec3 = xm.iter().copied().sum::<Vec3>() / n as Real;
+        let cp: Vec3 = xp.iter().copied().sum::<Vec3>() / n as Real;
+        let diff = xm
+            .iter()
+            .zip(&xp)
+            .map(|(a, b)| {
+                let (p, q) = (*a - cm, *b - cp);
+                (p.x - q.x)
+                    .abs()
+                    .max(((p.y * p.y + p.z * p.z).sqrt() - (q.y * q.y + q.z * q.z).sqrt()).abs())
+            })
+            .fold(0.0, Real::max);
+        eprintln!("max position difference (modulo rigid motions): {diff:.3e} µm");
+        assert!(diff < 1e-6, "{diff}");
+        outers.push(rp.outer);
+    }
     assert!(
-        rp.removed_force < 1e-9 && rp.removed_torque < 1e-9,
-        "{rp:?}"
+        outers[1] < outers[0],
+        "Anderson did not accelerate: {outers:?}"
     );
-    // Same loads, same start, both converged: compare modulo the rigid motions.
-    let cm: Vec3 = xm.iter().copied().sum::<Vec3>() / n as Real;
-    let cp: Vec3 = xp.iter().copied().sum::<Vec3>() / n as Real;
-    let diff = xm
-        .iter()
-        .zip(&xp)
-        .map(|(a, b)| {
-            let (p, q) = (*a - cm, *b - cp);
-            (p.x - q.x)
-                .abs()
-                .max(((p.y * p.y + p.z * p.z).sqrt() - (q.y * q.y + q.z * q.z).sqrt()).abs())
-        })
-        .fold(0.0, Real::max);
-    eprintln!("max position difference (modulo rigid motions): {diff:.3e} µm");
-    assert!(diff < 1e-6, "{diff}");
 }

@@ -312,6 +312,7 @@ pub fn stretch_curve_with(
                         force_tolerance: opts.force_tolerance,
                         max_outer: 300,
                         relaxation: 1.0,
+                        anderson: 0,
                     },
                 )
                 .map_err(|e| format!("N = {n}, F = {f} pN: {e}"))?;

@@ -38,7 +38,19 @@
 //! `δĜ ← [(1 − β) − β K_G K_E⁻¹] δĜ`, so with `λ` the largest eigenvalue of `K_G K_E⁻¹`
 //! (bending stiffness grows like k⁴ at mesh wavenumber k, the springs' like k²) it converges
 //! for `β < 2/(1 + λ)`: `β` starts at the given value and is halved whenever an outer
-//! iteration increases the residual (down to 1/64; the final value is reported). `P` removes from `G` its net force and its net
+//! iteration increases the residual (down to 1/64; the final value is reported).
+//!
+//! With `anderson = m > 0` the update is Anderson's (type II, Walker & Ni, SIAM J. Numer.
+//! Anal. 49 (2011) 1715) on the residual `r_k = P G(x_{k+1}) − Ĝ_k`, with the differences
+//! `ΔĜ`, `ΔR` of the last `m` iterations: `γ = argmin |r_k − ΔR γ|`,
+//! `Ĝ_{k+1} = Ĝ_k + β r_k − (ΔĜ + β ΔR) γ` (fixed β, no halving). It solves the linearised
+//! fixed point over the stored directions, so modes that relaxation alone cannot damp
+//! (`λ` beyond `2/β − 1`) do not stall it; on the half-Jülicher problem of
+//! `tests/membrane_equilibrium.rs` it needs 29 outer iterations against Picard's 52. Not
+//! used by the level-set stretching: there it had not finished forces 0 and 38.4 pN after
+//! 18 min (Picard: 175 s), outcome not measured.
+//!
+//! `P` removes from `G` its net force and its net
 //! torque about the centroid (`Ĝᵢ = Gᵢ − Ḡ − ω × (xᵢ − x̄)` with `I ω = Σ (xᵢ − x̄) × Gᵢ`,
 //! `I = Σ (|r|² 1 − r rᵀ)`): `E` has no stiffness against rigid motions, so a discretisation
 //! error of `G` with a small net force or torque would otherwise translate or spin the
@@ -302,6 +314,9 @@ pub struct ExplicitForceOptions {
     pub force_tolerance: Real,
     /// Relaxation β ∈ (0, 1] of the frozen force.
     pub relaxation: Real,
+    /// Anderson acceleration depth `m` of the frozen-force update (0: the relaxed Picard
+    /// update with the halving rule; see the module documentation).
+    pub anderson: usize,
 }
 
 impl Default for ExplicitForceOptions {
@@ -314,6 +329,7 @@ impl Default for ExplicitForceOptions {
             max_outer: 200,
             force_tolerance: 1e-4,
             relaxation: 1.0,
+            anderson: 0,
         }
     }
 }
@@ -355,6 +371,54 @@ pub enum ExplicitForceError<E: std::error::Error + 'static> {
         /// The force's error.
         source: E,
     },
+}
+
+/// `γ = argmin |r − Σ_j γ_j ΔR_j|` (at most 16 columns) by the normal equations with a
+/// relative Tikhonov shift of 1e-10; zero for an empty or singular history.
+fn anderson_coefficients(dr: &[Vec<Vec3>], r: &[Vec3]) -> [Real; 16] {
+    let k = dr.len().min(16);
+    let mut a = [[0.0; 16]; 16];
+    let mut b = [0.0; 16];
+    for p in 0..k {
+        b[p] = dr[p].iter().zip(r).map(|(u, v)| u.dot(*v)).sum();
+        for q in 0..=p {
+            let v: Real = dr[p].iter().zip(&dr[q]).map(|(u, w)| u.dot(*w)).sum();
+            a[p][q] = v;
+            a[q][p] = v;
+        }
+    }
+    let trace: Real = (0..k).map(|p| a[p][p]).sum();
+    for (p, row) in a.iter_mut().enumerate().take(k) {
+        row[p] += 1e-10 * trace;
+    }
+    // Gaussian elimination with partial pivoting.
+    for c in 0..k {
+        let piv = (c..k)
+            .max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))
+            .unwrap_or(c);
+        if !(a[piv][c].abs() > 0.0) {
+            return [0.0; 16];
+        }
+        a.swap(c, piv);
+        b.swap(c, piv);
+        for i in c + 1..k {
+            let f = a[i][c] / a[c][c];
+            for j in c..k {
+                a[i][j] -= f * a[c][j];
+            }
+            b[i] -= f * b[c];
+        }
+    }
+    let mut gamma = [0.0; 16];
+    for c in (0..k).rev() {
+        let s: Real = (c + 1..k).map(|j| a[c][j] * gamma[j]).sum();
+        gamma[c] = (b[c] - s) / a[c][c];
+    }
+    if gamma.iter().all(|v| v.is_finite()) {
+        gamma
+    } else {
+        [0.0; 16]
+    }
 }
 
 /// Removes the net force and the net torque about the centroid from `g` (overwritten) and
@@ -406,6 +470,14 @@ where
     let mut total = vec![Vec3::ZERO; n];
     let mut f = vec![Vec3::ZERO; n];
     let mut x_prev = x.to_vec();
+    // Anderson histories: differences of the inputs Ĝ_k and of the residuals
+    // r_k = P G(x(Ĝ_k)) − Ĝ_k over the last `m` outer iterations (ring buffers).
+    let m = options.anderson.min(16);
+    let mut dg = vec![vec![Vec3::ZERO; n]; m];
+    let mut dr = vec![vec![Vec3::ZERO; n]; m];
+    let mut r_prev = vec![Vec3::ZERO; n];
+    let mut g_prev = vec![Vec3::ZERO; n];
+    let mut stored = 0usize;
     explicit(x, &mut g).map_err(|source| ExplicitForceError::Force {
         iteration: 0,
         source,
@@ -447,13 +519,38 @@ where
         (removed_force, removed_torque) = remove_rigid_components(x, &mut g_new);
         let previous = report.residual;
         report.residual = residual(x, &g_new, &mut f);
-        if report.residual > previous && beta > 1.0 / 64.0 {
-            beta *= 0.5;
+        if m == 0 {
+            if report.residual > previous && beta > 1.0 / 64.0 {
+                beta *= 0.5;
+            }
+            for (gi, gn) in g.iter_mut().zip(&g_new) {
+                *gi = (1.0 - beta) * *gi + beta * *gn;
+            }
+        } else {
+            // r_k = G_new − Ĝ_k, kept in g_new.
+            for (gn, gi) in g_new.iter_mut().zip(&g) {
+                *gn -= *gi;
+            }
+            if report.outer > 1 {
+                let slot = (report.outer - 2) % m;
+                for i in 0..n {
+                    dg[slot][i] = g[i] - g_prev[i];
+                    dr[slot][i] = g_new[i] - r_prev[i];
+                }
+                stored = (stored + 1).min(m);
+            }
+            g_prev.copy_from_slice(&g);
+            r_prev.copy_from_slice(&g_new);
+            let gamma = anderson_coefficients(&dr[..stored], &g_new);
+            for i in 0..n {
+                let mut v = g[i] + beta * g_new[i];
+                for (j, c) in gamma.iter().enumerate().take(stored) {
+                    v -= *c * (dg[j][i] + beta * dr[j][i]);
+                }
+                g[i] = v;
+            }
         }
         report.relaxation = beta;
-        for (gi, gn) in g.iter_mut().zip(&g_new) {
-            *gi = (1.0 - beta) * *gi + beta * *gn;
-        }
         report.last_displacement = x
             .iter()
             .zip(&x_prev)
