@@ -389,19 +389,7 @@ fn sextic_patches_give_a_more_accurate_bending_density() {
     let kc = 1.0;
     let mut table = vec![];
     for surface in [LevelSetSurface::Smooth, LevelSetSurface::SmoothSextic] {
-        let (mut errs, mut hs) = (vec![], vec![]);
-        for n in [2000usize, 8000, 32_000] {
-            let mesh = ellipsoid(n, 3.0, 2.0, 1.0).unwrap();
-            let x = mesh.vertices();
-            let h = cellflow_core::levelset::mean_edge_length(&mesh);
-            let ev = model(&mesh, h, 0.0, surface).evaluate(x).unwrap();
-            let normal = geometry::vertex_normals(&mesh, x);
-            let exact = exact_density_321(x, kc);
-            let dl = level_set_density_along(&ev, &normal);
-            let scale = rms(exact.iter().copied());
-            errs.push(rms((0..n).map(|i| dl[i] - exact[i])) / scale);
-            hs.push(h);
-        }
+        let (errs, hs) = density_errors_321(kc, surface, Stencil::Adaptive);
         let p = orders(&errs, &hs);
         table.push((surface, errs, p));
     }
@@ -575,34 +563,7 @@ fn centred_stencils_keep_the_accuracy_of_the_bending_density() {
     let kc = 1.0;
     let mut table = vec![];
     for stencil in [Stencil::Adaptive, Stencil::Centred] {
-        let (mut errs, mut hs) = (vec![], vec![]);
-        for n in [2000usize, 8000, 32_000] {
-            let mesh = ellipsoid(n, 3.0, 2.0, 1.0).unwrap();
-            let x = mesh.vertices();
-            let h = cellflow_core::levelset::mean_edge_length(&mesh);
-            let model = LevelSetBending::new(
-                &mesh,
-                kc,
-                0.0,
-                &LevelSetBendingParams {
-                    spacing: Some(h),
-                    surface: LevelSetSurface::SmoothSextic,
-                    curvature: CurvatureParams {
-                        stencil,
-                        ..CurvatureParams::default()
-                    },
-                    ..LevelSetBendingParams::default()
-                },
-            )
-            .unwrap();
-            let ev = model.evaluate(x).unwrap();
-            let normal = geometry::vertex_normals(&mesh, x);
-            let exact = exact_density_321(x, kc);
-            let dl = level_set_density_along(&ev, &normal);
-            let scale = rms(exact.iter().copied());
-            errs.push(rms((0..n).map(|i| dl[i] - exact[i])) / scale);
-            hs.push(h);
-        }
+        let (errs, hs) = density_errors_321(kc, LevelSetSurface::SmoothSextic, stencil);
         let p = orders(&errs, &hs);
         table.push((stencil, errs, p));
     }
@@ -612,4 +573,42 @@ fn centred_stencils_keep_the_accuracy_of_the_bending_density() {
         assert!(table[1].1[k] < 1.5 * table[0].1[k], "{msg}");
     }
     assert!(table[1].2.iter().all(|&q| q >= 1.8), "{msg}");
+}
+
+/// Nodal relative RMS errors of the level-set force density on the 3,2,1 ellipsoid at
+/// N = 2000, 8000, 32 000 (h = mean edge), with the spacings.
+fn density_errors_321(
+    kc: Real,
+    surface: LevelSetSurface,
+    stencil: Stencil,
+) -> (Vec<Real>, Vec<Real>) {
+    let (mut errs, mut hs) = (vec![], vec![]);
+    for n in [2000usize, 8000, 32_000] {
+        let mesh = ellipsoid(n, 3.0, 2.0, 1.0).unwrap();
+        let x = mesh.vertices();
+        let h = cellflow_core::levelset::mean_edge_length(&mesh);
+        let model = LevelSetBending::new(
+            &mesh,
+            kc,
+            0.0,
+            &LevelSetBendingParams {
+                spacing: Some(h),
+                surface,
+                curvature: CurvatureParams {
+                    stencil,
+                    ..CurvatureParams::default()
+                },
+                ..LevelSetBendingParams::default()
+            },
+        )
+        .unwrap();
+        let ev = model.evaluate(x).unwrap();
+        let normal = geometry::vertex_normals(&mesh, x);
+        let exact = exact_density_321(x, kc);
+        let dl = level_set_density_along(&ev, &normal);
+        let scale = rms(exact.iter().copied());
+        errs.push(rms((0..n).map(|i| dl[i] - exact[i])) / scale);
+        hs.push(h);
+    }
+    (errs, hs)
 }
