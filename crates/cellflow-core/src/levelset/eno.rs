@@ -143,17 +143,6 @@ pub fn eno_axis(
     eno_line(g, h, order, second, Stencil::Adaptive)
 }
 
-/// [`eno_axis`] with the stencil rule `stencil`.
-pub fn eno_axis_with(
-    g: impl Fn(isize) -> Option<Real>,
-    h: Real,
-    order: usize,
-    second: bool,
-    stencil: Stencil,
-) -> Option<[Real; 2]> {
-    eno_line(g, h, order, second, stencil)
-}
-
 /// Most levels of an interpolant: `MAX_ENO_ORDER + 1` (the second derivative).
 const MAX_LEVELS: usize = MAX_ENO_ORDER + 1;
 /// Samples of one line: offsets `-MAX_LEVELS..=MAX_LEVELS`.
