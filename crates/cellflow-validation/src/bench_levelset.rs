@@ -1,8 +1,9 @@
 //! Level-set bending benchmark: wall time of one evaluation of the level-set/ENO Helfrich
 //! forces ([`LevelSetBending`], default ENO 5/3, trilinear, default band) for Evans–Fung
 //! RBC meshes, on the current rayon pool: the cost versus the spacing `h` and the vertex
-//! count `N` with the default quartic-patch surface ([`CASES`]), and with the sextic
-//! patches ([`SEXTIC_CASES`]).
+//! count `N` with the default quartic-patch surface ([`CASES`]), with the sextic patches
+//! ([`SEXTIC_CASES`]), and with centred stencils instead of the adaptive ENO ones
+//! ([`CENTRED_CASES`]).
 //!
 //! Each case is evaluated once to warm up (the model keeps its caches between
 //! evaluations), then repeated until `min_seconds` have passed and at least `min_reps`
@@ -12,7 +13,7 @@
 
 use std::time::Instant;
 
-use cellflow_core::levelset::{LevelSetBending, LevelSetBendingParams, LevelSetSurface};
+use cellflow_core::levelset::{LevelSetBending, LevelSetBendingParams, LevelSetSurface, Stencil};
 use cellflow_core::membrane::energy::BendingModel;
 use cellflow_core::membrane::generate::{self, EvansFung};
 use cellflow_core::{Real, Vec3};
@@ -34,32 +35,40 @@ pub const CASES: [(usize, Real); 7] = [
 /// `(N, h in µm)` run with the sextic patches ([`LevelSetSurface::SmoothSextic`]).
 pub const SEXTIC_CASES: [(usize, Real); 3] = [(1000, 0.25), (5000, 0.25), (5000, 0.1)];
 
-/// Runs [`CASES`] (quartic patches) and [`SEXTIC_CASES`], each for at least 1 s and 5
-/// evaluations.
+/// `(N, h in µm)` run with centred stencils ([`Stencil::Centred`]), quartic patches.
+pub const CENTRED_CASES: [(usize, Real); 3] = [(1000, 0.25), (5000, 0.25), (5000, 0.1)];
+
+/// Runs [`CASES`] (quartic patches), [`SEXTIC_CASES`] and [`CENTRED_CASES`], each for at
+/// least 1 s and 5 evaluations.
 pub fn bench_levelset() -> Table {
-    let mut cases: Vec<(usize, Real, LevelSetSurface)> = CASES
+    let mut cases: Vec<(usize, Real, LevelSetSurface, Stencil)> = CASES
         .iter()
-        .map(|&(n, h)| (n, h, LevelSetSurface::Smooth))
+        .map(|&(n, h)| (n, h, LevelSetSurface::Smooth, Stencil::Adaptive))
         .collect();
     cases.extend(
         SEXTIC_CASES
             .iter()
-            .map(|&(n, h)| (n, h, LevelSetSurface::SmoothSextic)),
+            .map(|&(n, h)| (n, h, LevelSetSurface::SmoothSextic, Stencil::Adaptive)),
+    );
+    cases.extend(
+        CENTRED_CASES
+            .iter()
+            .map(|&(n, h)| (n, h, LevelSetSurface::Smooth, Stencil::Centred)),
     );
     bench_levelset_cases(&cases, 1.0, 5)
 }
 
-/// Runs the cases `(N, h, surface)`: per case `surface, N, h (µm), band nodes evaluated,
-/// box nodes, best ms, median ms, evaluations, threads`; a case that cannot be built
-/// reports its error.
+/// Runs the cases `(N, h, surface, stencil)`: per case `surface, stencils, N, h (µm), band
+/// nodes evaluated, box nodes, best ms, median ms, evaluations, threads`; a case that
+/// cannot be built reports its error.
 pub fn bench_levelset_cases(
-    cases: &[(usize, Real, LevelSetSurface)],
+    cases: &[(usize, Real, LevelSetSurface, Stencil)],
     min_seconds: f64,
     min_reps: usize,
 ) -> Table {
     let threads = rayon::current_num_threads();
     let mut rows = vec![];
-    for &(n, h, surface) in cases {
+    for &(n, h, surface, stencil) in cases {
         let name = match surface {
             LevelSetSurface::Mesh => "flat triangles",
             LevelSetSurface::Smooth => "quartic patches",
@@ -68,11 +77,12 @@ pub fn bench_levelset_cases(
         let row = (|| -> Result<Vec<String>, String> {
             let mesh =
                 generate::evans_fung_rbc(n, EvansFung::default()).map_err(|e| e.to_string())?;
-            let params = LevelSetBendingParams {
+            let mut params = LevelSetBendingParams {
                 spacing: Some(h),
                 surface,
                 ..LevelSetBendingParams::default()
             };
+            params.curvature.stencil = stencil;
             let model =
                 LevelSetBending::new(&mesh, 0.24, 0.0, &params).map_err(|e| e.to_string())?;
             let x = mesh.vertices();
@@ -90,6 +100,7 @@ pub fn bench_levelset_cases(
             let median = times[times.len() / 2];
             Ok(vec![
                 name.to_string(),
+                stencil_name(stencil).to_string(),
                 n.to_string(),
                 format!("{h}"),
                 e.band_nodes.to_string(),
@@ -100,12 +111,21 @@ pub fn bench_levelset_cases(
                 threads.to_string(),
             ])
         })();
-        rows.push(row.unwrap_or_else(|e| vec![name.to_string(), n.to_string(), format!("{h}"), e]));
+        rows.push(row.unwrap_or_else(|e| {
+            vec![
+                name.to_string(),
+                stencil_name(stencil).to_string(),
+                n.to_string(),
+                format!("{h}"),
+                e,
+            ]
+        }));
     }
     Table {
-        title: "Level-set bending forces (ENO 5/3, trilinear)".into(),
+        title: "Level-set bending forces (orders 5/3, trilinear)".into(),
         header: [
             "surface",
+            "stencils",
             "N",
             "h (µm)",
             "band nodes evaluated",
@@ -118,5 +138,13 @@ pub fn bench_levelset_cases(
         .map(String::from)
         .to_vec(),
         rows,
+    }
+}
+
+/// The case-file name of a stencil rule.
+fn stencil_name(stencil: Stencil) -> &'static str {
+    match stencil {
+        Stencil::Adaptive => "eno",
+        Stencil::Centred => "centred",
     }
 }

@@ -46,8 +46,12 @@
 //! stencil by the tie rule alone — right at odd levels, left at even ones (`{0, +1, −1, +2,
 //! −2, …}`), the stencil ENO picks when all candidates are equal — so the derivative is a
 //! fixed linear combination of the samples and a smooth function of the data, with the
-//! same order and reach. Where a side runs out of available nodes, it grows on the other
-//! side as the adaptive stencil does.
+//! same order. With all its nodes available it is evaluated as that combination directly:
+//! the weights `L_j'(0)`, `L_j''(0)` of the Lagrange basis on the offsets `0, +1, −1, …`
+//! are tabulated once (`CENTRED`), so one derivative is one dot product over `p + 1` (first)
+//! or `p + 2` (second) samples, and the stencil reaches `⌈p/2⌉` (first) or `⌈(p + 1)/2⌉`
+//! (second) nodes to a side instead of the adaptive `p`, `p + 1`. Where a node is missing,
+//! the stencil grows level by level around it, on the other side, as the adaptive one does.
 //!
 //! # Mixed derivatives ([`eno_gradient_hessian`])
 //!
@@ -180,6 +184,76 @@ const FACT: [Real; MAX_LEVELS + 1] = {
     t
 };
 
+/// Offset of the `j`-th node of the centred stencil: `0, +1, −1, +2, −2, …`.
+const fn centred_offset(j: usize) -> isize {
+    if j % 2 == 1 {
+        j.div_ceil(2) as isize
+    } else {
+        -((j / 2) as isize)
+    }
+}
+
+/// Weights of the centred stencil at offset 0, unit spacing: `CENTRED[n][j]` for the
+/// `n`-node interpolant through the offsets `centred_offset(0..n)`, as
+/// `[L_j'(0), L_j''(0)]` (the Lagrange basis polynomials' derivatives). Computed in `f64`
+/// from the three lowest coefficients of `Π_{i≠j}(x − x_i)`.
+const CENTRED: [[[Real; 2]; MAX_LEVELS + 1]; MAX_LEVELS + 2] = {
+    let mut t = [[[0.0; 2]; MAX_LEVELS + 1]; MAX_LEVELS + 2];
+    let mut n = 2;
+    while n <= MAX_LEVELS + 1 {
+        let mut j = 0;
+        while j < n {
+            let xj = centred_offset(j) as Real;
+            // c = lowest coefficients (x⁰, x¹, x²) of Π_{i≠j}(x − x_i); den = Π_{i≠j}(x_j − x_i).
+            let mut c = [1.0, 0.0, 0.0];
+            let mut den = 1.0;
+            let mut i = 0;
+            while i < n {
+                if i != j {
+                    let xi = centred_offset(i) as Real;
+                    c = [-xi * c[0], c[0] - xi * c[1], c[1] - xi * c[2]];
+                    den *= xj - xi;
+                }
+                i += 1;
+            }
+            t[n][j] = [c[1] / den, 2.0 * c[2] / den];
+            j += 1;
+        }
+        n += 1;
+    }
+    t
+};
+
+/// The centred stencil's derivatives with all its nodes available: `None` when a node is
+/// missing (the caller then grows the stencil around the gap). `levels` ≥ 1.
+#[inline(always)]
+fn centred_line(
+    g: &mut impl FnMut(isize) -> Option<Real>,
+    h: Real,
+    order: usize,
+    second: bool,
+) -> Option<[Real; 2]> {
+    let n = order + 1 + usize::from(second);
+    let mut v = [0.0; MAX_LEVELS + 1];
+    for (j, vj) in v.iter_mut().enumerate().take(n) {
+        *vj = g(centred_offset(j)).filter(|x| x.is_finite())?;
+    }
+    let w1 = &CENTRED[order + 1];
+    let mut d1 = 0.0;
+    for j in 0..=order {
+        d1 += w1[j][0] * v[j];
+    }
+    if !second {
+        return Some([d1 / h, Real::NAN]);
+    }
+    let w2 = &CENTRED[n];
+    let mut d2 = 0.0;
+    for j in 0..n {
+        d2 += w2[j][1] * v[j];
+    }
+    Some([d1 / h, d2 / (h * h)])
+}
+
 /// [`eno_axis`] for any sampler (monomorphised: no dynamic dispatch per sample), with the
 /// stencil rule `stencil`.
 ///
@@ -198,6 +272,24 @@ pub(crate) fn eno_line(
     if !check_order(order) {
         return None;
     }
+    if stencil == Stencil::Centred {
+        if let Some(d) = centred_line(&mut g, h, order, second) {
+            return Some(d);
+        }
+    }
+    grow_line(g, h, order, second, stencil)
+}
+
+/// The stencil grown level by level (the adaptive rule, or the centred one around missing
+/// nodes); `order` already checked.
+#[inline]
+fn grow_line(
+    mut g: impl FnMut(isize) -> Option<Real>,
+    h: Real,
+    order: usize,
+    second: bool,
+    stencil: Stencil,
+) -> Option<[Real; 2]> {
     let levels = order + usize::from(second);
     let reach = levels as isize;
     let mut vals = [0.0; WINDOW];
@@ -349,4 +441,84 @@ pub fn eno_gradient_hessian<F: NodeValues + ?Sized>(
         hess[b][a] = m;
     }
     Some((Vec3::from_array(g), hess))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Pseudo-random coefficients `c_0..=c_deg` in (−½, ½).
+    fn coefficients(deg: usize, seed: u64) -> Vec<Real> {
+        let mut s = seed;
+        (0..=deg)
+            .map(|_| {
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                ((s >> 11) as Real / (1u64 << 53) as Real) - 0.5
+            })
+            .collect()
+    }
+
+    fn eval(c: &[Real], m: isize) -> Real {
+        c.iter().rev().fold(0.0, |a, &ci| a * m as Real + ci)
+    }
+
+    #[test]
+    fn centred_weights_equal_the_grown_centred_stencil() {
+        for order in 1..=MAX_ENO_ORDER {
+            for second in [false, true] {
+                for seed in 1..4 {
+                    // A smooth non-polynomial line: both routes use the same stencil.
+                    let f = |m: isize| ((m as Real) * 0.3 + seed as Real).sin() * 2.0;
+                    let fast = centred_line(&mut |m| Some(f(m)), 0.25, order, second).unwrap();
+                    let grown =
+                        grow_line(|m| Some(f(m)), 0.25, order, second, Stencil::Centred).unwrap();
+                    let n = 1 + usize::from(second);
+                    for i in 0..n {
+                        let tol = 1e-11 * (1.0 + grown[i].abs());
+                        assert!(
+                            (fast[i] - grown[i]).abs() <= tol,
+                            "order {order} second {second} derivative {i}: {} vs {}",
+                            fast[i],
+                            grown[i]
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn centred_weights_are_exact_for_polynomials_of_the_stencil_degree() {
+        // Unit spacing: P'(0) = c_1, P''(0) = 2 c_2. The first derivative is exact up to
+        // degree `order`, the second up to `order + 1`.
+        for order in 1..=MAX_ENO_ORDER {
+            let c = coefficients(order, order as u64);
+            let d = centred_line(&mut |m| Some(eval(&c, m)), 1.0, order, false).unwrap();
+            assert!(
+                (d[0] - c[1]).abs() < 1e-12,
+                "order {order}: {} vs {}",
+                d[0],
+                c[1]
+            );
+            let c = coefficients(order + 1, 10 + order as u64);
+            let d = centred_line(&mut |m| Some(eval(&c, m)), 1.0, order, true).unwrap();
+            assert!(
+                (d[1] - 2.0 * c[2]).abs() < 1e-10,
+                "order {order}: {} vs {}",
+                d[1],
+                2.0 * c[2]
+            );
+        }
+    }
+
+    #[test]
+    fn centred_stencil_grows_around_a_missing_node() {
+        // Node +1 missing: the fast path declines, the grown stencil goes left.
+        let f = |m: isize| (m != 1).then(|| (m as Real * 0.2).exp());
+        assert!(centred_line(&mut |m| f(m), 1.0, 3, false).is_none());
+        let d = eno_line(f, 1.0, 3, false, Stencil::Centred).unwrap();
+        assert!((d[0] - 0.2).abs() < 1e-3, "{}", d[0]);
+    }
 }

@@ -25,9 +25,10 @@
 //! brick table points to 64-slot blocks for the active bricks only (the bricks within the
 //! stencil reach of the query points, for a band also only those seeded by the band's
 //! triangles), so memory is O(band nodes), not O(box). The D lattice reaches
-//! `hi + (q + 1) + (p + 1)` nodes beyond the interpolation cells (`hi` = 1 trilinear, 2
-//! tricubic), the H lattice `hi + q + 1`: the reach of the ENO stencils (one-sided
-//! stencils reach at most `levels` nodes, mixed ones stay in the coordinate planes).
+//! `hi + r(q) + r(p)` nodes beyond the interpolation cells (`hi` = 1 trilinear, 2
+//! tricubic), the H lattice `hi + r(q)`: the reach of the ENO stencils, `r(p) = p + 1` for
+//! the adaptive ones (one-sided stencils reach at most `levels` nodes, mixed ones stay in
+//! the coordinate planes) and `⌈(p + 1)/2⌉` for the centred ones.
 //!
 //! Each cached value is an `AtomicU64`: `0` not computed yet, `u64::MAX` computed and
 //! unavailable, otherwise the value's bits plus one. Two threads that meet at a slot may
@@ -44,7 +45,7 @@ use rayon::prelude::*;
 use super::curvature::{
     geometry_from_derivatives, surface_laplacian, CurvatureParams, Curvatures, Interpolation,
 };
-use super::eno::{eno_line, NodeValues};
+use super::eno::{eno_line, NodeValues, Stencil};
 use crate::real::{Real, Vec3};
 
 /// Nodes per brick edge.
@@ -311,6 +312,18 @@ impl Clone for Workspace {
     }
 }
 
+/// Nodes a second-derivative reconstruction of order `order` reaches to either side (the
+/// first derivative and the mixed derivatives reach no further): `order + 1` for the
+/// adaptive stencil, `⌈(order + 1)/2⌉` for the centred one with all its nodes available
+/// (around a missing node it grows further, outside the cached bricks: still correct,
+/// computed uncached).
+fn stencil_reach(order: usize, stencil: Stencil) -> isize {
+    match stencil {
+        Stencil::Adaptive => order as isize + 1,
+        Stencil::Centred => (order as isize + 2) / 2,
+    }
+}
+
 /// Reach of the interpolation stencil: nodes `c + lo ..= c + hi` of the cell `c`.
 fn interpolation_range(interpolation: Interpolation) -> (isize, isize) {
     match interpolation {
@@ -332,8 +345,8 @@ impl Workspace {
         allowed: &(impl Fn([isize; 3]) -> bool + Sync),
     ) {
         let range = interpolation_range(params.interpolation);
-        let rl = params.laplacian_order as isize + 1;
-        let rd = params.order as isize + 1;
+        let rl = stencil_reach(params.laplacian_order, params.stencil);
+        let rd = stencil_reach(params.order, params.stencil);
         self.cells.clear();
         self.cells
             .extend(points.iter().filter_map(|&p| cell_of(origin, h, p)));
