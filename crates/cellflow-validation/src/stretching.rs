@@ -19,11 +19,13 @@
 //! energy) and only the difference `G_ls − F_J` frozen per outer iteration: the two forces
 //! agree in the weak sense (`tests/levelset_bending.rs`), so the frozen part is meant to be
 //! small and the fixed point to contract ([`stretch_curve_with`],
-//! [`StretchBending::LevelSet`]). It is not part of the report: at N = 2000 and h = 0.2 µm
-//! (sextic patches) the fixed point converges at F = 0 only with the centred stencils
-//! ([`Stencil::Centred`], a force smooth in the positions); under load it stalls at
-//! 0.020 pN at 38.4 pN (adaptive stencils: 3.5 pN), with diameters within 0.02 µm of
-//! Jülicher's (measured in `level_set_stretching_at_n2000`).
+//! [`StretchBending::LevelSet`]). The full report runs it at N = 2000, h = 0.2 µm, sextic
+//! patches and the centred stencils ([`Stencil::Centred`], a force smooth in the positions)
+//! at four of the Mills forces, next to the Jülicher curve of the same N, with the final
+//! residual of each equilibrium: the fixed point converges at F = 0 only with the centred
+//! stencils, and under load it stalls (0.020 pN at 38.4 pN; adaptive stencils: 3.5 pN),
+//! which the report states (criterion: inside the Mills bars; the difference from
+//! Jülicher's diameters is reported).
 //!
 //! Reference: `validation/data/mills2004_fig8_korali_digitised.csv` (13 forces, 0–192.7 pN,
 //! means and error-bar ends). Acceptance: for N ≥ 500 every simulated diameter within the
@@ -364,6 +366,8 @@ pub fn stretching(quick: bool) -> Report {
     let params = stretching_parameters();
     let kbt = BOLTZMANN * params.temperature;
     let mut per_n = vec![];
+    // The Jülicher curve at the level-set run's N, for the comparison below.
+    let mut julicher_at_ls: Option<Vec<StretchPoint>> = None;
     let mut axial_plot = Plot {
         title: "Axial diameter".into(),
         x_label: "force (pN)".into(),
@@ -493,8 +497,21 @@ pub fn stretching(quick: bool) -> Report {
                     curve.iter().map(|p| p.transverse).collect(),
                 ));
                 per_n.push(summary);
+                if n == LEVEL_SET_RUN.vertices {
+                    julicher_at_ls = Some(curve);
+                }
             }
         }
+    }
+    if !quick {
+        level_set_section(
+            &mut report,
+            &params,
+            &mills,
+            julicher_at_ls.as_deref(),
+            &mut axial_plot,
+            &mut trans_plot,
+        );
     }
     report.plots.push(axial_plot);
     report.plots.push(trans_plot);
@@ -541,6 +558,164 @@ pub fn stretching(quick: bool) -> Report {
     );
     report.wall_seconds = start.elapsed().as_secs_f64();
     report
+}
+
+/// The level-set run of the full report: N, level-set spacing (µm), the Mills points
+/// (indices into [`mills_data`]), sextic patches and centred stencils.
+struct LevelSetRun {
+    vertices: usize,
+    spacing: Real,
+    mills_points: [usize; 4],
+}
+
+const LEVEL_SET_RUN: LevelSetRun = LevelSetRun {
+    vertices: 2000,
+    spacing: 0.2,
+    mills_points: [0, 4, 8, 12],
+};
+
+/// Runs the level-set bending in the stretching protocol ([`LEVEL_SET_RUN`]) and adds its
+/// table, criteria, notes and curves next to the Jülicher ones.
+fn level_set_section(
+    report: &mut Report,
+    params: &MembraneParameters,
+    mills: &[MillsPoint],
+    julicher: Option<&[StretchPoint]>,
+    axial_plot: &mut Plot,
+    trans_plot: &mut Plot,
+) {
+    let run = &LEVEL_SET_RUN;
+    let n = run.vertices;
+    let points: Vec<MillsPoint> = run.mills_points.iter().map(|&i| mills[i]).collect();
+    let forces: Vec<Real> = points.iter().map(|p| p.force).collect();
+    let tag = format!("level-set bending, N = {n}");
+    let r = stretch_curve_with(
+        n,
+        params,
+        &forces,
+        StretchBending::LevelSet {
+            spacing: Some(run.spacing),
+            surface: LevelSetSurface::SmoothSextic,
+            stencil: Stencil::Centred,
+        },
+    );
+    let (curve, wall) = match r {
+        Err(e) => {
+            report.notes.push(format!("{tag}: failed: {e}"));
+            report.check_le(format!("{tag}: run completed"), 1.0, 0.0);
+            return;
+        }
+        Ok((curve, _, wall)) => (curve, wall),
+    };
+    let jul = |f: Real| julicher.and_then(|c| c.iter().find(|p| p.force == f));
+    let mut outside = 0usize;
+    let mut worst_vs_j: Real = 0.0;
+    let mut worst_residual: Real = 0.0;
+    let mut converged = 0usize;
+    let mut rows = vec![];
+    for (p, m) in curve.iter().zip(&points) {
+        let ain = p.axial >= m.axial_lo && p.axial <= m.axial_hi;
+        let tin = p.transverse >= m.transverse_lo && p.transverse <= m.transverse_hi;
+        outside += usize::from(!ain) + usize::from(!tin);
+        worst_residual = worst_residual.max(p.residual);
+        converged += usize::from(p.converged);
+        let j = jul(p.force);
+        if let Some(j) = j {
+            worst_vs_j = worst_vs_j
+                .max((p.axial / j.axial - 1.0).abs())
+                .max((p.transverse / j.transverse - 1.0).abs());
+        }
+        rows.push(vec![
+            format!("{:.1}", p.force),
+            format!("{:.3}", p.axial),
+            j.map_or("—".into(), |j| format!("{:.3}", j.axial)),
+            format!("{:.3} [{:.2}, {:.2}]", m.axial, m.axial_lo, m.axial_hi),
+            format!("{:.3}", p.transverse),
+            j.map_or("—".into(), |j| format!("{:.3}", j.transverse)),
+            format!(
+                "{:.3} [{:.2}, {:.2}]",
+                m.transverse, m.transverse_lo, m.transverse_hi
+            ),
+            (if ain && tin { "yes" } else { "no" }).to_string(),
+            format!("{}", p.level_set_evaluations),
+            format!("{:.1e}", p.residual),
+            (if p.converged { "yes" } else { "no" }).to_string(),
+        ]);
+    }
+    report.tables.push(Table {
+        title: format!(
+            "Level-set bending next to Jülicher: N = {n}, level-set h = {} µm, sextic patches, \
+             centred stencils (wall {wall:.0} s)",
+            run.spacing
+        ),
+        header: [
+            "F (pN)",
+            "axial (µm)",
+            "Jülicher axial",
+            "Mills axial [bar]",
+            "transverse (µm)",
+            "Jülicher transverse",
+            "Mills transverse [bar]",
+            "inside",
+            "level-set evaluations",
+            "residual (pN)",
+            "converged (1e-4 pN)",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect(),
+        rows,
+    });
+    report.metric(format!("{tag}: wall time"), wall, "s");
+    report.metric(
+        format!("{tag}: largest final force residual"),
+        worst_residual,
+        "pN",
+    );
+    report.metric(
+        format!("{tag}: equilibria converged to 1e-4 pN"),
+        converged as f64,
+        "-",
+    );
+    report.check_le(
+        format!("{tag}: diameters outside the Mills error bars"),
+        outside as f64,
+        0.0,
+    );
+    if julicher.is_some() {
+        // Two discretisations of one energy: reported, not held to a bound.
+        report.metric(
+            format!("{tag}: largest relative difference of the diameters from Jülicher's"),
+            worst_vs_j,
+            "-",
+        );
+    }
+    report.notes.push(format!(
+        "Level-set bending (paper Algorithm 1) in the same protocol: N = {n}, level-set spacing \
+         {} µm, sextic patches, centred stencils (the adaptive ENO stencils make the force jump \
+         with the positions and the static solve does not converge, see the guide §5). The \
+         level-set force is not the gradient of an energy: the equilibrium is the fixed point of \
+         L-BFGS solves with the Jülicher bending implicit and the frozen difference F_ls − F_J \
+         updated per outer iteration (at most 300). {converged} of {} equilibria converged to \
+         the 1e-4 pN tolerance; the largest final residual is {worst_residual:.1e} pN (a \
+         stalled fixed point, not slow convergence: the relaxation is halved down to 1/64 and \
+         the residual hovers). The diameters are compared with the Jülicher curve at the same N \
+         (largest relative difference {:.2} %); the criterion is the Mills bars, as for \
+         Jülicher's.",
+        run.spacing,
+        curve.len(),
+        worst_vs_j * 100.0
+    ));
+    axial_plot.series.push(Series::line(
+        format!("N = {n}, level-set bending"),
+        curve.iter().map(|p| p.force).collect(),
+        curve.iter().map(|p| p.axial).collect(),
+    ));
+    trans_plot.series.push(Series::line(
+        format!("N = {n}, level-set bending"),
+        curve.iter().map(|p| p.force).collect(),
+        curve.iter().map(|p| p.transverse).collect(),
+    ));
 }
 
 #[cfg(test)]
