@@ -21,14 +21,18 @@
 //! The full run
 //! has a resolution ladder (40³, 48³, 64³, 80³ with the membrane refined alongside, edge ≈ h),
 //! extrapolated to h → 0 at first order (the immersed boundary's order at a sharp interface),
-//! and a confinement ladder (10, 15, 20 µm boxes at the same h and membrane).
+//! a confinement ladder (10, 15, 20 µm boxes at the same h and membrane), and a membrane
+//! ladder (50–400 vertices at the fixed 32³ grid, with the cosine and Peskin kernels): the
+//! membrane refined alone, a diagnostic without a period criterion.
 //!
 //! Criteria: the platelet flips (θ falls by π within the time limit), keeps its shape (aspect
 //! ratio within 3 %), rotates rigidly (marker turn within 5 % of θ's), and the period within
 //! 3 % of Jeffery's (full) or the half period within 10 % (quick) — the issue's targets —
 //! and the fitted orbit's half period within 2 % of the measured one (the motion is a Jeffery
 //! orbit); the extrapolated half period within 3 % of Jeffery's, with the linear fit's
-//! residuals below 1 % (the first-order assumption holds over the ladder).
+//! residuals below 1 % (the first-order assumption holds over the ladder). The quick run
+//! also compares its half period with the full run's finest grid (within 10 %), as the
+//! tank-treading quick run does with its frequency.
 
 use serde_json::json;
 
@@ -39,6 +43,10 @@ use crate::shear_cell::{crossing_times, run_shear_case, ShearTrace, StopRule};
 const CASE: &str = include_str!("../../../cases/platelet-flipping.toml");
 const CASE_FILE: &str = "cases/platelet-flipping.toml";
 const SHEAR_RATE: f64 = 2000.0;
+/// Half period of the full run's finest grid (80³, 625 vertices; docs/validation/jeffery.json,
+/// "S2/S1 = 0.47, 80³: measured half period"), the reference of the quick run's
+/// resolution criterion.
+const FULL_HALF_PERIOD_80: f64 = 4.3303e-3;
 
 /// One run's set-up.
 #[derive(Debug, Clone, Copy)]
@@ -57,6 +65,9 @@ pub struct JefferyRun {
     pub box_um: f64,
     /// Which study of the full run the run belongs to.
     pub study: Study,
+    /// The delta kernel (`coupling.kernel`), `None` for the case file's (the paper's
+    /// cosine kernel).
+    pub kernel: Option<&'static str>,
 }
 
 /// The studies of the full run a [`JefferyRun`] belongs to.
@@ -67,6 +78,8 @@ pub enum Study {
     Resolution,
     /// Fixed h and membrane, growing box.
     Confinement,
+    /// Fixed grid and box, the membrane refined (and the kernel changed) alone.
+    Membrane,
     /// Neither (the second aspect ratio).
     Other,
 }
@@ -104,7 +117,7 @@ pub fn run_platelet(j: JefferyRun) -> Result<JefferyResult, String> {
     let t_j = jeffery_period(r, SHEAR_RATE);
     let t_max = 1.6 * t_j * j.half_turns / 2.0;
     let u = 0.5 * SHEAR_RATE * j.box_um; // µm/s
-    let overrides = vec![
+    let mut overrides = vec![
         format!("cells.0.aspect={}", j.aspect),
         format!("domain.cells=[{0}, {0}, {0}]", j.cells),
         format!(
@@ -121,6 +134,9 @@ pub fn run_platelet(j: JefferyRun) -> Result<JefferyResult, String> {
         format!("time.dt=\"{} s\"", j.dt),
         format!("time.end=\"{t_max} s\""),
     ];
+    if let Some(k) = j.kernel {
+        overrides.push(format!("coupling.kernel=\"{k}\""));
+    }
     let every = ((t_j / 400.0 / j.dt).round() as u64).max(1);
     let run = run_shear_case(
         CASE,
@@ -207,6 +223,7 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
         half_turns: 2.0,
         box_um: 10.0,
         study: Study::Resolution,
+        kernel: None,
     };
     // One flip on the coarse 100-vertex membrane at h = 0.3125 µm (S2/h = 1.5), in boxes of
     // 10, 15 and 20 µm: the confinement study.
@@ -251,12 +268,29 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
             coarse(32, 10.0),
             coarse(48, 15.0),
             coarse(64, 20.0),
-            JefferyRun {
-                aspect: 0.7,
-                study: Study::Other,
-                ..base
-            },
         ]
+        .into_iter()
+        .chain(
+            // The membrane alone refined at h = 0.3125 µm (edge ≈ 2h … h/2), with the
+            // paper's cosine kernel and with Peskin's (the first-moment condition).
+            [None, Some("peskin4")].into_iter().flat_map(|kernel| {
+                [(50, 1.5e-6), (100, 1.5e-6), (200, 6e-7), (400, 2.5e-7)]
+                    .into_iter()
+                    .map(move |(vertices, dt)| JefferyRun {
+                        vertices,
+                        dt,
+                        study: Study::Membrane,
+                        kernel,
+                        ..coarse(32, 10.0)
+                    })
+            }),
+        )
+        .chain([JefferyRun {
+            aspect: 0.7,
+            study: Study::Other,
+            ..base
+        }])
+        .collect()
     };
     let mut results = Vec::new();
     for j in &runs {
@@ -276,7 +310,15 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
     for res in &results {
         let j = res.run;
         let h = j.box_um / j.cells as f64;
-        let tag = if j.box_um == 10.0 {
+        let tag = if j.study == Study::Membrane {
+            format!(
+                "S2/S1 = {}, {}³, {} vertices, {}",
+                j.aspect,
+                j.cells,
+                j.vertices,
+                j.kernel.unwrap_or("cosine4")
+            )
+        } else if j.box_um == 10.0 {
             format!("S2/S1 = {}, {}³", j.aspect, j.cells)
         } else {
             format!("S2/S1 = {}, {}³, {} µm box", j.aspect, j.cells, j.box_um)
@@ -350,7 +392,9 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
             1.0,
             0.05,
         );
-        if j.half_turns >= 2.0 {
+        if j.study == Study::Membrane {
+            // A diagnostic study: its period enters the table and the note below.
+        } else if j.half_turns >= 2.0 {
             report.check_rel(
                 format!("{tag}: period vs Jeffery"),
                 res.period,
@@ -364,15 +408,24 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
                 0.5 * res.jeffery,
                 if quick { 0.10 } else { 0.03 },
             );
+            if quick {
+                report.check_rel(
+                    format!("{tag}: half period vs the full run's finest grid (80³)"),
+                    res.half_period,
+                    FULL_HALF_PERIOD_80,
+                    0.10,
+                );
+            }
         }
         rows.push(vec![
             format!("{}", j.aspect),
             format!(
-                "{}³, {} µm box (h = {:.3} µm, S2/h = {:.1})",
+                "{}³, {} µm box (h = {:.3} µm, S2/h = {:.1}){}",
                 j.cells,
                 j.box_um,
                 h,
-                j.aspect * 1.0 / h
+                j.aspect * 1.0 / h,
+                j.kernel.map_or(String::new(), |k| format!(", kernel {k}"))
             ),
             format!("{} / {:e}", j.vertices, j.dt),
             format!("{:.3}", res.jeffery * 1e3),
@@ -529,6 +582,84 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
                 .map(|(b, _)| format!("{b}"))
                 .collect::<Vec<_>>()
                 .join(", ")
+        ));
+    }
+    let membrane: Vec<&JefferyResult> = results
+        .iter()
+        .filter(|r| r.run.study == Study::Membrane && r.half_period.is_finite())
+        .collect();
+    if !membrane.is_empty() {
+        let line = |kernel: Option<&str>| {
+            membrane
+                .iter()
+                .filter(|r| r.run.kernel == kernel)
+                .map(|r| {
+                    format!(
+                        "{} vertices {:+.1} % (hydrodynamic S2/S1 {})",
+                        r.run.vertices,
+                        (2.0 * r.half_period / r.jeffery - 1.0) * 100.0,
+                        r.rates.map_or("—".into(), |f| format!("{:.3}", f.aspect()))
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        // Mean edge of n vertices (2n − 4 ≈ 2n equilateral triangles) on the 2 µm oblate
+        // spheroid of area 2πa²(1 + (1 − e²) artanh(e)/e).
+        let e = (1.0 - base.aspect * base.aspect).sqrt();
+        let area = 2.0 * std::f64::consts::PI * (1.0 + (1.0 - e * e) * e.atanh() / e);
+        let edge = |n: usize| (area / (2.0 * n as f64) * 4.0 / 3f64.sqrt()).sqrt();
+        // Spread of the half-period excess over the ladder, per kernel.
+        let spread = |kernel: Option<&str>| {
+            let e: Vec<f64> = membrane
+                .iter()
+                .filter(|r| r.run.kernel == kernel)
+                .map(|r| (2.0 * r.half_period / r.jeffery - 1.0) * 100.0)
+                .collect();
+            e.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+                - e.iter().cloned().fold(f64::INFINITY, f64::min)
+        };
+        // Range of the fitted turning shear (ω_s + ω_f)/γ̇ over the ladder, per kernel.
+        let turning = |kernel: Option<&str>| {
+            let t: Vec<f64> = membrane
+                .iter()
+                .filter(|r| r.run.kernel == kernel)
+                .filter_map(|r| r.rates.map(|f| f.shear_rate() / SHEAR_RATE))
+                .collect();
+            format!(
+                "{:.3}–{:.3}",
+                t.iter().cloned().fold(f64::INFINITY, f64::min),
+                t.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+            )
+        };
+        let coarsest = membrane
+            .iter()
+            .min_by_key(|r| r.run.vertices)
+            .map_or(f64::NAN, |r| r.mesh_aspect);
+        report.notes.push(format!(
+            "Membrane resolution at a fixed grid (32³, h = 0.3125 µm, 10 µm box): refining \
+             the membrane alone (mean edge ≈ {:.2} … {:.2} µm) moves the period away from \
+             Jeffery's. Half-period excess with the paper's cosine kernel: {}; with Peskin's \
+             4-point kernel: {}. So at a fixed grid the immersed boundary does not converge to \
+             Jeffery's orbit as the membrane is refined: the denser the membrane, the thinner \
+             the disc the flow sees. The resolution ladder above refines both together \
+             (edge ≈ h), and its extrapolation to h → 0 is the convergence statement. The \
+             coarsest membrane's period near Jeffery's is not accuracy: that polyhedron is not \
+             the spheroid (its equivalent ellipsoid has S2/S1 = {:.3}). The cosine kernel lacks \
+             the first-moment condition Σⱼ(r − j)φ(r − j) = 0 (coupling::kernel), so the \
+             torque it spreads is not the membrane's: the fitted turning shear falls with the \
+             vertex count ({} of γ̇ with the cosine kernel, {} with Peskin's, which has the \
+             condition), and with Peskin's kernel the excess spreads over {:.1} points instead \
+             of {:.1} across the ladder.",
+            edge(50),
+            edge(400),
+            line(None),
+            line(Some("peskin4")),
+            coarsest,
+            turning(None),
+            turning(Some("peskin4")),
+            spread(Some("peskin4")),
+            spread(None)
         ));
     }
     report.notes.push(

@@ -100,9 +100,10 @@ mod tests {
 
     /// The quick Jeffery run (40³, one flip of the S2/S1 = 0.47 platelet): it flips, keeps
     /// its shape, rotates rigidly, and its rotation rates fit a Jeffery orbit that gives back
-    /// its half period (2 %). The half period is 11 % above Jeffery's for the nominal shape at
-    /// this resolution (S2 = 1.9 h: the flow sees a thinner disc); the deviation is held
-    /// below 15 % so that a regression shows.
+    /// its half period (2 %), and its half period is within 10 % of the full run's finest grid
+    /// (80³). The half period is 11 % above Jeffery's for the nominal shape at this
+    /// resolution (S2 = 1.9 h: the flow sees a thinner disc); that deviation is held below
+    /// 15 % so that a regression shows.
     #[test]
     fn jeffery_quick_flips_rigidly_and_tracks_the_period() {
         let r = crate::jeffery::jeffery(true).unwrap();
