@@ -34,6 +34,7 @@
 //! also compares its half period with the full run's finest grid (within 10 %), as the
 //! tank-treading quick run does with its frequency.
 
+use cellflow_core::coupling::Kernel;
 use serde_json::json;
 
 use crate::keller_skalak::{fit_jeffery_rates, jeffery_angle, jeffery_period, JefferyRates};
@@ -67,7 +68,7 @@ pub struct JefferyRun {
     pub study: Study,
     /// The delta kernel (`coupling.kernel`), `None` for the case file's (the paper's
     /// cosine kernel).
-    pub kernel: Option<&'static str>,
+    pub kernel: Option<Kernel>,
 }
 
 /// The studies of the full run a [`JefferyRun`] belongs to.
@@ -135,7 +136,7 @@ pub fn run_platelet(j: JefferyRun) -> Result<JefferyResult, String> {
         format!("time.end=\"{t_max} s\""),
     ];
     if let Some(k) = j.kernel {
-        overrides.push(format!("coupling.kernel=\"{k}\""));
+        overrides.push(format!("coupling.kernel=\"{}\"", k.name()));
     }
     let every = ((t_j / 400.0 / j.dt).round() as u64).max(1);
     let run = run_shear_case(
@@ -273,17 +274,19 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
         .chain(
             // The membrane alone refined at h = 0.3125 µm (edge ≈ 2h … h/2), with the
             // paper's cosine kernel and with Peskin's (the first-moment condition).
-            [None, Some("peskin4")].into_iter().flat_map(|kernel| {
-                [(50, 1.5e-6), (100, 1.5e-6), (200, 6e-7), (400, 2.5e-7)]
-                    .into_iter()
-                    .map(move |(vertices, dt)| JefferyRun {
-                        vertices,
-                        dt,
-                        study: Study::Membrane,
-                        kernel,
-                        ..coarse(32, 10.0)
-                    })
-            }),
+            [None, Some(Kernel::Peskin4)]
+                .into_iter()
+                .flat_map(|kernel| {
+                    [(50, 1.5e-6), (100, 1.5e-6), (200, 6e-7), (400, 2.5e-7)]
+                        .into_iter()
+                        .map(move |(vertices, dt)| JefferyRun {
+                            vertices,
+                            dt,
+                            study: Study::Membrane,
+                            kernel,
+                            ..coarse(32, 10.0)
+                        })
+                }),
         )
         .chain([JefferyRun {
             aspect: 0.7,
@@ -316,7 +319,7 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
                 j.aspect,
                 j.cells,
                 j.vertices,
-                j.kernel.unwrap_or("cosine4")
+                j.kernel.unwrap_or(Kernel::Cosine4).name()
             )
         } else if j.box_um == 10.0 {
             format!("S2/S1 = {}, {}³", j.aspect, j.cells)
@@ -425,7 +428,8 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
                 j.box_um,
                 h,
                 j.aspect * 1.0 / h,
-                j.kernel.map_or(String::new(), |k| format!(", kernel {k}"))
+                j.kernel
+                    .map_or(String::new(), |k| format!(", kernel {}", k.name()))
             ),
             format!("{} / {:e}", j.vertices, j.dt),
             format!("{:.3}", res.jeffery * 1e3),
@@ -589,7 +593,7 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
         .filter(|r| r.run.study == Study::Membrane && r.half_period.is_finite())
         .collect();
     if !membrane.is_empty() {
-        let line = |kernel: Option<&str>| {
+        let line = |kernel: Option<Kernel>| {
             membrane
                 .iter()
                 .filter(|r| r.run.kernel == kernel)
@@ -610,7 +614,7 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
         let area = 2.0 * std::f64::consts::PI * (1.0 + (1.0 - e * e) * e.atanh() / e);
         let edge = |n: usize| (area / (2.0 * n as f64) * 4.0 / 3f64.sqrt()).sqrt();
         // Spread of the half-period excess over the ladder, per kernel.
-        let spread = |kernel: Option<&str>| {
+        let spread = |kernel: Option<Kernel>| {
             let e: Vec<f64> = membrane
                 .iter()
                 .filter(|r| r.run.kernel == kernel)
@@ -620,7 +624,7 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
                 - e.iter().cloned().fold(f64::INFINITY, f64::min)
         };
         // Range of the fitted turning shear (ω_s + ω_f)/γ̇ over the ladder, per kernel.
-        let turning = |kernel: Option<&str>| {
+        let turning = |kernel: Option<Kernel>| {
             let t: Vec<f64> = membrane
                 .iter()
                 .filter(|r| r.run.kernel == kernel)
@@ -654,11 +658,11 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
             edge(50),
             edge(400),
             line(None),
-            line(Some("peskin4")),
+            line(Some(Kernel::Peskin4)),
             coarsest,
             turning(None),
-            turning(Some("peskin4")),
-            spread(Some("peskin4")),
+            turning(Some(Kernel::Peskin4)),
+            spread(Some(Kernel::Peskin4)),
             spread(None)
         ));
     }

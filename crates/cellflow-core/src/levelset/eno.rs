@@ -225,7 +225,7 @@ const CENTRED: [[[Real; 2]; MAX_LEVELS + 1]; MAX_LEVELS + 2] = {
 };
 
 /// The centred stencil's derivatives with all its nodes available: `None` when a node is
-/// missing (the caller then grows the stencil around the gap). `levels` ≥ 1.
+/// missing (the caller then grows the stencil around the gap); `order` already checked.
 #[inline(always)]
 fn centred_line(
     g: &mut impl FnMut(isize) -> Option<Real>,
