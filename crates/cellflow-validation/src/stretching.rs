@@ -22,10 +22,14 @@
 //! [`StretchBending::LevelSet`]). The full report runs it at N = 2000, h = 0.2 µm, sextic
 //! patches and the centred stencils ([`Stencil::Centred`], a force smooth in the positions)
 //! at four of the Mills forces, next to the Jülicher curve of the same N, with the final
-//! residual of each equilibrium: the fixed point converges at F = 0 only with the centred
-//! stencils, and under load it stalls (0.020 pN at 38.4 pN; adaptive stencils: 3.5 pN),
-//! which the report states (criterion: inside the Mills bars; the difference from
-//! Jülicher's diameters is reported).
+//! residual of each equilibrium (criterion: inside the Mills bars; the difference from
+//! Jülicher's diameters is reported). The fixed point converges at F = 0 only with the
+//! centred stencils (adaptive: 0.34 pN after 300 outer iterations); under load it ends at
+//! 1.1e-2–2.0e-2 pN (adaptive: 3.5 pN at 38.4 pN). Measured at 38.4 pN, what does not
+//! cure it: letting the halved relaxation grow back (0.025 pN), a Jülicher surrogate of
+//! twice the modulus (0.010 pN, and F = 0 no longer converges); started from the rest
+//! shape instead of the F = 0 equilibrium it reaches 1.4e-3 pN after 300 outer iterations,
+//! with diameters within 0.01 µm of the protocol's.
 //!
 //! Reference: `validation/data/mills2004_fig8_korali_digitised.csv` (13 forces, 0–192.7 pN,
 //! means and error-bar ends). Acceptance: for N ≥ 500 every simulated diameter within the
@@ -89,6 +93,40 @@ pub fn mills_data() -> Vec<MillsPoint> {
             })
         })
         .collect()
+}
+
+impl MillsPoint {
+    /// Whether `p`'s axial and transverse diameters lie within the error bars.
+    pub fn contains(&self, p: &StretchPoint) -> (bool, bool) {
+        (
+            (self.axial_lo..=self.axial_hi).contains(&p.axial),
+            (self.transverse_lo..=self.transverse_hi).contains(&p.transverse),
+        )
+    }
+
+    /// The axial and transverse means with their bars, `mean [lo, hi]`, for a table.
+    fn bars(&self) -> [String; 2] {
+        [
+            (self.axial, self.axial_lo, self.axial_hi),
+            (self.transverse, self.transverse_lo, self.transverse_hi),
+        ]
+        .map(|(m, lo, hi)| format!("{m:.3} [{lo:.2}, {hi:.2}]"))
+    }
+}
+
+/// Adds `curve` to the axial and transverse diameter plots under `label`.
+fn plot_curve(axial: &mut Plot, transverse: &mut Plot, label: String, curve: &[StretchPoint]) {
+    let force: Vec<Real> = curve.iter().map(|p| p.force).collect();
+    axial.series.push(Series::line(
+        label.clone(),
+        force.clone(),
+        curve.iter().map(|p| p.axial).collect(),
+    ));
+    transverse.series.push(Series::line(
+        label,
+        force,
+        curve.iter().map(|p| p.transverse).collect(),
+    ));
 }
 
 /// The physical parameter set used for every N (see the report notes for how it was chosen).
@@ -408,8 +446,7 @@ pub fn stretching(quick: bool) -> Report {
                 let mut rows = vec![];
                 let mut all_converged = true;
                 for (p, m) in curve.iter().zip(&points) {
-                    let ain = p.axial >= m.axial_lo && p.axial <= m.axial_hi;
-                    let tin = p.transverse >= m.transverse_lo && p.transverse <= m.transverse_hi;
+                    let (ain, tin) = m.contains(p);
                     outside += usize::from(!ain) + usize::from(!tin);
                     // Deviation in units of the error-bar half width.
                     let za = (p.axial - m.axial).abs() / (0.5 * (m.axial_hi - m.axial_lo));
@@ -417,15 +454,13 @@ pub fn stretching(quick: bool) -> Report {
                         / (0.5 * (m.transverse_hi - m.transverse_lo));
                     worst = worst.max(za).max(zt);
                     all_converged &= p.converged;
+                    let [abar, tbar] = m.bars();
                     rows.push(vec![
                         format!("{:.1}", p.force),
                         format!("{:.3}", p.axial),
-                        format!("{:.3} [{:.2}, {:.2}]", m.axial, m.axial_lo, m.axial_hi),
+                        abar,
                         format!("{:.3}", p.transverse),
-                        format!(
-                            "{:.3} [{:.2}, {:.2}]",
-                            m.transverse, m.transverse_lo, m.transverse_hi
-                        ),
+                        tbar,
                         format!("{}", if ain && tin { "yes" } else { "no" }),
                         format!("{}", p.iterations),
                         format!("{:.1e}", p.residual),
@@ -486,16 +521,7 @@ pub fn stretching(quick: bool) -> Report {
                 if n == 1000 && !quick {
                     report.check_le("N = 1000: 13-force curve wall time (s)", wall, 60.0);
                 }
-                axial_plot.series.push(Series::line(
-                    format!("N = {n}"),
-                    curve.iter().map(|p| p.force).collect(),
-                    curve.iter().map(|p| p.axial).collect(),
-                ));
-                trans_plot.series.push(Series::line(
-                    format!("N = {n}"),
-                    curve.iter().map(|p| p.force).collect(),
-                    curve.iter().map(|p| p.transverse).collect(),
-                ));
+                plot_curve(&mut axial_plot, &mut trans_plot, format!("N = {n}"), &curve);
                 per_n.push(summary);
                 if n == LEVEL_SET_RUN.vertices {
                     julicher_at_ls = Some(curve);
@@ -614,8 +640,7 @@ fn level_set_section(
     let mut converged = 0usize;
     let mut rows = vec![];
     for (p, m) in curve.iter().zip(&points) {
-        let ain = p.axial >= m.axial_lo && p.axial <= m.axial_hi;
-        let tin = p.transverse >= m.transverse_lo && p.transverse <= m.transverse_hi;
+        let (ain, tin) = m.contains(p);
         outside += usize::from(!ain) + usize::from(!tin);
         worst_residual = worst_residual.max(p.residual);
         converged += usize::from(p.converged);
@@ -625,17 +650,15 @@ fn level_set_section(
                 .max((p.axial / j.axial - 1.0).abs())
                 .max((p.transverse / j.transverse - 1.0).abs());
         }
+        let [abar, tbar] = m.bars();
         rows.push(vec![
             format!("{:.1}", p.force),
             format!("{:.3}", p.axial),
             j.map_or("—".into(), |j| format!("{:.3}", j.axial)),
-            format!("{:.3} [{:.2}, {:.2}]", m.axial, m.axial_lo, m.axial_hi),
+            abar,
             format!("{:.3}", p.transverse),
             j.map_or("—".into(), |j| format!("{:.3}", j.transverse)),
-            format!(
-                "{:.3} [{:.2}, {:.2}]",
-                m.transverse, m.transverse_lo, m.transverse_hi
-            ),
+            tbar,
             (if ain && tin { "yes" } else { "no" }).to_string(),
             format!("{}", p.level_set_evaluations),
             format!("{:.1e}", p.residual),
@@ -697,25 +720,20 @@ fn level_set_section(
          level-set force is not the gradient of an energy: the equilibrium is the fixed point of \
          L-BFGS solves with the Jülicher bending implicit and the frozen difference F_ls − F_J \
          updated per outer iteration (at most 300). {converged} of {} equilibria converged to \
-         the 1e-4 pN tolerance; the largest final residual is {worst_residual:.1e} pN (a \
-         stalled fixed point, not slow convergence: the relaxation is halved down to 1/64 and \
-         the residual hovers). The diameters are compared with the Jülicher curve at the same N \
+         the 1e-4 pN tolerance; the largest final residual is {worst_residual:.1e} pN (the \
+         module documentation of stretching.rs says what was tried against it). The diameters are compared with the Jülicher curve at the same N \
          (largest relative difference {:.2} %); the criterion is the Mills bars, as for \
          Jülicher's.",
         run.spacing,
         curve.len(),
         worst_vs_j * 100.0
     ));
-    axial_plot.series.push(Series::line(
+    plot_curve(
+        axial_plot,
+        trans_plot,
         format!("N = {n}, level-set bending"),
-        curve.iter().map(|p| p.force).collect(),
-        curve.iter().map(|p| p.axial).collect(),
-    ));
-    trans_plot.series.push(Series::line(
-        format!("N = {n}, level-set bending"),
-        curve.iter().map(|p| p.force).collect(),
-        curve.iter().map(|p| p.transverse).collect(),
-    ));
+        &curve,
+    );
 }
 
 #[cfg(test)]
@@ -767,57 +785,43 @@ mod tests {
         assert!(r.passed(), "failures: {:?}", r.failures());
     }
 
-    /// The level-set bending in the stretching protocol (`cargo test --release -p
-    /// cellflow-validation level_set_stretching -- --ignored --nocapture`): N = 2000,
-    /// level-set spacing 0.2 µm, forces 0, 38.4, 108.9, 192.7 pN, sextic patches, with the
-    /// centred and the adaptive (ENO) stencils.
+    /// The level-set bending with the adaptive (ENO) stencils in the stretching protocol of
+    /// the full report's level-set run (which uses the centred stencils): `cargo test
+    /// --release -p cellflow-validation level_set_stretching -- --ignored --nocapture`.
     ///
-    /// Measured (one thread, forces 0 and 38.4 pN only; the full test was not rerun):
-    /// * adaptive stencils, grid anchored at the bounding box (before the fixed lattice):
-    ///   the outer fixed point stalls at 1.29 and 0.59 pN after 300 outer iterations;
-    /// * adaptive, fixed lattice: 0.34 and 3.53 pN;
-    /// * centred, fixed lattice: **converged at F = 0** (9.9e-5 pN in 66 level-set
-    ///   evaluations, diameters 7.95 / 7.94 µm); at 38.4 pN it stalls at 0.020 pN (relaxation
-    ///   halved to 1/64), with diameters 10.99 / 6.50 µm against Jülicher's 11.00 / 6.51.
+    /// Measured (one thread, forces 0 and 38.4 pN only): the outer fixed point ends at 1.29
+    /// and 0.59 pN after 300 outer iterations with the grid anchored at the bounding box
+    /// (before the fixed lattice), at 0.34 and 3.53 pN on the fixed lattice.
     ///
     /// Asserted: a failure is the level set's, named with the vertex, and a returned curve
     /// lies inside the Mills bars; the convergence is printed, not asserted.
     #[test]
     #[ignore]
     fn level_set_stretching_at_n2000() {
-        let params = stretching_parameters();
+        let run = &LEVEL_SET_RUN;
         let mills = mills_data();
-        let points: Vec<MillsPoint> = [0usize, 4, 8, 12].iter().map(|&i| mills[i]).collect();
+        let points: Vec<MillsPoint> = run.mills_points.iter().map(|&i| mills[i]).collect();
         let forces: Vec<Real> = points.iter().map(|p| p.force).collect();
-        let surface = LevelSetSurface::SmoothSextic;
-        for stencil in [Stencil::Centred, Stencil::Adaptive] {
-            let r = stretch_curve_with(
-                2000,
-                &params,
-                &forces,
-                StretchBending::LevelSet {
-                    spacing: Some(0.2),
-                    surface,
-                    stencil,
-                },
-            );
-            match r {
-                Err(e) => {
-                    eprintln!("{stencil:?}: {e}");
-                    assert!(e.contains("level-set") && e.contains("vertex"), "{e}");
-                }
-                Ok((curve, _, wall)) => {
-                    eprintln!("{stencil:?}: {wall:.0} s");
-                    for (p, m) in curve.iter().zip(&points) {
-                        eprintln!("{p:?}");
-                        assert!(
-                            p.axial >= m.axial_lo
-                                && p.axial <= m.axial_hi
-                                && p.transverse >= m.transverse_lo
-                                && p.transverse <= m.transverse_hi,
-                            "{stencil:?}: {p:?} outside {m:?}"
-                        );
-                    }
+        let r = stretch_curve_with(
+            run.vertices,
+            &stretching_parameters(),
+            &forces,
+            StretchBending::LevelSet {
+                spacing: Some(run.spacing),
+                surface: LevelSetSurface::SmoothSextic,
+                stencil: Stencil::Adaptive,
+            },
+        );
+        match r {
+            Err(e) => {
+                eprintln!("{e}");
+                assert!(e.contains("level-set") && e.contains("vertex"), "{e}");
+            }
+            Ok((curve, _, wall)) => {
+                eprintln!("{wall:.0} s");
+                for (p, m) in curve.iter().zip(&points) {
+                    eprintln!("{p:?}");
+                    assert!(m.contains(p) == (true, true), "{p:?} outside {m:?}");
                 }
             }
         }
