@@ -11,6 +11,7 @@ pub mod bench_fluid;
 pub mod bench_levelset;
 pub mod bench_many_cells;
 pub mod bench_membrane;
+pub mod bending_models;
 pub mod channel;
 pub mod coupling;
 pub mod ellipsoid_curvature;
@@ -57,6 +58,11 @@ pub fn registry() -> Vec<Validation> {
             "ellipsoid-curvature",
             "level-set curvatures and surface Laplacian of the 1,2,3 ellipsoid vs paper Table 2 (§4.2)",
             ellipsoid_curvature::ellipsoid_curvature,
+        ),
+        (
+            "bending-models",
+            "level-set vs Jülicher bending forces on the 3,2,1 ellipsoid (exact density) and the Evans–Fung RBC (fine reference), N and h",
+            bending_models::bending_models,
         ),
         (
             "stretching",
@@ -115,6 +121,14 @@ mod tests {
                 assert!(c.pass, "{}: {}", c.name, r.markdown());
             }
         }
+    }
+
+    /// The quick bending-model comparison (ellipsoid and RBC at N = 1000, 2000): both
+    /// models converge in the weak sense, the level set also pointwise.
+    #[test]
+    fn bending_models_quick_passes() {
+        let r = crate::bending_models::bending_models(true).unwrap();
+        assert!(r.passed(), "{}", r.markdown());
     }
 
     #[test]

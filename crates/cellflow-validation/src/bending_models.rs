@@ -1,0 +1,605 @@
+//! The two bending models side by side: the level-set/ENO Helfrich force (paper Algorithm 1,
+//! [`LevelSetBending`]) and the discrete Jülicher force ([`JulicherBending`]), on the 3,2,1
+//! ellipsoid (exact force density known) and on the Evans–Fung RBC (reference from a fine
+//! Jülicher mesh), versus the vertex count N and the level-set spacing h.
+//!
+//! # What is compared
+//!
+//! Both models give nodal forces `Fᵢ` (pN for `k_c` in pN·µm). The continuum force is normal,
+//! `f n` with density `f = 2k_c[Δ_Σ H + 2H(H² − K)]` (`H₀ = 0`), so the normal parts
+//! `sᵢ = Fᵢ·nᵢ` (n the angle-weighted mesh vertex normal) are compared:
+//!
+//! - *nodal*: `sᵢ/Aᵢ − f(xᵢ)` (Aᵢ the barycentric vertex area), RMS over the vertices,
+//!   relative to the RMS of `f(xᵢ)` — ellipsoid only, where `f` is exact;
+//! - *weak*: the Gaussian average of the nodal forces around a point `q`,
+//!   `S(q) = Σⱼ wⱼ sⱼ / Σⱼ wⱼ Aⱼ` with `wⱼ = exp(−|xⱼ − q|²/2σ²)` (cut at 5σ), the force
+//!   density seen by a smooth test function of width σ. Reference: on the ellipsoid the same
+//!   average of the exact forces `f(xⱼ)Aⱼ` over the same mesh; on the RBC the average of the
+//!   Jülicher forces of an `N_ref`-vertex mesh of the same shape (its own convergence is
+//!   reported: the difference between `N_ref/2` and `N_ref`). RMS over the vertices `q`,
+//!   relative to the reference's RMS;
+//! - *level set − Jülicher* on the same mesh (the relative difference of nodal forces the
+//!   issue asks for): `‖F_ls − F_J‖/‖F_J‖` of the whole vectors and of the normal parts,
+//!   and the weak difference.
+//!
+//! σ = 0.12 on the ellipsoid (semi-axes 3, 2, 1; the x-tips have radius 1/3) and 0.4 µm on
+//! the RBC (D₀ = 7.82 µm; the rim's meridional radius is ≈ 1.1 µm).
+//!
+//! Units: the ellipsoid is dimensionless with `k_c = 1`; the RBC in µm with `k_c = 1`
+//! pN·µm (the densities scale with `k_c`, the relative errors do not).
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use cellflow_core::levelset::{
+    mean_edge_length, LevelSetBending, LevelSetBendingParams, LevelSetSurface,
+};
+use cellflow_core::membrane::energy::{BendingModel, JulicherBending};
+use cellflow_core::membrane::generate::{self, EvansFung};
+use cellflow_core::membrane::{geometry, TriMesh};
+use cellflow_core::{Real, Vec3};
+use serde_json::json;
+
+use crate::ellipsoid_curvature::{exact_lap_mean, gauss};
+use crate::report::{fitted_order, Plot, Report, Series, Table};
+
+/// Gaussian width of the weak comparison on the 3,2,1 ellipsoid.
+const SIGMA_ELLIPSOID: Real = 0.12;
+/// Gaussian width of the weak comparison on the RBC (µm).
+const SIGMA_RBC: Real = 0.4;
+
+/// Gaussian averages over a point set, with the points binned by the cut-off radius 5σ.
+struct Smoother<'a> {
+    x: &'a [Vec3],
+    sigma: Real,
+    bins: HashMap<[i32; 3], Vec<u32>>,
+}
+
+impl<'a> Smoother<'a> {
+    fn new(x: &'a [Vec3], sigma: Real) -> Self {
+        let mut bins: HashMap<[i32; 3], Vec<u32>> = HashMap::new();
+        for (i, &p) in x.iter().enumerate() {
+            bins.entry(Self::bin(p, sigma)).or_default().push(i as u32);
+        }
+        Smoother { x, sigma, bins }
+    }
+
+    fn bin(p: Vec3, sigma: Real) -> [i32; 3] {
+        let b = 5.0 * sigma;
+        [
+            (p.x / b).floor() as i32,
+            (p.y / b).floor() as i32,
+            (p.z / b).floor() as i32,
+        ]
+    }
+
+    /// `Σⱼ wⱼ sⱼ / Σⱼ wⱼ Aⱼ` around `q`.
+    fn density(&self, q: Vec3, s: &[Real], area: &[Real]) -> Real {
+        let c = Self::bin(q, self.sigma);
+        let cut2 = 25.0 * self.sigma * self.sigma;
+        let inv = 1.0 / (2.0 * self.sigma * self.sigma);
+        let (mut num, mut den) = (0.0, 0.0);
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    let Some(list) = self.bins.get(&[c[0] + dx, c[1] + dy, c[2] + dz]) else {
+                        continue;
+                    };
+                    for &j in list {
+                        let j = j as usize;
+                        let d2 = (self.x[j] - q).length_squared();
+                        if d2 < cut2 {
+                            let w = (-d2 * inv).exp();
+                            num += w * s[j];
+                            den += w * area[j];
+                        }
+                    }
+                }
+            }
+        }
+        num / den
+    }
+}
+
+fn rms(v: impl Iterator<Item = Real>) -> Real {
+    let (mut s, mut n) = (0.0, 0usize);
+    for a in v {
+        s += a * a;
+        n += 1;
+    }
+    (s / n.max(1) as Real).sqrt()
+}
+
+/// Relative RMS difference `‖a − b‖/‖b‖`.
+fn rel_diff(a: &[Real], b: &[Real]) -> Real {
+    rms(a.iter().zip(b).map(|(x, y)| x - y)) / rms(b.iter().copied())
+}
+
+/// One bending model evaluated on one mesh.
+struct Evaluated {
+    label: String,
+    forces: Vec<Vec3>,
+    /// Normal parts `Fᵢ·nᵢ`.
+    normal: Vec<Real>,
+    seconds: Real,
+    /// Level-set spacing, when the model is the level set.
+    spacing: Option<Real>,
+}
+
+/// A mesh with its normals and areas.
+struct Geometry<'a> {
+    mesh: &'a TriMesh,
+    normals: Vec<Vec3>,
+    area: Vec<Real>,
+}
+
+impl<'a> Geometry<'a> {
+    fn new(mesh: &'a TriMesh) -> Self {
+        let x = mesh.vertices();
+        Geometry {
+            mesh,
+            normals: geometry::vertex_normals(mesh, x),
+            area: geometry::vertex_areas_barycentric(mesh, x),
+        }
+    }
+
+    fn normal_parts(&self, f: &[Vec3]) -> Vec<Real> {
+        f.iter()
+            .zip(&self.normals)
+            .map(|(f, n)| f.dot(*n))
+            .collect()
+    }
+
+    fn julicher(&self) -> Evaluated {
+        let t = Instant::now();
+        let mut f = vec![Vec3::ZERO; self.mesh.vertex_count()];
+        JulicherBending::new(self.mesh, 1.0, 0.0).add_forces(self.mesh.vertices(), &mut f);
+        Evaluated {
+            label: "Jülicher".into(),
+            normal: self.normal_parts(&f),
+            forces: f,
+            seconds: t.elapsed().as_secs_f64(),
+            spacing: None,
+        }
+    }
+
+    fn level_set(&self, surface: LevelSetSurface, h: Real) -> Result<Evaluated, String> {
+        let params = LevelSetBendingParams {
+            spacing: Some(h),
+            surface,
+            ..LevelSetBendingParams::default()
+        };
+        let model =
+            LevelSetBending::new(self.mesh, 1.0, 0.0, &params).map_err(|e| e.to_string())?;
+        let mut f = vec![Vec3::ZERO; self.mesh.vertex_count()];
+        // The first evaluation fills the model's caches; the second is timed.
+        model.add_forces(self.mesh.vertices(), &mut f);
+        f.fill(Vec3::ZERO);
+        let t = Instant::now();
+        model.add_forces(self.mesh.vertices(), &mut f);
+        let seconds = t.elapsed().as_secs_f64();
+        let name = match surface {
+            LevelSetSurface::Mesh => "flat triangles",
+            LevelSetSurface::Smooth => "quartic",
+            LevelSetSurface::SmoothSextic => "sextic",
+        };
+        Ok(Evaluated {
+            label: format!("level set, {name}"),
+            normal: self.normal_parts(&f),
+            forces: f,
+            seconds,
+            spacing: Some(h),
+        })
+    }
+}
+
+/// One row of a comparison: model, N, h, errors.
+struct Row {
+    shape: &'static str,
+    n: usize,
+    label: String,
+    spacing: Option<Real>,
+    edge: Real,
+    nodal: Option<Real>,
+    weak: Real,
+    /// `(‖F − F_J‖/‖F_J‖, normal parts, weak)` for the level set.
+    vs_julicher: Option<(Real, Real, Real)>,
+    seconds: Real,
+}
+
+/// The relative differences of a level-set evaluation from Jülicher's on the same mesh.
+fn versus_julicher(
+    ls: &Evaluated,
+    j: &Evaluated,
+    weak_ls: &[Real],
+    weak_j: &[Real],
+) -> (Real, Real, Real) {
+    let norm = |f: &[Vec3]| f.iter().map(|v| v.length_squared()).sum::<Real>().sqrt();
+    let diff: Vec<Vec3> = ls
+        .forces
+        .iter()
+        .zip(&j.forces)
+        .map(|(a, b)| *a - *b)
+        .collect();
+    (
+        norm(&diff) / norm(&j.forces),
+        rel_diff(&ls.normal, &j.normal),
+        rel_diff(weak_ls, weak_j),
+    )
+}
+
+/// The 3,2,1 ellipsoid (semi-axes 3, 2, 1 along x, y, z: the 1,2,3 ellipsoid of
+/// [`crate::ellipsoid_curvature`] with x and z exchanged, so that the generator's two
+/// spiral poles sit at the flattest points): the exact normal density at `p`.
+fn exact_density_321(p: Vec3) -> Real {
+    let q = Vec3::new(p.z, p.y, p.x);
+    let (_, h, lap) = exact_lap_mean(q);
+    let u = (q.y / 2.0).atan2(q.x);
+    let v = (q.z / 3.0).clamp(-1.0, 1.0).acos();
+    let k = gauss(u, v);
+    2.0 * (lap + 2.0 * h * (h * h - k))
+}
+
+fn ellipsoid_rows(ns: &[usize], rows: &mut Vec<Row>) -> Result<(), String> {
+    for &n in ns {
+        let mesh = generate::ellipsoid(n, 3.0, 2.0, 1.0).map_err(|e| e.to_string())?;
+        let g = Geometry::new(&mesh);
+        let x = mesh.vertices();
+        // Project each vertex on the exact surface for the exact density (the generator's
+        // vertices lie on it to rounding).
+        let exact: Vec<Real> = x.iter().map(|&p| exact_density_321(p)).collect();
+        let exact_forces: Vec<Real> = exact.iter().zip(&g.area).map(|(f, a)| f * a).collect();
+        let sm = Smoother::new(x, SIGMA_ELLIPSOID);
+        let weak_ref: Vec<Real> = x
+            .iter()
+            .map(|&q| sm.density(q, &exact_forces, &g.area))
+            .collect();
+        let edge = mean_edge_length(&mesh);
+        let j = g.julicher();
+        let weak_j: Vec<Real> = x
+            .iter()
+            .map(|&q| sm.density(q, &j.normal, &g.area))
+            .collect();
+        let mut evals = vec![];
+        for surface in [LevelSetSurface::Smooth, LevelSetSurface::SmoothSextic] {
+            evals.push(g.level_set(surface, edge)?);
+        }
+        let nodal = |e: &Evaluated| {
+            let d: Vec<Real> = e.normal.iter().zip(&g.area).map(|(s, a)| s / a).collect();
+            rel_diff(&d, &exact)
+        };
+        rows.push(Row {
+            shape: "ellipsoid 3,2,1",
+            n,
+            label: j.label.clone(),
+            spacing: None,
+            edge,
+            nodal: Some(nodal(&j)),
+            weak: rel_diff(&weak_j, &weak_ref),
+            vs_julicher: None,
+            seconds: j.seconds,
+        });
+        for e in &evals {
+            let weak: Vec<Real> = x
+                .iter()
+                .map(|&q| sm.density(q, &e.normal, &g.area))
+                .collect();
+            rows.push(Row {
+                shape: "ellipsoid 3,2,1",
+                n,
+                label: e.label.clone(),
+                spacing: e.spacing,
+                edge,
+                nodal: Some(nodal(e)),
+                weak: rel_diff(&weak, &weak_ref),
+                vs_julicher: Some(versus_julicher(e, &j, &weak, &weak_j)),
+                seconds: e.seconds,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// A reference force field: vertex positions, normal parts of the nodal forces, vertex
+/// areas.
+type Reference = (Vec<Vec3>, Vec<Real>, Vec<Real>);
+
+/// The fine-mesh Jülicher reference on the RBC.
+fn rbc_reference(n: usize) -> Result<Reference, String> {
+    let mesh = generate::evans_fung_rbc(n, EvansFung::default()).map_err(|e| e.to_string())?;
+    let g = Geometry::new(&mesh);
+    let j = g.julicher();
+    Ok((mesh.vertices().to_vec(), j.normal, g.area))
+}
+
+fn rbc_rows(
+    ns: &[usize],
+    paper_h: Option<Real>,
+    reference: &Reference,
+    rows: &mut Vec<Row>,
+) -> Result<(), String> {
+    let (xr, sr, ar) = reference;
+    let smr = Smoother::new(xr, SIGMA_RBC);
+    for (k, &n) in ns.iter().enumerate() {
+        let mesh = generate::evans_fung_rbc(n, EvansFung::default()).map_err(|e| e.to_string())?;
+        let g = Geometry::new(&mesh);
+        let x = mesh.vertices();
+        let weak_ref: Vec<Real> = x.iter().map(|&q| smr.density(q, sr, ar)).collect();
+        let sm = Smoother::new(x, SIGMA_RBC);
+        let edge = mean_edge_length(&mesh);
+        let j = g.julicher();
+        let weak_j: Vec<Real> = x
+            .iter()
+            .map(|&q| sm.density(q, &j.normal, &g.area))
+            .collect();
+        rows.push(Row {
+            shape: "RBC",
+            n,
+            label: j.label.clone(),
+            spacing: None,
+            edge,
+            nodal: None,
+            weak: rel_diff(&weak_j, &weak_ref),
+            vs_julicher: None,
+            seconds: j.seconds,
+        });
+        let mut spacings = vec![edge];
+        if k == 0 {
+            spacings.extend(paper_h);
+        }
+        for &h in &spacings {
+            for surface in [LevelSetSurface::Smooth, LevelSetSurface::SmoothSextic] {
+                let e = g.level_set(surface, h)?;
+                let weak: Vec<Real> = x
+                    .iter()
+                    .map(|&q| sm.density(q, &e.normal, &g.area))
+                    .collect();
+                rows.push(Row {
+                    shape: "RBC",
+                    n,
+                    label: e.label.clone(),
+                    spacing: e.spacing,
+                    edge,
+                    nodal: None,
+                    weak: rel_diff(&weak, &weak_ref),
+                    vs_julicher: Some(versus_julicher(&e, &j, &weak, &weak_j)),
+                    seconds: e.seconds,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+fn fmt3(v: Option<Real>) -> String {
+    v.map_or("—".into(), |v| format!("{v:.3}"))
+}
+
+fn table(rows: &[Row], shape: &str, title: &str) -> Table {
+    Table {
+        title: title.into(),
+        header: [
+            "N",
+            "model",
+            "h",
+            "mean edge",
+            "nodal error",
+            "weak error",
+            "‖F − F_J‖/‖F_J‖",
+            "normal parts vs J",
+            "weak vs J",
+            "ms",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows: rows
+            .iter()
+            .filter(|r| r.shape == shape)
+            .map(|r| {
+                let vj = r.vs_julicher;
+                vec![
+                    r.n.to_string(),
+                    r.label.clone(),
+                    r.spacing.map_or("—".into(), |h| format!("{h:.3}")),
+                    format!("{:.3}", r.edge),
+                    fmt3(r.nodal),
+                    format!("{:.3}", r.weak),
+                    fmt3(vj.map(|v| v.0)),
+                    fmt3(vj.map(|v| v.1)),
+                    fmt3(vj.map(|v| v.2)),
+                    format!("{:.1}", r.seconds * 1e3),
+                ]
+            })
+            .collect(),
+    }
+}
+
+/// The rows of one model at `h` = the mean edge, in increasing N: `(edge, weak, nodal)`.
+fn series(rows: &[Row], shape: &str, label: &str) -> Vec<(Real, Real, Option<Real>)> {
+    rows.iter()
+        .filter(|r| {
+            r.shape == shape
+                && r.label == label
+                && r.spacing.is_none_or(|h| (h - r.edge).abs() < 1e-12)
+        })
+        .map(|r| (r.edge, r.weak, r.nodal))
+        .collect()
+}
+
+const LABELS: [&str; 3] = ["Jülicher", "level set, quartic", "level set, sextic"];
+
+/// The scenario. `quick`: ellipsoid N = 1000, 2000; RBC N = 1000, 2000 against a
+/// 10 000-vertex reference.
+pub fn bending_models(quick: bool) -> Result<Report, String> {
+    let start = Instant::now();
+    let mut report = Report::new(
+        "bending-models",
+        "Level-set and Jülicher bending forces on the 3,2,1 ellipsoid and the Evans–Fung RBC",
+        quick,
+    );
+    let (ell_n, rbc_n, n_ref): (Vec<usize>, Vec<usize>, usize) = if quick {
+        (vec![1000, 2000], vec![1000, 2000], 10000)
+    } else {
+        (
+            vec![1000, 2000, 8000, 32000],
+            vec![1000, 2000, 5000, 10000],
+            40000,
+        )
+    };
+    let paper_h = 0.25;
+    let mut rows = vec![];
+    ellipsoid_rows(&ell_n, &mut rows)?;
+    let reference = rbc_reference(n_ref)?;
+    // The reference's own convergence: the half-size mesh against it.
+    {
+        let half = rbc_reference(n_ref / 2)?;
+        let smr = Smoother::new(&reference.0, SIGMA_RBC);
+        let smh = Smoother::new(&half.0, SIGMA_RBC);
+        let a: Vec<Real> = half
+            .0
+            .iter()
+            .map(|&q| smh.density(q, &half.1, &half.2))
+            .collect();
+        let b: Vec<Real> = half
+            .0
+            .iter()
+            .map(|&q| smr.density(q, &reference.1, &reference.2))
+            .collect();
+        let d = rel_diff(&a, &b);
+        report.metric(
+            format!(
+                "RBC reference: weak difference of Jülicher N = {} from N = {n_ref}",
+                n_ref / 2
+            ),
+            d,
+            "",
+        );
+        report.check_le(
+            format!(
+                "RBC reference converged: Jülicher N = {} vs N = {n_ref}, weak",
+                n_ref / 2
+            ),
+            d,
+            0.02,
+        );
+    }
+    rbc_rows(&rbc_n, Some(paper_h), &reference, &mut rows)?;
+
+    report.tables.push(table(
+        &rows,
+        "ellipsoid 3,2,1",
+        "Ellipsoid 3,2,1 (k_c = 1): errors against the exact density, level set at h = mean edge, ENO 5/3 trilinear",
+    ));
+    report.tables.push(table(
+        &rows,
+        "RBC",
+        &format!(
+            "Evans–Fung RBC (k_c = 1 pN·µm, lengths µm): weak errors against Jülicher at N = {n_ref}, level set ENO 5/3 trilinear"
+        ),
+    ));
+
+    let mut plots = vec![];
+    for (shape, title) in [
+        (
+            "ellipsoid 3,2,1",
+            "ellipsoid 3,2,1: weak error vs mean edge",
+        ),
+        ("RBC", "RBC: weak error vs mean edge (µm)"),
+    ] {
+        let mut plot = Plot {
+            title: title.into(),
+            x_label: "mean edge".into(),
+            y_label: "relative weak error".into(),
+            log_x: true,
+            log_y: true,
+            series: vec![],
+        };
+        for label in LABELS {
+            let s = series(&rows, shape, label);
+            let e: Vec<Real> = s.iter().map(|r| r.0).collect();
+            let w: Vec<Real> = s.iter().map(|r| r.1).collect();
+            plot.series.push(Series::line(label, e, w));
+        }
+        plots.push(plot);
+    }
+    report.plots = plots;
+
+    // Criteria: every model converges in the weak sense on both shapes; the level set
+    // also pointwise on the ellipsoid; at the finest N (full run) the two models agree.
+    for shape in ["ellipsoid 3,2,1", "RBC"] {
+        for label in LABELS {
+            let s = series(&rows, shape, label);
+            let e: Vec<Real> = s.iter().map(|r| r.0).collect();
+            let w: Vec<Real> = s.iter().map(|r| r.1).collect();
+            report.check_ge(
+                format!("{shape}, {label}: weak-error order in the edge length"),
+                fitted_order(&e, &w),
+                1.0,
+            );
+            let nodal: Vec<Real> = s.iter().filter_map(|r| r.2).collect();
+            if label != "Jülicher" && nodal.len() == e.len() {
+                report.check_ge(
+                    format!("{shape}, {label}: nodal-error order in the edge length"),
+                    fitted_order(&e, &nodal),
+                    1.0,
+                );
+            }
+        }
+        if !quick {
+            let finest = rows
+                .iter()
+                .filter(|r| r.shape == shape && r.label == "level set, sextic")
+                .max_by_key(|r| r.n)
+                .and_then(|r| r.vs_julicher.map(|v| (r.n, v.2)));
+            if let Some((n, weak)) = finest {
+                report.check_le(
+                    format!("{shape}, N = {n}: level set (sextic) − Jülicher, weak"),
+                    weak,
+                    0.05,
+                );
+            }
+        }
+    }
+    let jn: Vec<Real> = series(&rows, "ellipsoid 3,2,1", "Jülicher")
+        .iter()
+        .filter_map(|r| r.2)
+        .collect();
+    report.metric(
+        "ellipsoid 3,2,1, Jülicher: nodal error at the finest N / at the coarsest",
+        jn[jn.len() - 1] / jn[0],
+        "",
+    );
+    if let Some(r) = rows
+        .iter()
+        .find(|r| r.shape == "RBC" && r.label == "level set, quartic" && r.spacing == Some(paper_h))
+    {
+        report.metric(
+            format!(
+                "RBC, N = {}, h = {paper_h} µm: level set (quartic) weak error",
+                r.n
+            ),
+            r.weak,
+            "",
+        );
+    }
+    report.notes.push(format!(
+        "Weak error: Gaussian average (σ = {SIGMA_ELLIPSOID} on the ellipsoid, {SIGMA_RBC} µm on the RBC) of the normal nodal forces per area around every vertex, RMS difference from the reference's average relative to its RMS. Nodal error (ellipsoid): RMS of Fᵢ·nᵢ/Aᵢ − f(xᵢ) relative to the RMS of the exact f. Level set at h = the mean edge length unless h is given; times: one evaluation after a warm-up, on {} threads.",
+        rayon::current_num_threads()
+    ));
+    report.notes.push(
+        "Reading the tables: both models converge in the weak sense (orders in Measured), and at a given N Jülicher's weak error is 3–5× below the level set's with quartic patches, and 2–4× below it with sextic patches up to N = 2000; at the finest N the sextic level set is as accurate as Jülicher (RBC) or more (ellipsoid). Pointwise only the level set converges: Jülicher's nodal density grows as the mesh is refined on these irregular meshes, which is also why the nodal level set − Jülicher difference stays near 1 while the weak one falls. On the RBC the reference (Jülicher on a fine mesh) is good to about its N/2 − N difference, so weak errors below ≈ 0.015 are not resolved.".into(),
+    );
+    report.notes.push(format!(
+        "Level-set spacing: h should stay near the mean edge length. On the 1000-vertex RBC at h = {paper_h} µm (the paper's fluid spacing, below the 0.395 µm edge) the level-set force is off by more than its own size in the weak sense (rows at h = {paper_h}): Δ_Σ H differentiates the slope kinks of the patch blend (size O(e⁴) quartic, O(e⁶) sextic) four times, so the error grows as h falls at a fixed mesh (guide §5)."
+    ));
+    report.case = json!({
+        "bending modulus k_c": 1.0,
+        "ellipsoid": {"semi-axes": [3.0, 2.0, 1.0], "N": ell_n, "sigma": SIGMA_ELLIPSOID},
+        "rbc": {"shape": "Evans–Fung, D0 = 7.82 um", "N": rbc_n, "reference N": n_ref,
+                "sigma_um": SIGMA_RBC, "paper spacing_um (N = first)": paper_h},
+        "level set": "ENO 5/3, trilinear, adaptive stencils, default band",
+        "threads": rayon::current_num_threads(),
+    });
+    report.wall_seconds = start.elapsed().as_secs_f64();
+    Ok(report)
+}
