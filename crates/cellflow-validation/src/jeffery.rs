@@ -19,11 +19,19 @@
 //! sees and `ω_s + ω_f` the shear rate that turns it, so that a period excess can be traced
 //! to the shape (the hydrodynamic thickness of the immersed-boundary shell) or to the flow.
 //! The full run
-//! has a resolution ladder (40³, 48³, 64³, 80³ with the membrane refined alongside, edge ≈ h),
+//! has a resolution ladder (40³, 48³, 64³, 80³ with the membrane refined alongside, edge ≈ h)
+//! for each of the two aspect ratios (S2/S1 = 0.47, the paper's, and 0.7),
 //! extrapolated to h → 0 at first order (the immersed boundary's order at a sharp interface),
 //! a confinement ladder (10, 15, 20 µm boxes at the same h and membrane), and a membrane
 //! ladder (50–400 vertices at the fixed 32³ grid, with the cosine and Peskin kernels): the
 //! membrane refined alone, a diagnostic without a period criterion.
+//!
+//! Measured for S2/S1 = 0.7 (2026-12-17): the half period is +8.6, +7.7, +6.1, +6.0 % above
+//! Jeffery's on the ladder and extrapolates to +2.95 %; unlike the 0.47 platelet its aspect
+//! ratio changes by 5.6–6.2 % at every grid (the same moduli hold the thicker spheroid less
+//! well), so its 3 % shape criterion fails for a physical reason, not a resolution one, and
+//! the flatter 64³ → 80³ step (6.1 → 6.0 %) makes its extrapolation less certain than the
+//! 0.47 one.
 //!
 //! Criteria: the platelet flips (θ falls by π within the time limit), keeps its shape (aspect
 //! ratio within 3 %), rotates rigidly (marker turn within 5 % of θ's), and the period within
@@ -81,8 +89,6 @@ pub enum Study {
     Confinement,
     /// Fixed grid and box, the membrane refined (and the kernel changed) alone.
     Membrane,
-    /// Neither (the second aspect ratio).
-    Other,
 }
 
 /// One run's result.
@@ -288,11 +294,23 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
                         })
                 }),
         )
-        .chain([JefferyRun {
-            aspect: 0.7,
-            study: Study::Other,
-            ..base
-        }])
+        .chain(
+            // The second aspect ratio on the same resolution ladder.
+            [
+                (40, 160, 1e-6, 2.0),
+                (48, 230, 7e-7, 1.0),
+                (64, 400, 4e-7, 1.0),
+                (80, 625, 2.5e-7, 1.0),
+            ]
+            .map(|(cells, vertices, dt, half_turns)| JefferyRun {
+                aspect: 0.7,
+                cells,
+                vertices,
+                dt,
+                half_turns,
+                ..base
+            }),
+        )
         .collect()
     };
     let mut results = Vec::new();
@@ -483,56 +501,72 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
         ],
         rows: shape_rows,
     });
-    // Grid convergence: the runs of the nominal platelet in the case's 10 µm box with the
-    // membrane refined alongside the grid (edge ≈ h), extrapolated to h → 0 at first order.
-    let ladder_h: Vec<(f64, f64)> = results
-        .iter()
-        .filter(|r| r.run.study == Study::Resolution && r.half_period.is_finite())
-        .map(|r| (r.run.box_um / r.run.cells as f64, r.half_period))
-        .collect();
-    let t_half = 0.5 * jeffery_period(1.0 / base.aspect, SHEAR_RATE);
-    let extrapolation = first_order_extrapolation(&ladder_h);
-    if let Some(fit) = extrapolation {
-        report.metric(
-            "S2/S1 = 0.47: half period extrapolated to h → 0 (first order)",
-            fit.0 * 1e3,
-            "ms",
-        );
-        report.check_rel(
-            format!(
-                "S2/S1 = 0.47: half period extrapolated to h → 0 over {} grids vs Jeffery",
-                ladder_h.len()
-            ),
-            fit.0,
-            t_half,
-            0.03,
-        );
-        report.check_le(
-            "S2/S1 = 0.47: largest residual of the first-order fit / T_J/2",
-            fit.1 / t_half,
-            0.01,
-        );
-        report.notes.push(format!(
-            "Grid convergence: with the membrane refined alongside the grid, the half period \
-             is {} above Jeffery's at h = {} µm. The immersed boundary is first-order accurate \
-             at a sharp interface, so T/2(h) = T₀ + c h is fitted by least squares: T₀ = {:.4} ms \
-             ({:+.2} % of Jeffery's {:.4} ms), largest residual {:.2} % of T_J/2. The 10 µm box \
-             itself adds about 1 % (confinement ladder).",
-            ladder_h
-                .iter()
-                .map(|(_, t)| format!("{:+.1} %", (t / t_half - 1.0) * 100.0))
-                .collect::<Vec<_>>()
-                .join(", "),
-            ladder_h
-                .iter()
-                .map(|(h, _)| format!("{h:.4}"))
-                .collect::<Vec<_>>()
-                .join(", "),
-            fit.0 * 1e3,
-            (fit.0 / t_half - 1.0) * 100.0,
-            t_half * 1e3,
-            fit.1 / t_half * 100.0
-        ));
+    // Grid convergence: per aspect ratio, the runs in the case's 10 µm box with the membrane
+    // refined alongside the grid (edge ≈ h), extrapolated to h → 0 at first order.
+    let mut ladders = Vec::new();
+    for aspect in [base.aspect, 0.7] {
+        let ladder_h: Vec<(f64, f64)> = results
+            .iter()
+            .filter(|r| {
+                r.run.study == Study::Resolution
+                    && r.run.aspect == aspect
+                    && r.half_period.is_finite()
+            })
+            .map(|r| (r.run.box_um / r.run.cells as f64, r.half_period))
+            .collect();
+        if ladder_h.len() < 2 {
+            continue;
+        }
+        let t_half = 0.5 * jeffery_period(1.0 / aspect, SHEAR_RATE);
+        let extrapolation = first_order_extrapolation(&ladder_h);
+        if let Some(fit) = extrapolation {
+            report.metric(
+                format!("S2/S1 = {aspect}: half period extrapolated to h → 0 (first order)"),
+                fit.0 * 1e3,
+                "ms",
+            );
+            report.check_rel(
+                format!(
+                    "S2/S1 = {aspect}: half period extrapolated to h → 0 over {} grids vs Jeffery",
+                    ladder_h.len()
+                ),
+                fit.0,
+                t_half,
+                0.03,
+            );
+            report.check_le(
+                format!("S2/S1 = {aspect}: largest residual of the first-order fit / T_J/2"),
+                fit.1 / t_half,
+                0.01,
+            );
+            report.notes.push(format!(
+                "Grid convergence, S2/S1 = {aspect}: with the membrane refined alongside the \
+                 grid, the half period is {} above Jeffery's at h = {} µm. The immersed \
+                 boundary is first-order accurate at a sharp interface, so T/2(h) = T₀ + c h is \
+                 fitted by least squares: T₀ = {:.4} ms ({:+.2} % of Jeffery's {:.4} ms), \
+                 largest residual {:.2} % of T_J/2.{}",
+                ladder_h
+                    .iter()
+                    .map(|(_, t)| format!("{:+.1} %", (t / t_half - 1.0) * 100.0))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                ladder_h
+                    .iter()
+                    .map(|(h, _)| format!("{h:.4}"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                fit.0 * 1e3,
+                (fit.0 / t_half - 1.0) * 100.0,
+                t_half * 1e3,
+                fit.1 / t_half * 100.0,
+                if aspect == base.aspect {
+                    " The 10 µm box itself adds about 1 % (confinement ladder)."
+                } else {
+                    ""
+                }
+            ));
+            ladders.push((aspect, t_half, ladder_h, fit.0));
+        }
     }
     let fits: Vec<(f64, f64)> = results
         .iter()
@@ -712,38 +746,38 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
         log_y: false,
         series,
     });
-    if let Some((t0, _)) = extrapolation {
-        let (mh, mt) = ladder_h
+    if !ladders.is_empty() {
+        let h_max = ladders
             .iter()
-            .fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
-        let n = ladder_h.len() as f64;
-        // The fitted line through (0, T₀) and the samples' centroid.
-        let slope = (mt / n - t0) / (mh / n);
-        let h_max = ladder_h.iter().map(|p| p.0).fold(0.0, f64::max);
+            .flat_map(|l| l.2.iter().map(|p| p.0))
+            .fold(0.0, f64::max);
         let hs: Vec<f64> = (0..=20).map(|i| i as f64 * h_max / 20.0).collect();
+        let mut series = vec![Series::line("Jeffery", vec![0.0, h_max], vec![1.0, 1.0])];
+        for (aspect, t_half, ladder_h, t0) in &ladders {
+            let (mh, mt) = ladder_h
+                .iter()
+                .fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+            let n = ladder_h.len() as f64;
+            // The fitted line through (0, T₀) and the samples' centroid.
+            let slope = (mt / n - t0) / (mh / n);
+            series.push(Series::points(
+                format!("S2/S1 = {aspect}, membrane refined with h"),
+                ladder_h.iter().map(|p| p.0).collect(),
+                ladder_h.iter().map(|p| p.1 / t_half).collect(),
+            ));
+            series.push(Series::line(
+                format!("S2/S1 = {aspect}, first-order fit T₀ + c h"),
+                hs.clone(),
+                hs.iter().map(|&h| (t0 + slope * h) / t_half).collect(),
+            ));
+        }
         report.plots.push(Plot {
-            title: "Half period vs grid spacing (S2/S1 = 0.47, 10 µm box)".into(),
+            title: "Half period / Jeffery's vs grid spacing (10 µm box)".into(),
             x_label: "h (µm)".into(),
-            y_label: "T/2 (ms)".into(),
+            y_label: "T/2 ÷ Jeffery T/2".into(),
             log_x: false,
             log_y: false,
-            series: vec![
-                Series::points(
-                    "cellflow, membrane refined with h",
-                    ladder_h.iter().map(|p| p.0).collect(),
-                    ladder_h.iter().map(|p| p.1 * 1e3).collect(),
-                ),
-                Series::line(
-                    "first-order fit T₀ + c h",
-                    hs.clone(),
-                    hs.iter().map(|&h| (t0 + slope * h) * 1e3).collect(),
-                ),
-                Series::line(
-                    "Jeffery T/2",
-                    vec![0.0, h_max],
-                    vec![t_half * 1e3, t_half * 1e3],
-                ),
-            ],
+            series,
         });
     }
     report.wall_seconds = start.elapsed().as_secs_f64();
