@@ -19,7 +19,8 @@
 //! energy) and only the difference `G_ls − F_J` frozen per outer iteration: the two forces
 //! agree in the weak sense (`tests/levelset_bending.rs`), so the frozen part is meant to be
 //! small and the fixed point to contract ([`stretch_curve_with`],
-//! [`StretchBending::LevelSet`]). The full report runs it at N = 5000, h = 0.12 µm, sextic
+//! [`StretchBending::LevelSet`]), accelerated by Anderson mixing of depth
+//! [`LEVEL_SET_ANDERSON`]. The full report runs it at N = 5000, h = 0.12 µm, sextic
 //! patches and the centred stencils ([`Stencil::Centred`], a force smooth in the positions)
 //! at four of the Mills forces, next to the Jülicher curve of the same N, with the final
 //! residual of each equilibrium (criterion: inside the Mills bars; the difference from
@@ -33,9 +34,10 @@
 //! and h should stay near the mean edge length, since Δ_Σ H differentiates the slope kinks
 //! of the patch blend four times (guide §5). At N = 2000, h = 0.12 µm (edge 0.28 µm) the
 //! fixed point converged at 38.4 pN only and the F = 0 shape drifted (axial extent 5.94
-//! µm); at N = 5000, h = 0.12 µm (edge 0.18 µm): F = 0 and 192.7 pN converge (54 and 220
-//! evaluations), 38.4 and 108.9 pN end at 3.9e-3 and 3.1e-4 pN after 300, and every
-//! diameter is within 0.55 % of Jülicher's. With the adaptive stencils the fixed point
+//! µm); at N = 5000, h = 0.12 µm (edge 0.18 µm) the relaxed Picard update converged F = 0
+//! and 192.7 pN (54 and 220 evaluations) and left 38.4 and 108.9 pN at 3.9e-3 and 3.1e-4
+//! pN after 300, every diameter within 0.55 % of Jülicher's; with Anderson mixing (depth
+//! 5) all four converge, in 31, 50, 66 and 41 evaluations. With the adaptive stencils the fixed point
 //! does not converge (0.34 pN at F = 0, 3.5 pN at 38.4 pN, N = 2000, h = 0.2 µm). What did
 //! not cure the stall under load (38.4 pN, N = 2000, h = 0.2 µm): letting the halved
 //! relaxation grow back (0.025 pN), a Jülicher surrogate of twice the modulus (0.010 pN).
@@ -361,7 +363,7 @@ pub fn stretch_curve_with(
                         force_tolerance: opts.force_tolerance,
                         max_outer: 300,
                         relaxation: 1.0,
-                        anderson: 0,
+                        anderson: LEVEL_SET_ANDERSON,
                     },
                 )
                 .map_err(|e| format!("N = {n}, F = {f} pN: {e}"))?;
@@ -388,6 +390,13 @@ pub fn stretch_curve_with(
     }
     Ok((out, summary, start.elapsed().as_secs_f64()))
 }
+
+/// Anderson depth of the level-set fixed point ([`ExplicitForceOptions::anderson`]). At
+/// N = 5000, h = 0.12 µm (sextic, centred) all four equilibria of the report converge to
+/// 1e-4 pN in 31, 50, 66 and 41 evaluations (166 s, one thread); the relaxed Picard update
+/// converged two of them (54 and 220 evaluations) and left 38.4 and 108.9 pN at 3.9e-3 and
+/// 3.1e-4 pN after 300 (678 s).
+const LEVEL_SET_ANDERSON: usize = 5;
 
 fn loaded_count(n: usize) -> usize {
     ((0.05 * n as Real).round() as usize).max(1)
@@ -714,10 +723,10 @@ fn level_set_section(
         worst_residual,
         "pN",
     );
-    report.metric(
+    report.check_ge(
         format!("{tag}: equilibria converged to 1e-4 pN"),
         converged as f64,
-        "-",
+        curve.len() as f64,
     );
     report.check_le(
         format!("{tag}: diameters outside the Mills error bars"),
@@ -738,9 +747,11 @@ fn level_set_section(
          with the positions and the static solve does not converge, see the guide §5). The \
          level-set force is not the gradient of an energy: the equilibrium is the fixed point of \
          L-BFGS solves with the Jülicher bending implicit and the frozen difference F_ls − F_J \
-         updated per outer iteration (at most 300). {converged} of {} equilibria converged to \
-         the 1e-4 pN tolerance; the largest final residual is {worst_residual:.1e} pN (the \
-         module documentation of stretching.rs says what was tried against it). The diameters are compared with the Jülicher curve at the same N \
+         updated per outer iteration by Anderson mixing of depth {LEVEL_SET_ANDERSON} (at most \
+         300). {converged} of {} equilibria converged to the 1e-4 pN tolerance; the largest \
+         final residual is {worst_residual:.1e} pN (the relaxed Picard update left two of \
+         these four at 3.9e-3 and 3.1e-4 pN after 300, see the module documentation of \
+         stretching.rs). The diameters are compared with the Jülicher curve at the same N \
          (largest relative difference {:.2} %); the criterion is the Mills bars, as for \
          Jülicher's.",
         run.spacing,
@@ -811,7 +822,9 @@ mod tests {
     /// Measured earlier at N = 2000, h = 0.2 µm (one thread, forces 0 and 38.4 pN only):
     /// the outer fixed point ends at 1.29 and 0.59 pN after 300 outer iterations with the
     /// grid anchored at the bounding box (before the fixed lattice), at 0.34 and 3.53 pN on
-    /// the fixed lattice.
+    /// the fixed lattice. With Anderson mixing (depth 5) in this set-up (N = 5000, h = 0.12
+    /// µm, one thread, 2026-12-17) the four forces had not finished after 25 min, where the
+    /// centred stencils take 146 s.
     ///
     /// Asserted: a failure is the level set's, named with the vertex, and a returned curve
     /// lies inside the Mills bars; the convergence is printed, not asserted.

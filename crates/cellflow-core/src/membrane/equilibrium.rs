@@ -46,9 +46,12 @@
 //! `Ĝ_{k+1} = Ĝ_k + β r_k − (ΔĜ + β ΔR) γ` (fixed β, no halving). It solves the linearised
 //! fixed point over the stored directions, so modes that relaxation alone cannot damp
 //! (`λ` beyond `2/β − 1`) do not stall it; on the half-Jülicher problem of
-//! `tests/membrane_equilibrium.rs` it needs 29 outer iterations against Picard's 52. Not
-//! used by the level-set stretching: there it had not finished forces 0 and 38.4 pN after
-//! 18 min (Picard: 175 s), outcome not measured.
+//! `tests/membrane_equilibrium.rs` it needs 29 outer iterations against Picard's 52. On the
+//! level-set stretching of `cellflow validate stretching` (N = 5000, h = 0.12 µm, sextic
+//! patches, centred stencils, a force smooth in the positions) depth 5 converges all four
+//! loads to 1e-4 pN in 31–66 outer iterations, where Picard left two at 3.9e-3 and 3.1e-4
+//! pN after 300. (With the earlier adaptive stencils, whose force jumps, at N = 2000, it
+//! had not finished forces 0 and 38.4 pN after 18 min.)
 //!
 //! `P` removes from `G` its net force and its net
 //! torque about the centroid (`Ĝᵢ = Gᵢ − Ḡ − ω × (xᵢ − x̄)` with `I ω = Σ (xᵢ − x̄) × Gᵢ`,
