@@ -1,9 +1,9 @@
 //! Level-set bending benchmark: wall time of one evaluation of the level-set/ENO Helfrich
-//! forces ([`LevelSetBending`], default ENO 5/3, trilinear, default band) for Evans–Fung
+//! forces ([`LevelSetBending`], default ENO 5/3 unless stated, trilinear, default band) for Evans–Fung
 //! RBC meshes, on the current rayon pool: the cost versus the spacing `h` and the vertex
 //! count `N` with the default quartic-patch surface ([`CASES`]), with the sextic patches
-//! ([`SEXTIC_CASES`]), and with centred stencils instead of the adaptive ENO ones
-//! ([`CENTRED_CASES`]).
+//! ([`SEXTIC_CASES`]), with centred stencils instead of the adaptive ENO ones
+//! ([`CENTRED_CASES`]), and with ENO 3/3 instead of 5/3 ([`ENO33_CASES`]).
 //!
 //! Each case is evaluated once to warm up (the model keeps its caches between
 //! evaluations), then repeated until `min_seconds` have passed and at least `min_reps`
@@ -20,10 +20,11 @@ use cellflow_core::{Real, Vec3};
 
 use crate::report::Table;
 
-/// `(N, h in µm)` of [`bench_levelset`]: N = 1000 at h = 0.5, 0.25, 0.125; N = 500, 2000,
-/// 5000 at h = 0.25; N = 5000 at h = 0.1.
-pub const CASES: [(usize, Real); 7] = [
+/// `(N, h in µm)` of [`bench_levelset`]: N = 1000 at h = 0.5, 0.395 (its mean edge, the
+/// default spacing), 0.25, 0.125; N = 500, 2000, 5000 at h = 0.25; N = 5000 at h = 0.1.
+pub const CASES: [(usize, Real); 8] = [
     (1000, 0.5),
+    (1000, 0.395),
     (1000, 0.25),
     (1000, 0.125),
     (500, 0.25),
@@ -42,37 +43,50 @@ pub const SEXTIC_CASES: [(usize, Real); 3] = [(1000, 0.25), (5000, 0.25), (5000,
 pub const CENTRED_CASES: [(usize, Real); 4] =
     [(1000, 0.25), (1000, 0.12), (2000, 0.12), (5000, 0.1)];
 
-/// Runs [`CASES`] (quartic patches), [`SEXTIC_CASES`] and [`CENTRED_CASES`], each for at
-/// least 1 s and 5 evaluations.
+/// `(N, h in µm)` run with ENO 3/3 (third order for the distance too: a band two cells
+/// narrower), quartic patches: N = 1000 at the paper's h = 0.25 µm and at its mean edge.
+pub const ENO33_CASES: [(usize, Real); 2] = [(1000, 0.25), (1000, 0.395)];
+
+/// One benchmark case: N, h (µm), surface, stencils, ENO orders (distance, `H`).
+pub type LevelSetCase = (usize, Real, LevelSetSurface, Stencil, (usize, usize));
+
+/// Runs [`CASES`] (quartic patches), [`SEXTIC_CASES`], [`CENTRED_CASES`] and
+/// [`ENO33_CASES`], each for at least 1 s and 5 evaluations.
 pub fn bench_levelset() -> Table {
-    let mut cases: Vec<(usize, Real, LevelSetSurface, Stencil)> = CASES
+    let paper = (5, 3);
+    let mut cases: Vec<LevelSetCase> = CASES
         .iter()
-        .map(|&(n, h)| (n, h, LevelSetSurface::Smooth, Stencil::Adaptive))
+        .map(|&(n, h)| (n, h, LevelSetSurface::Smooth, Stencil::Adaptive, paper))
         .collect();
-    cases.extend(
-        SEXTIC_CASES
-            .iter()
-            .map(|&(n, h)| (n, h, LevelSetSurface::SmoothSextic, Stencil::Adaptive)),
-    );
+    cases.extend(SEXTIC_CASES.iter().map(|&(n, h)| {
+        (
+            n,
+            h,
+            LevelSetSurface::SmoothSextic,
+            Stencil::Adaptive,
+            paper,
+        )
+    }));
     cases.extend(
         CENTRED_CASES
             .iter()
-            .map(|&(n, h)| (n, h, LevelSetSurface::Smooth, Stencil::Centred)),
+            .map(|&(n, h)| (n, h, LevelSetSurface::Smooth, Stencil::Centred, paper)),
+    );
+    cases.extend(
+        ENO33_CASES
+            .iter()
+            .map(|&(n, h)| (n, h, LevelSetSurface::Smooth, Stencil::Adaptive, (3, 3))),
     );
     bench_levelset_cases(&cases, 1.0, 5)
 }
 
-/// Runs the cases `(N, h, surface, stencil)`: per case `surface, stencils, N, h (µm), band
-/// nodes evaluated, box nodes, best ms, median ms, evaluations, threads`; a case that
-/// cannot be built reports its error.
-pub fn bench_levelset_cases(
-    cases: &[(usize, Real, LevelSetSurface, Stencil)],
-    min_seconds: f64,
-    min_reps: usize,
-) -> Table {
+/// Runs the cases: per case `surface, stencils, ENO orders, N, h (µm), band nodes
+/// evaluated, box nodes, best ms, median ms, evaluations, threads`; a case that cannot be
+/// built reports its error.
+pub fn bench_levelset_cases(cases: &[LevelSetCase], min_seconds: f64, min_reps: usize) -> Table {
     let threads = rayon::current_num_threads();
     let mut rows = vec![];
-    for &(n, h, surface, stencil) in cases {
+    for &(n, h, surface, stencil, orders) in cases {
         let name = match surface {
             LevelSetSurface::Mesh => "flat triangles",
             LevelSetSurface::Smooth => "quartic patches",
@@ -87,6 +101,8 @@ pub fn bench_levelset_cases(
                 ..LevelSetBendingParams::default()
             };
             params.curvature.stencil = stencil;
+            params.curvature.order = orders.0;
+            params.curvature.laplacian_order = orders.1;
             let model =
                 LevelSetBending::new(&mesh, 0.24, 0.0, &params).map_err(|e| e.to_string())?;
             let x = mesh.vertices();
@@ -108,6 +124,7 @@ pub fn bench_levelset_cases(
             Ok(vec![
                 name.to_string(),
                 stencil_name(stencil).to_string(),
+                format!("{}/{}", orders.0, orders.1),
                 n.to_string(),
                 format!("{h}"),
                 e.band_nodes.to_string(),
@@ -122,6 +139,7 @@ pub fn bench_levelset_cases(
             vec![
                 name.to_string(),
                 stencil_name(stencil).to_string(),
+                format!("{}/{}", orders.0, orders.1),
                 n.to_string(),
                 format!("{h}"),
                 e,
@@ -129,10 +147,11 @@ pub fn bench_levelset_cases(
         }));
     }
     Table {
-        title: "Level-set bending forces (orders 5/3, trilinear)".into(),
+        title: "Level-set bending forces (trilinear)".into(),
         header: [
             "surface",
             "stencils",
+            "ENO orders",
             "N",
             "h (µm)",
             "band nodes evaluated",

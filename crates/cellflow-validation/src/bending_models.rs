@@ -22,6 +22,11 @@
 //!   issue asks for): `‖F_ls − F_J‖/‖F_J‖` of the whole vectors and of the normal parts,
 //!   and the weak difference.
 //!
+//! Level-set variants: quartic and sextic patches with the paper's ENO orders 5/3, and
+//! sextic patches with ENO 3/3 (third order for the distance as well: a band two cells
+//! narrower, so fewer distance evaluations). Spacing h = the mean edge length, and on the
+//! 1000-vertex RBC also the paper's fluid spacing 0.25 µm.
+//!
 //! σ = 0.12 on the ellipsoid (semi-axes 3, 2, 1; the x-tips have radius 1/3) and 0.4 µm on
 //! the RBC (D₀ = 7.82 µm; the rim's meridional radius is ≈ 1.1 µm).
 //!
@@ -42,6 +47,17 @@ use serde_json::json;
 
 use crate::ellipsoid_curvature::{exact_lap_mean, gauss};
 use crate::report::{fitted_order, Plot, Report, Series, Table};
+
+/// The paper's ENO orders (distance, `H`), the level set's default.
+const DEFAULT_ORDERS: (usize, usize) = (5, 3);
+
+/// The level-set variants compared: quartic and sextic patches with the default orders,
+/// and sextic patches with third-order ENO for the distance too (a narrower band).
+const VARIANTS: [(LevelSetSurface, (usize, usize)); 3] = [
+    (LevelSetSurface::Smooth, DEFAULT_ORDERS),
+    (LevelSetSurface::SmoothSextic, DEFAULT_ORDERS),
+    (LevelSetSurface::SmoothSextic, (3, 3)),
+];
 
 /// Gaussian width of the weak comparison on the 3,2,1 ellipsoid.
 const SIGMA_ELLIPSOID: Real = 0.12;
@@ -163,12 +179,21 @@ impl<'a> Geometry<'a> {
         }
     }
 
-    fn level_set(&self, surface: LevelSetSurface, h: Real) -> Result<Evaluated, String> {
-        let params = LevelSetBendingParams {
+    /// The level-set force of `surface` at spacing `h` with ENO orders `orders` (for the
+    /// distance and for `H`).
+    fn level_set(
+        &self,
+        surface: LevelSetSurface,
+        h: Real,
+        orders: (usize, usize),
+    ) -> Result<Evaluated, String> {
+        let mut params = LevelSetBendingParams {
             spacing: Some(h),
             surface,
             ..LevelSetBendingParams::default()
         };
+        params.curvature.order = orders.0;
+        params.curvature.laplacian_order = orders.1;
         let model =
             LevelSetBending::new(self.mesh, 1.0, 0.0, &params).map_err(|e| e.to_string())?;
         let mut f = vec![Vec3::ZERO; self.mesh.vertex_count()];
@@ -183,8 +208,13 @@ impl<'a> Geometry<'a> {
             LevelSetSurface::Smooth => "quartic",
             LevelSetSurface::SmoothSextic => "sextic",
         };
+        let suffix = if orders == DEFAULT_ORDERS {
+            String::new()
+        } else {
+            format!(", ENO {}/{}", orders.0, orders.1)
+        };
         Ok(Evaluated {
-            label: format!("level set, {name}"),
+            label: format!("level set, {name}{suffix}"),
             normal: self.normal_parts(&f),
             forces: f,
             seconds,
@@ -261,8 +291,8 @@ fn ellipsoid_rows(ns: &[usize], rows: &mut Vec<Row>) -> Result<(), String> {
             .map(|&q| sm.density(q, &j.normal, &g.area))
             .collect();
         let mut evals = vec![];
-        for surface in [LevelSetSurface::Smooth, LevelSetSurface::SmoothSextic] {
-            evals.push(g.level_set(surface, edge)?);
+        for (surface, orders) in VARIANTS {
+            evals.push(g.level_set(surface, edge, orders)?);
         }
         let nodal = |e: &Evaluated| {
             let d: Vec<Real> = e.normal.iter().zip(&g.area).map(|(s, a)| s / a).collect();
@@ -348,8 +378,8 @@ fn rbc_rows(
             spacings.extend(paper_h);
         }
         for &h in &spacings {
-            for surface in [LevelSetSurface::Smooth, LevelSetSurface::SmoothSextic] {
-                let e = g.level_set(surface, h)?;
+            for (surface, orders) in VARIANTS {
+                let e = g.level_set(surface, h, orders)?;
                 let weak: Vec<Real> = x
                     .iter()
                     .map(|&q| sm.density(q, &e.normal, &g.area))
@@ -488,13 +518,13 @@ pub fn bending_models(quick: bool) -> Result<Report, String> {
     report.tables.push(table(
         &rows,
         "ellipsoid 3,2,1",
-        "Ellipsoid 3,2,1 (k_c = 1): errors against the exact density, level set at h = mean edge, ENO 5/3 trilinear",
+        "Ellipsoid 3,2,1 (k_c = 1): errors against the exact density, level set at h = mean edge, ENO 5/3 trilinear unless stated",
     ));
     report.tables.push(table(
         &rows,
         "RBC",
         &format!(
-            "Evans–Fung RBC (k_c = 1 pN·µm, lengths µm): weak errors against Jülicher at N = {n_ref}, level set ENO 5/3 trilinear"
+            "Evans–Fung RBC (k_c = 1 pN·µm, lengths µm): weak errors against Jülicher at N = {n_ref}, level set ENO 5/3 trilinear unless stated"
         ),
     ));
 
@@ -591,6 +621,33 @@ pub fn bending_models(quick: bool) -> Result<Report, String> {
     );
     report.notes.push(format!(
         "Level-set spacing: h should stay near the mean edge length. On the 1000-vertex RBC at h = {paper_h} µm (the paper's fluid spacing, below the 0.395 µm edge) the level-set force is off by more than its own size in the weak sense (rows at h = {paper_h}): Δ_Σ H differentiates the slope kinks of the patch blend (size O(e⁴) quartic, O(e⁶) sextic) four times, so the error grows as h falls at a fixed mesh (guide §5)."
+    ));
+    // ENO 3/3 against 5/3 (sextic patches, h = the mean edge): error and time ratios.
+    let (mut err_ratio, mut time_ratio) = (vec![], vec![]);
+    for a in rows
+        .iter()
+        .filter(|r| r.label == "level set, sextic, ENO 3/3")
+    {
+        if let Some(b) = rows.iter().find(|b| {
+            b.shape == a.shape
+                && b.n == a.n
+                && b.spacing == a.spacing
+                && b.label == "level set, sextic"
+        }) {
+            err_ratio.push(a.weak / b.weak);
+            time_ratio.push(a.seconds / b.seconds);
+        }
+    }
+    let span = |v: &[Real]| {
+        v.iter()
+            .fold((Real::INFINITY, Real::NEG_INFINITY), |(lo, hi), &x| {
+                (lo.min(x), hi.max(x))
+            })
+    };
+    let (e, t) = (span(&err_ratio), span(&time_ratio));
+    report.notes.push(format!(
+        "ENO orders: with sextic patches, ENO 3/3 (third order for the distance too) against the paper's 5/3, over all rows: weak error × {:.2} … {:.2}, evaluation time × {:.2} … {:.2}. The narrower band saves time at a similar weak accuracy; 5/3 stays the default (it is fourth order on a smooth distance, docs/validation/ellipsoid-curvature.md).",
+        e.0, e.1, t.0, t.1
     ));
     report.case = json!({
         "bending modulus k_c": 1.0,
