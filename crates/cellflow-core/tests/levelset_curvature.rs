@@ -361,7 +361,7 @@ type Sample = (Vec3, Real, Real, Real, Real);
 #[test]
 fn ellipsoid_table2_accuracy() {
     // Paper's Table 2 (h, H, K, lapS H), norm unspecified.
-    let table = include_str!("../../../../shared/data/hao2014_table2_curvature_accuracy.csv");
+    let table = include_str!("../../../validation/data/hao2014_table2_curvature_accuracy.csv");
     let paper: Vec<[Real; 4]> = table
         .lines()
         .filter(|l| !l.starts_with('#') && !l.starts_with('h'))

@@ -89,6 +89,11 @@ impl<'a> Smoother<'a> {
         ]
     }
 
+    /// [`Self::density`] around every point of `at`.
+    fn densities(&self, at: &[Vec3], s: &[Real], area: &[Real]) -> Vec<Real> {
+        at.iter().map(|&q| self.density(q, s, area)).collect()
+    }
+
     /// `Σⱼ wⱼ sⱼ / Σⱼ wⱼ Aⱼ` around `q`.
     fn density(&self, q: Vec3, s: &[Real], area: &[Real]) -> Real {
         let c = Self::bin(q, self.sigma);
@@ -237,6 +242,35 @@ struct Row {
     seconds: Real,
 }
 
+impl Row {
+    /// The row of `e` on a mesh of `n` vertices and mean edge `edge`, with its weak average
+    /// `weak` against the reference `weak_ref` and, for a level set, Jülicher's `j` and
+    /// `weak_j` on the same mesh.
+    #[allow(clippy::too_many_arguments)]
+    fn of(
+        shape: &'static str,
+        n: usize,
+        edge: Real,
+        e: &Evaluated,
+        nodal: Option<Real>,
+        weak: &[Real],
+        weak_ref: &[Real],
+        julicher: Option<(&Evaluated, &[Real])>,
+    ) -> Row {
+        Row {
+            shape,
+            n,
+            label: e.label.clone(),
+            spacing: e.spacing,
+            edge,
+            nodal,
+            weak: rel_diff(weak, weak_ref),
+            vs_julicher: julicher.map(|(j, weak_j)| versus_julicher(e, j, weak, weak_j)),
+            seconds: e.seconds,
+        }
+    }
+}
+
 /// The relative differences of a level-set evaluation from Jülicher's on the same mesh.
 fn versus_julicher(
     ls: &Evaluated,
@@ -270,64 +304,56 @@ fn exact_density_321(p: Vec3) -> Real {
     2.0 * (lap + 2.0 * h * (h * h - k))
 }
 
-fn ellipsoid_rows(ns: &[usize], rows: &mut Vec<Row>) -> Result<(), String> {
+fn ellipsoid_rows(ns: &[usize], rows: &mut Vec<Row>) -> Result<Real, String> {
+    const SHAPE: &str = "ellipsoid 3,2,1";
+    let mut off_surface: Real = 0.0;
     for &n in ns {
         let mesh = generate::ellipsoid(n, 3.0, 2.0, 1.0).map_err(|e| e.to_string())?;
         let g = Geometry::new(&mesh);
         let x = mesh.vertices();
-        // Project each vertex on the exact surface for the exact density (the generator's
-        // vertices lie on it to rounding).
+        // The exact density at the vertices: how far they are from the exact surface is
+        // returned (the largest |x²/9 + y²/4 + z² − 1|).
+        for p in x {
+            off_surface =
+                off_surface.max((p.x * p.x / 9.0 + p.y * p.y / 4.0 + p.z * p.z - 1.0).abs());
+        }
         let exact: Vec<Real> = x.iter().map(|&p| exact_density_321(p)).collect();
         let exact_forces: Vec<Real> = exact.iter().zip(&g.area).map(|(f, a)| f * a).collect();
         let sm = Smoother::new(x, SIGMA_ELLIPSOID);
-        let weak_ref: Vec<Real> = x
-            .iter()
-            .map(|&q| sm.density(q, &exact_forces, &g.area))
-            .collect();
+        let weak_ref = sm.densities(x, &exact_forces, &g.area);
         let edge = mean_edge_length(&mesh);
-        let j = g.julicher();
-        let weak_j: Vec<Real> = x
-            .iter()
-            .map(|&q| sm.density(q, &j.normal, &g.area))
-            .collect();
-        let mut evals = vec![];
-        for (surface, orders) in VARIANTS {
-            evals.push(g.level_set(surface, edge, orders)?);
-        }
         let nodal = |e: &Evaluated| {
             let d: Vec<Real> = e.normal.iter().zip(&g.area).map(|(s, a)| s / a).collect();
             rel_diff(&d, &exact)
         };
-        rows.push(Row {
-            shape: "ellipsoid 3,2,1",
+        let j = g.julicher();
+        let weak_j = sm.densities(x, &j.normal, &g.area);
+        rows.push(Row::of(
+            SHAPE,
             n,
-            label: j.label.clone(),
-            spacing: None,
             edge,
-            nodal: Some(nodal(&j)),
-            weak: rel_diff(&weak_j, &weak_ref),
-            vs_julicher: None,
-            seconds: j.seconds,
-        });
-        for e in &evals {
-            let weak: Vec<Real> = x
-                .iter()
-                .map(|&q| sm.density(q, &e.normal, &g.area))
-                .collect();
-            rows.push(Row {
-                shape: "ellipsoid 3,2,1",
+            &j,
+            Some(nodal(&j)),
+            &weak_j,
+            &weak_ref,
+            None,
+        ));
+        for (surface, orders) in VARIANTS {
+            let e = g.level_set(surface, edge, orders)?;
+            let weak = sm.densities(x, &e.normal, &g.area);
+            rows.push(Row::of(
+                SHAPE,
                 n,
-                label: e.label.clone(),
-                spacing: e.spacing,
                 edge,
-                nodal: Some(nodal(e)),
-                weak: rel_diff(&weak, &weak_ref),
-                vs_julicher: Some(versus_julicher(e, &j, &weak, &weak_j)),
-                seconds: e.seconds,
-            });
+                &e,
+                Some(nodal(&e)),
+                &weak,
+                &weak_ref,
+                Some((&j, &weak_j)),
+            ));
         }
     }
-    Ok(())
+    Ok(off_surface)
 }
 
 /// A reference force field: vertex positions, normal parts of the nodal forces, vertex
@@ -348,31 +374,19 @@ fn rbc_rows(
     reference: &Reference,
     rows: &mut Vec<Row>,
 ) -> Result<(), String> {
+    const SHAPE: &str = "RBC";
     let (xr, sr, ar) = reference;
     let smr = Smoother::new(xr, SIGMA_RBC);
     for (k, &n) in ns.iter().enumerate() {
         let mesh = generate::evans_fung_rbc(n, EvansFung::default()).map_err(|e| e.to_string())?;
         let g = Geometry::new(&mesh);
         let x = mesh.vertices();
-        let weak_ref: Vec<Real> = x.iter().map(|&q| smr.density(q, sr, ar)).collect();
+        let weak_ref = smr.densities(x, sr, ar);
         let sm = Smoother::new(x, SIGMA_RBC);
         let edge = mean_edge_length(&mesh);
         let j = g.julicher();
-        let weak_j: Vec<Real> = x
-            .iter()
-            .map(|&q| sm.density(q, &j.normal, &g.area))
-            .collect();
-        rows.push(Row {
-            shape: "RBC",
-            n,
-            label: j.label.clone(),
-            spacing: None,
-            edge,
-            nodal: None,
-            weak: rel_diff(&weak_j, &weak_ref),
-            vs_julicher: None,
-            seconds: j.seconds,
-        });
+        let weak_j = sm.densities(x, &j.normal, &g.area);
+        rows.push(Row::of(SHAPE, n, edge, &j, None, &weak_j, &weak_ref, None));
         let mut spacings = vec![edge];
         if k == 0 {
             spacings.extend(paper_h);
@@ -380,21 +394,17 @@ fn rbc_rows(
         for &h in &spacings {
             for (surface, orders) in VARIANTS {
                 let e = g.level_set(surface, h, orders)?;
-                let weak: Vec<Real> = x
-                    .iter()
-                    .map(|&q| sm.density(q, &e.normal, &g.area))
-                    .collect();
-                rows.push(Row {
-                    shape: "RBC",
+                let weak = sm.densities(x, &e.normal, &g.area);
+                rows.push(Row::of(
+                    SHAPE,
                     n,
-                    label: e.label.clone(),
-                    spacing: e.spacing,
                     edge,
-                    nodal: None,
-                    weak: rel_diff(&weak, &weak_ref),
-                    vs_julicher: Some(versus_julicher(&e, &j, &weak, &weak_j)),
-                    seconds: e.seconds,
-                });
+                    &e,
+                    None,
+                    &weak,
+                    &weak_ref,
+                    Some((&j, &weak_j)),
+                ));
             }
         }
     }
@@ -478,23 +488,20 @@ pub fn bending_models(quick: bool) -> Result<Report, String> {
     };
     let paper_h = 0.25;
     let mut rows = vec![];
-    ellipsoid_rows(&ell_n, &mut rows)?;
+    let off_surface = ellipsoid_rows(&ell_n, &mut rows)?;
+    report.metric(
+        "ellipsoid 3,2,1: largest deviation of x²/9 + y²/4 + z² from 1 at the mesh vertices (where the exact density is taken)",
+        off_surface,
+        "",
+    );
     let reference = rbc_reference(n_ref)?;
     // The reference's own convergence: the half-size mesh against it.
     {
         let half = rbc_reference(n_ref / 2)?;
         let smr = Smoother::new(&reference.0, SIGMA_RBC);
         let smh = Smoother::new(&half.0, SIGMA_RBC);
-        let a: Vec<Real> = half
-            .0
-            .iter()
-            .map(|&q| smh.density(q, &half.1, &half.2))
-            .collect();
-        let b: Vec<Real> = half
-            .0
-            .iter()
-            .map(|&q| smr.density(q, &reference.1, &reference.2))
-            .collect();
+        let a = smh.densities(&half.0, &half.1, &half.2);
+        let b = smr.densities(&half.0, &reference.1, &reference.2);
         let d = rel_diff(&a, &b);
         report.metric(
             format!(
