@@ -623,9 +623,39 @@ pub fn bending_models(quick: bool) -> Result<Report, String> {
         "Weak error: Gaussian average (σ = {SIGMA_ELLIPSOID} on the ellipsoid, {SIGMA_RBC} µm on the RBC) of the normal nodal forces per area around every vertex, RMS difference from the reference's average relative to its RMS. Nodal error (ellipsoid): RMS of Fᵢ·nᵢ/Aᵢ − f(xᵢ) relative to the RMS of the exact f. Level set at h = the mean edge length unless h is given; times: one evaluation after a warm-up, on {} threads.",
         rayon::current_num_threads()
     ));
-    report.notes.push(
-        "Reading the tables: both models converge in the weak sense (orders in Measured), and at a given N Jülicher's weak error is 3–5.5× below the level set's with quartic patches, and 2–4× below it with sextic patches up to N = 2000; at the finest N the sextic level set is as accurate as Jülicher (RBC) or more (ellipsoid). Pointwise only the level set converges: Jülicher's nodal density grows as the mesh is refined on these irregular meshes, which is also why the nodal level set − Jülicher difference stays near 1 while the weak one falls. On the RBC the reference (Jülicher on a fine mesh) is good to about its N/2 − N difference, so weak errors below ≈ 0.015 are not resolved.".into(),
+    let span = |v: &[Real]| {
+        v.iter()
+            .fold((Real::INFINITY, Real::NEG_INFINITY), |(lo, hi), &x| {
+                (lo.min(x), hi.max(x))
+            })
+    };
+    // Level set against Jülicher at the same N (h = the mean edge): weak-error ratios.
+    let ratio_span = |label: &str, coarse: bool| {
+        let mut v = vec![];
+        for shape in ["ellipsoid 3,2,1", "RBC"] {
+            let j = series(&rows, shape, "Jülicher");
+            let l = series(&rows, shape, label);
+            let ns: Vec<usize> = rows
+                .iter()
+                .filter(|r| r.shape == shape && r.label == "Jülicher")
+                .map(|r| r.n)
+                .collect();
+            for ((a, b), &n) in l.iter().zip(&j).zip(&ns) {
+                if !coarse || n <= 2000 {
+                    v.push(a.1 / b.1);
+                }
+            }
+        }
+        span(&v)
+    };
+    let (q, sx) = (
+        ratio_span("level set, quartic", false),
+        ratio_span("level set, sextic", true),
     );
+    report.notes.push(format!(
+        "Reading the tables: both models converge in the weak sense (orders in the criteria); at the same N the level set's weak error is {:.1}–{:.1}× Jülicher's with quartic patches and {:.1}–{:.1}× with sextic patches up to N = 2000 (the finest rows compare directly in the tables). Pointwise only the level set converges: Jülicher's nodal density grows as the mesh is refined on these irregular meshes (Measured: finest / coarsest), which is also why the nodal level set − Jülicher difference stays near 1 while the weak one falls. On the RBC the reference (Jülicher on a fine mesh) is good to about its N/2 → N difference (Measured), so weak errors below that are not resolved.",
+        q.0, q.1, sx.0, sx.1
+    ));
     report.notes.push(format!(
         "Level-set spacing: h should stay near the mean edge length. On the 1000-vertex RBC at h = {paper_h} µm (the paper's fluid spacing, below the 0.395 µm edge) the level-set force is off by more than its own size in the weak sense (rows at h = {paper_h}): Δ_Σ H differentiates the slope kinks of the patch blend (size O(e⁴) quartic, O(e⁶) sextic) four times, so the error grows as h falls at a fixed mesh (guide §5)."
     ));
@@ -645,12 +675,6 @@ pub fn bending_models(quick: bool) -> Result<Report, String> {
             time_ratio.push(a.seconds / b.seconds);
         }
     }
-    let span = |v: &[Real]| {
-        v.iter()
-            .fold((Real::INFINITY, Real::NEG_INFINITY), |(lo, hi), &x| {
-                (lo.min(x), hi.max(x))
-            })
-    };
     let (e, t) = (span(&err_ratio), span(&time_ratio));
     report.notes.push(format!(
         "ENO orders: with sextic patches, ENO 3/3 (third order for the distance too) against the paper's 5/3, over all rows: weak error × {:.2} … {:.2}, evaluation time × {:.2} … {:.2}. The narrower band saves time at a similar weak accuracy; 5/3 stays the default (it is fourth order on a smooth distance, docs/validation/ellipsoid-curvature.md).",
@@ -661,7 +685,7 @@ pub fn bending_models(quick: bool) -> Result<Report, String> {
         "ellipsoid": {"semi-axes": [3.0, 2.0, 1.0], "N": ell_n, "sigma": SIGMA_ELLIPSOID},
         "rbc": {"shape": "Evans–Fung, D0 = 7.82 um", "N": rbc_n, "reference N": n_ref,
                 "sigma_um": SIGMA_RBC, "paper spacing_um (N = first)": paper_h},
-        "level set": "ENO 5/3, trilinear, adaptive stencils, default band",
+        "level set": "trilinear, adaptive stencils, default band; ENO 5/3 (quartic, sextic) and 3/3 (sextic)",
         "threads": rayon::current_num_threads(),
     });
     report.wall_seconds = start.elapsed().as_secs_f64();

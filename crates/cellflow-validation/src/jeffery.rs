@@ -52,6 +52,8 @@ use crate::shear_cell::{crossing_times, run_shear_case, ShearTrace, StopRule};
 const CASE: &str = include_str!("../../../cases/platelet-flipping.toml");
 const CASE_FILE: &str = "cases/platelet-flipping.toml";
 const SHEAR_RATE: f64 = 2000.0;
+/// S2/S1 of the second platelet of the full run's resolution ladder (the case's is 0.47).
+pub const SECOND_ASPECT: f64 = 0.7;
 /// Half period of the full run's finest grid (80³, 625 vertices; docs/validation/jeffery.json,
 /// "S2/S1 = 0.47, 80³: measured half period"), the reference of the quick run's
 /// resolution criterion.
@@ -82,8 +84,8 @@ pub struct JefferyRun {
 /// The studies of the full run a [`JefferyRun`] belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Study {
-    /// The nominal platelet in the case's box, membrane refined with the grid (edge ≈ h):
-    /// extrapolated to h → 0.
+    /// The case's platelet (or the [`SECOND_ASPECT`] one) in the case's box, membrane
+    /// refined with the grid (edge ≈ h): extrapolated to h → 0 per aspect ratio.
     Resolution,
     /// Fixed h and membrane, growing box.
     Confinement,
@@ -303,7 +305,7 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
                 (80, 625, 2.5e-7, 1.0),
             ]
             .map(|(cells, vertices, dt, half_turns)| JefferyRun {
-                aspect: 0.7,
+                aspect: SECOND_ASPECT,
                 cells,
                 vertices,
                 dt,
@@ -504,7 +506,7 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
     // Grid convergence: per aspect ratio, the runs in the case's 10 µm box with the membrane
     // refined alongside the grid (edge ≈ h), extrapolated to h → 0 at first order.
     let mut ladders = Vec::new();
-    for aspect in [base.aspect, 0.7] {
+    for aspect in [base.aspect, SECOND_ASPECT] {
         let ladder_h: Vec<(f64, f64)> = results
             .iter()
             .filter(|r| {
