@@ -3,7 +3,8 @@
 //! RBC meshes, on the current rayon pool: the cost versus the spacing `h` and the vertex
 //! count `N` with the default quartic-patch surface ([`CASES`]), with the sextic patches
 //! ([`SEXTIC_CASES`]), with centred stencils instead of the adaptive ENO ones
-//! ([`CENTRED_CASES`]), and with ENO 3/3 instead of 5/3 ([`ENO33_CASES`]).
+//! ([`CENTRED_CASES`]), with ENO 3/3 instead of 5/3 ([`ENO33_CASES`]), and with the
+//! distance to the flat triangles ([`MESH_CASES`]).
 //!
 //! Each case is evaluated once to warm up (the model keeps its caches between
 //! evaluations), then repeated until `min_seconds` have passed and at least `min_reps`
@@ -47,11 +48,16 @@ pub const CENTRED_CASES: [(usize, Real); 4] =
 /// narrower), quartic patches: N = 1000 at the paper's h = 0.25 µm and at its mean edge.
 pub const ENO33_CASES: [(usize, Real); 2] = [(1000, 0.25), (1000, 0.395)];
 
+/// `(N, h in µm)` run with the distance to the flat triangles ([`LevelSetSurface::Mesh`],
+/// the paper's construction, ENO 5/3): the cheapest distance, so the row bounds what the
+/// ENO part alone costs (its forces do not converge, see [`LevelSetSurface::Mesh`]).
+pub const MESH_CASES: [(usize, Real); 1] = [(1000, 0.25)];
+
 /// One benchmark case: N, h (µm), surface, stencils, ENO orders (distance, `H`).
 pub type LevelSetCase = (usize, Real, LevelSetSurface, Stencil, (usize, usize));
 
-/// Runs [`CASES`] (quartic patches), [`SEXTIC_CASES`], [`CENTRED_CASES`] and
-/// [`ENO33_CASES`], each for at least 1 s and 5 evaluations.
+/// Runs [`CASES`] (quartic patches), [`SEXTIC_CASES`], [`CENTRED_CASES`], [`ENO33_CASES`]
+/// and [`MESH_CASES`], each for at least 1 s and 5 evaluations.
 pub fn bench_levelset() -> Table {
     let paper = (5, 3);
     let mut cases: Vec<LevelSetCase> = CASES
@@ -76,6 +82,11 @@ pub fn bench_levelset() -> Table {
         ENO33_CASES
             .iter()
             .map(|&(n, h)| (n, h, LevelSetSurface::Smooth, Stencil::Adaptive, (3, 3))),
+    );
+    cases.extend(
+        MESH_CASES
+            .iter()
+            .map(|&(n, h)| (n, h, LevelSetSurface::Mesh, Stencil::Adaptive, paper)),
     );
     bench_levelset_cases(&cases, 1.0, 5)
 }

@@ -26,21 +26,22 @@
 //! ladder (50–400 vertices at the fixed 32³ grid, with the cosine and Peskin kernels): the
 //! membrane refined alone, a diagnostic without a period criterion.
 //!
-//! Measured for S2/S1 = 0.7 (2026-12-17): the half period is +8.6, +7.7, +6.1, +6.0 % above
-//! Jeffery's on the ladder and extrapolates to +2.95 %; unlike the 0.47 platelet its aspect
-//! ratio changes by 5.6–6.2 % at every grid (the same moduli hold the thicker spheroid less
-//! well), so its 3 % shape criterion fails for a physical reason, not a resolution one, and
-//! the flatter 64³ → 80³ step (6.1 → 6.0 %) makes its extrapolation less certain than the
-//! 0.47 one.
+//! The 0.7 platelet has 4× the case's in-plane moduli ([`SECOND_ASPECT_STIFFNESS`]): with
+//! the case's its aspect ratio changed by 5.6–6.2 % at every grid of the ladder (the same
+//! moduli hold the thicker spheroid less well) and its period carried that deformation.
 //!
 //! Criteria: the platelet flips (θ falls by π within the time limit), keeps its shape (aspect
-//! ratio within 3 %), rotates rigidly (marker turn within 5 % of θ's), and the period within
-//! 3 % of Jeffery's (full) or the half period within 10 % (quick) — the issue's targets —
+//! ratio within 3 %), rotates rigidly (marker turn within 5 % of θ's), and, on the resolution
+//! ladder, the period within 3 % of Jeffery's (full) or the half period within 10 % (quick)
+//! — the issue's targets —
 //! and the fitted orbit's half period within 2 % of the measured one (the motion is a Jeffery
 //! orbit); the extrapolated half period within 3 % of Jeffery's, with the linear fit's
 //! residuals below 1 % (the first-order assumption holds over the ladder). The quick run
 //! also compares its half period with the full run's finest grid (within 10 %), as the
-//! tank-treading quick run does with its frequency.
+//! tank-treading quick run does with its frequency. The confinement and membrane studies
+//! (h = 0.3125 µm, coarser than the ladder) are diagnostics without a period criterion; the
+//! confinement one checks that the half period changes by at most 2 % from the 10 µm to the
+//! 20 µm box.
 
 use cellflow_core::coupling::Kernel;
 use serde_json::json;
@@ -54,6 +55,12 @@ const CASE_FILE: &str = "cases/platelet-flipping.toml";
 const SHEAR_RATE: f64 = 2000.0;
 /// S2/S1 of the second platelet of the full run's resolution ladder (the case's is 0.47).
 pub const SECOND_ASPECT: f64 = 0.7;
+/// Factor on the case's in-plane moduli (shear and local area) for the [`SECOND_ASPECT`]
+/// platelet. With the case's moduli the thicker spheroid is not rigid: at 40³ its aspect
+/// ratio changes by 5.7 % and the half period is +8.6 %; with 2× by 3.6 % (+6.8 %), 4×
+/// 2.0 % (+5.8 %), 8× 1.3 % (+5.7 %) — measured 2026-12-17, 160 vertices, one flip. From
+/// 4× on the period no longer depends on the stiffness, so the rest is the grid's.
+pub const SECOND_ASPECT_STIFFNESS: f64 = 4.0;
 /// Half period of the full run's finest grid (80³, 625 vertices; docs/validation/jeffery.json,
 /// "S2/S1 = 0.47, 80³: measured half period"), the reference of the quick run's
 /// resolution criterion.
@@ -79,6 +86,8 @@ pub struct JefferyRun {
     /// The delta kernel (`coupling.kernel`), `None` for the case file's (the paper's
     /// cosine kernel).
     pub kernel: Option<Kernel>,
+    /// Factor on the case file's shear and local-area moduli (1: the case's).
+    pub stiffness: f64,
 }
 
 /// The studies of the full run a [`JefferyRun`] belongs to.
@@ -146,6 +155,15 @@ pub fn run_platelet(j: JefferyRun) -> Result<JefferyResult, String> {
     if let Some(k) = j.kernel {
         overrides.push(format!("coupling.kernel=\"{}\"", k.name()));
     }
+    if j.stiffness != 1.0 {
+        for key in ["shear_modulus", "local_area_modulus"] {
+            let v = case_membrane_modulus(key)?;
+            overrides.push(format!(
+                "cells.0.membrane.{key}=\"{} uN/m\"",
+                v * j.stiffness
+            ));
+        }
+    }
     let every = ((t_j / 400.0 / j.dt).round() as u64).max(1);
     let run = run_shear_case(
         CASE,
@@ -194,6 +212,25 @@ pub fn run_platelet(j: JefferyRun) -> Result<JefferyResult, String> {
     })
 }
 
+/// The case file's in-plane modulus `cells[0].membrane.KEY` in µN/m.
+fn case_membrane_modulus(key: &str) -> Result<f64, String> {
+    let doc: toml::Value = toml::from_str(CASE).map_err(|e| format!("{CASE_FILE}: {e}"))?;
+    let text = doc
+        .get("cells")
+        .and_then(|c| c.get(0))
+        .and_then(|c| c.get("membrane"))
+        .and_then(|m| m.get(key))
+        .and_then(|v| v.as_str())
+        .ok_or_else(|| format!("{CASE_FILE}: cells[0].membrane.{key} is not a quantity string"))?;
+    let value = text
+        .strip_suffix(" uN/m")
+        .and_then(|v| v.trim().parse::<f64>().ok())
+        .ok_or_else(|| {
+            format!("{CASE_FILE}: cells[0].membrane.{key} = {text:?}: expected \"V uN/m\"")
+        })?;
+    Ok(value)
+}
+
 /// Least-squares fit of `y = y₀ + c x` to `(x, y)` samples: `(y₀, largest |residual|)`, or
 /// `None` with fewer than 3 samples or coincident `x`.
 pub fn first_order_extrapolation(samples: &[(f64, f64)]) -> Option<(f64, f64)> {
@@ -233,6 +270,7 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
         box_um: 10.0,
         study: Study::Resolution,
         kernel: None,
+        stiffness: 1.0,
     };
     // One flip on the coarse 100-vertex membrane at h = 0.3125 µm (S2/h = 1.5), in boxes of
     // 10, 15 and 20 µm: the confinement study.
@@ -297,11 +335,13 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
                 }),
         )
         .chain(
-            // The second aspect ratio on the same resolution ladder.
+            // The second aspect ratio on the same resolution ladder, with stiffer in-plane
+            // moduli (SECOND_ASPECT_STIFFNESS), whose spring modes limit Δt ≲ 2e-6 s/µm ×
+            // the edge (4× at 40³: 1e-6 s fails, 5e-7 s runs).
             [
-                (40, 160, 1e-6, 2.0),
-                (48, 230, 7e-7, 1.0),
-                (64, 400, 4e-7, 1.0),
+                (40, 160, 5e-7, 2.0),
+                (48, 230, 4e-7, 1.0),
+                (64, 400, 3e-7, 1.0),
                 (80, 625, 2.5e-7, 1.0),
             ]
             .map(|(cells, vertices, dt, half_turns)| JefferyRun {
@@ -310,6 +350,7 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
                 vertices,
                 dt,
                 half_turns,
+                stiffness: SECOND_ASPECT_STIFFNESS,
                 ..base
             }),
         )
@@ -326,6 +367,7 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
             "aspect_S2_over_S1": j.aspect, "grid": j.cells, "box_um": j.box_um,
             "h_um": j.box_um / j.cells as f64,
             "vertices": j.vertices, "dt_s": j.dt, "half_turns": j.half_turns,
+            "in_plane_moduli_factor": j.stiffness,
         })).collect::<Vec<_>>(),
     });
     let mut rows = Vec::new();
@@ -415,8 +457,10 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
             1.0,
             0.05,
         );
-        if j.study == Study::Membrane {
-            // A diagnostic study: its period enters the table and the note below.
+        if j.study != Study::Resolution {
+            // The membrane and confinement studies (at h = 0.3125 µm, coarser than the
+            // ladder) are diagnostics: their periods enter the table, the notes and, for the
+            // confinement, a criterion on the change with the box below.
         } else if j.half_turns >= 2.0 {
             report.check_rel(
                 format!("{tag}: period vs Jeffery"),
@@ -443,13 +487,18 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
         rows.push(vec![
             format!("{}", j.aspect),
             format!(
-                "{}³, {} µm box (h = {:.3} µm, S2/h = {:.1}){}",
+                "{}³, {} µm box (h = {:.3} µm, S2/h = {:.1}){}{}",
                 j.cells,
                 j.box_um,
                 h,
                 j.aspect * 1.0 / h,
                 j.kernel
-                    .map_or(String::new(), |k| format!(", kernel {}", k.name()))
+                    .map_or(String::new(), |k| format!(", kernel {}", k.name())),
+                if j.stiffness != 1.0 {
+                    format!(", in-plane moduli ×{}", j.stiffness)
+                } else {
+                    String::new()
+                }
             ),
             format!("{} / {:e}", j.vertices, j.dt),
             format!("{:.3}", res.jeffery * 1e3),
@@ -606,6 +655,18 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
         .filter(|r| r.run.study == Study::Confinement && r.half_period.is_finite())
         .map(|r| (r.run.box_um, 2.0 * r.half_period / r.jeffery - 1.0))
         .collect();
+    if let (Some(first), Some(last)) = (ladder.first(), ladder.last()) {
+        if ladder.len() >= 2 {
+            report.check_le(
+                format!(
+                    "confinement: change of the half period from the {} µm to the {} µm box",
+                    first.0, last.0
+                ),
+                ((1.0 + first.1) / (1.0 + last.1) - 1.0).abs(),
+                0.02,
+            );
+        }
+    }
     if ladder.len() >= 2 {
         report.notes.push(format!(
             "Confinement: in the 10 µm box the walls are 2.5 diameters from the platelet's \
@@ -788,7 +849,7 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
 
 #[cfg(test)]
 mod tests {
-    use super::first_order_extrapolation;
+    use super::{case_membrane_modulus, first_order_extrapolation};
 
     #[test]
     fn first_order_extrapolation_recovers_a_line_and_reports_the_residual() {
@@ -804,5 +865,14 @@ mod tests {
         assert!(r > 0.005, "{r}");
         assert!(first_order_extrapolation(&line[..2]).is_none());
         assert!(first_order_extrapolation(&[(1.0, 1.0); 3]).is_none());
+    }
+
+    #[test]
+    fn the_second_platelets_moduli_scale_the_case_files() {
+        // The case file's in-plane moduli, which SECOND_ASPECT_STIFFNESS multiplies.
+        assert_eq!(case_membrane_modulus("shear_modulus"), Ok(100.0));
+        assert_eq!(case_membrane_modulus("local_area_modulus"), Ok(100.0));
+        let e = case_membrane_modulus("no_such_modulus").unwrap_err();
+        assert!(e.contains("cells[0].membrane.no_such_modulus"), "{e}");
     }
 }
