@@ -242,29 +242,40 @@ struct Row {
     seconds: Real,
 }
 
-impl Row {
-    /// The row of `e` on a mesh of `n` vertices and mean edge `edge`, with its weak average
-    /// `weak` against the reference `weak_ref` and, for a level set, Jülicher's `j` and
-    /// `weak_j` on the same mesh.
-    #[allow(clippy::too_many_arguments)]
-    fn of(
-        shape: &'static str,
-        n: usize,
-        edge: Real,
-        e: &Evaluated,
-        nodal: Option<Real>,
-        weak: &[Real],
-        weak_ref: &[Real],
-        julicher: Option<(&Evaluated, &[Real])>,
-    ) -> Row {
+/// The rows of one mesh: its shape, size and mean edge, the smoother of its vertices, the
+/// reference weak density at its vertices and, where known, the exact nodal density.
+struct MeshRows<'a> {
+    shape: &'static str,
+    n: usize,
+    edge: Real,
+    x: &'a [Vec3],
+    area: &'a [Real],
+    smoother: Smoother<'a>,
+    weak_ref: Vec<Real>,
+    exact: Option<Vec<Real>>,
+}
+
+impl MeshRows<'_> {
+    /// The weak (smoothed) normal density of `e` at the vertices.
+    fn weak(&self, e: &Evaluated) -> Vec<Real> {
+        self.smoother.densities(self.x, &e.normal, self.area)
+    }
+
+    /// The row of `e`, whose weak density is `weak`, and for a level set the differences
+    /// from Jülicher's `j` (weak density `weak_j`) on the same mesh.
+    fn row(&self, e: &Evaluated, weak: &[Real], julicher: Option<(&Evaluated, &[Real])>) -> Row {
+        let nodal = self.exact.as_ref().map(|exact| {
+            let d: Vec<Real> = e.normal.iter().zip(self.area).map(|(s, a)| s / a).collect();
+            rel_diff(&d, exact)
+        });
         Row {
-            shape,
-            n,
+            shape: self.shape,
+            n: self.n,
             label: e.label.clone(),
             spacing: e.spacing,
-            edge,
+            edge: self.edge,
             nodal,
-            weak: rel_diff(weak, weak_ref),
+            weak: rel_diff(weak, &self.weak_ref),
             vs_julicher: julicher.map(|(j, weak_j)| versus_julicher(e, j, weak, weak_j)),
             seconds: e.seconds,
         }
@@ -319,38 +330,23 @@ fn ellipsoid_rows(ns: &[usize], rows: &mut Vec<Row>) -> Result<Real, String> {
         }
         let exact: Vec<Real> = x.iter().map(|&p| exact_density_321(p)).collect();
         let exact_forces: Vec<Real> = exact.iter().zip(&g.area).map(|(f, a)| f * a).collect();
-        let sm = Smoother::new(x, SIGMA_ELLIPSOID);
-        let weak_ref = sm.densities(x, &exact_forces, &g.area);
-        let edge = mean_edge_length(&mesh);
-        let nodal = |e: &Evaluated| {
-            let d: Vec<Real> = e.normal.iter().zip(&g.area).map(|(s, a)| s / a).collect();
-            rel_diff(&d, &exact)
+        let smoother = Smoother::new(x, SIGMA_ELLIPSOID);
+        let m = MeshRows {
+            shape: SHAPE,
+            n,
+            edge: mean_edge_length(&mesh),
+            x,
+            area: &g.area,
+            weak_ref: smoother.densities(x, &exact_forces, &g.area),
+            smoother,
+            exact: Some(exact),
         };
         let j = g.julicher();
-        let weak_j = sm.densities(x, &j.normal, &g.area);
-        rows.push(Row::of(
-            SHAPE,
-            n,
-            edge,
-            &j,
-            Some(nodal(&j)),
-            &weak_j,
-            &weak_ref,
-            None,
-        ));
+        let weak_j = m.weak(&j);
+        rows.push(m.row(&j, &weak_j, None));
         for (surface, orders) in VARIANTS {
-            let e = g.level_set(surface, edge, orders)?;
-            let weak = sm.densities(x, &e.normal, &g.area);
-            rows.push(Row::of(
-                SHAPE,
-                n,
-                edge,
-                &e,
-                Some(nodal(&e)),
-                &weak,
-                &weak_ref,
-                Some((&j, &weak_j)),
-            ));
+            let e = g.level_set(surface, m.edge, orders)?;
+            rows.push(m.row(&e, &m.weak(&e), Some((&j, &weak_j))));
         }
     }
     Ok(off_surface)
@@ -381,30 +377,27 @@ fn rbc_rows(
         let mesh = generate::evans_fung_rbc(n, EvansFung::default()).map_err(|e| e.to_string())?;
         let g = Geometry::new(&mesh);
         let x = mesh.vertices();
-        let weak_ref = smr.densities(x, sr, ar);
-        let sm = Smoother::new(x, SIGMA_RBC);
-        let edge = mean_edge_length(&mesh);
+        let m = MeshRows {
+            shape: SHAPE,
+            n,
+            edge: mean_edge_length(&mesh),
+            x,
+            area: &g.area,
+            smoother: Smoother::new(x, SIGMA_RBC),
+            weak_ref: smr.densities(x, sr, ar),
+            exact: None,
+        };
         let j = g.julicher();
-        let weak_j = sm.densities(x, &j.normal, &g.area);
-        rows.push(Row::of(SHAPE, n, edge, &j, None, &weak_j, &weak_ref, None));
-        let mut spacings = vec![edge];
+        let weak_j = m.weak(&j);
+        rows.push(m.row(&j, &weak_j, None));
+        let mut spacings = vec![m.edge];
         if k == 0 {
             spacings.extend(paper_h);
         }
         for &h in &spacings {
             for (surface, orders) in VARIANTS {
                 let e = g.level_set(surface, h, orders)?;
-                let weak = sm.densities(x, &e.normal, &g.area);
-                rows.push(Row::of(
-                    SHAPE,
-                    n,
-                    edge,
-                    &e,
-                    None,
-                    &weak,
-                    &weak_ref,
-                    Some((&j, &weak_j)),
-                ));
+                rows.push(m.row(&e, &m.weak(&e), Some((&j, &weak_j))));
             }
         }
     }

@@ -44,6 +44,7 @@
 //! 20 µm box.
 
 use cellflow_core::coupling::Kernel;
+use cellflow_io::units::{parse_quantity, Dim};
 use serde_json::json;
 
 use crate::keller_skalak::{fit_jeffery_rates, jeffery_angle, jeffery_period, JefferyRates};
@@ -156,13 +157,7 @@ pub fn run_platelet(j: JefferyRun) -> Result<JefferyResult, String> {
         overrides.push(format!("coupling.kernel=\"{}\"", k.name()));
     }
     if j.stiffness != 1.0 {
-        for key in ["shear_modulus", "local_area_modulus"] {
-            let v = case_membrane_modulus(key)?;
-            overrides.push(format!(
-                "cells.0.membrane.{key}=\"{} uN/m\"",
-                v * j.stiffness
-            ));
-        }
+        overrides.extend(stiffness_overrides(j.stiffness)?);
     }
     let every = ((t_j / 400.0 / j.dt).round() as u64).max(1);
     let run = run_shear_case(
@@ -212,23 +207,25 @@ pub fn run_platelet(j: JefferyRun) -> Result<JefferyResult, String> {
     })
 }
 
-/// The case file's in-plane modulus `cells[0].membrane.KEY` in µN/m.
-fn case_membrane_modulus(key: &str) -> Result<f64, String> {
+/// The overrides that multiply the case file's in-plane moduli (`cells[0].membrane.
+/// shear_modulus` and `local_area_modulus`) by `factor`, in SI.
+fn stiffness_overrides(factor: f64) -> Result<Vec<String>, String> {
     let doc: toml::Value = toml::from_str(CASE).map_err(|e| format!("{CASE_FILE}: {e}"))?;
-    let text = doc
-        .get("cells")
-        .and_then(|c| c.get(0))
-        .and_then(|c| c.get("membrane"))
-        .and_then(|m| m.get(key))
-        .and_then(|v| v.as_str())
-        .ok_or_else(|| format!("{CASE_FILE}: cells[0].membrane.{key} is not a quantity string"))?;
-    let value = text
-        .strip_suffix(" uN/m")
-        .and_then(|v| v.trim().parse::<f64>().ok())
-        .ok_or_else(|| {
-            format!("{CASE_FILE}: cells[0].membrane.{key} = {text:?}: expected \"V uN/m\"")
-        })?;
-    Ok(value)
+    ["shear_modulus", "local_area_modulus"]
+        .iter()
+        .map(|key| {
+            let what = format!("{CASE_FILE}: cells[0].membrane.{key}");
+            let text = doc
+                .get("cells")
+                .and_then(|c| c.get(0))
+                .and_then(|c| c.get("membrane"))
+                .and_then(|m| m.get(key))
+                .and_then(|v| v.as_str())
+                .ok_or_else(|| format!("{what} is not a quantity string"))?;
+            let si = parse_quantity(text, Dim::TENSION).map_err(|e| format!("{what}: {e}"))?;
+            Ok(format!("cells.0.membrane.{key}=\"{} N/m\"", si * factor))
+        })
+        .collect()
 }
 
 /// Least-squares fit of `y = y₀ + c x` to `(x, y)` samples: `(y₀, largest |residual|)`, or
@@ -849,7 +846,8 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
 
 #[cfg(test)]
 mod tests {
-    use super::{case_membrane_modulus, first_order_extrapolation};
+    use super::{first_order_extrapolation, stiffness_overrides, CASE, CASE_FILE};
+    use cellflow_io::config::parse_case_in;
 
     #[test]
     fn first_order_extrapolation_recovers_a_line_and_reports_the_residual() {
@@ -869,10 +867,20 @@ mod tests {
 
     #[test]
     fn the_second_platelets_moduli_scale_the_case_files() {
-        // The case file's in-plane moduli, which SECOND_ASPECT_STIFFNESS multiplies.
-        assert_eq!(case_membrane_modulus("shear_modulus"), Ok(100.0));
-        assert_eq!(case_membrane_modulus("local_area_modulus"), Ok(100.0));
-        let e = case_membrane_modulus("no_such_modulus").unwrap_err();
-        assert!(e.contains("cells[0].membrane.no_such_modulus"), "{e}");
+        // The resolved case with the overrides has 4× the case file's in-plane moduli and
+        // the same bending modulus.
+        let resolve = |overrides: &[String]| {
+            parse_case_in(CASE, CASE_FILE, overrides, None)
+                .unwrap()
+                .cells[0]
+                .parameters
+                .clone()
+        };
+        let base = resolve(&[]);
+        let stiff = resolve(&stiffness_overrides(4.0).unwrap());
+        let ratio = |a: f64, b: f64| b / a;
+        assert!((ratio(base.shear_modulus, stiff.shear_modulus) - 4.0).abs() < 1e-12);
+        assert!((ratio(base.local_area_modulus, stiff.local_area_modulus) - 4.0).abs() < 1e-12);
+        assert_eq!(base.bending_modulus, stiff.bending_modulus);
     }
 }
