@@ -139,3 +139,108 @@ fn projection_leaves_discrete_divergence_at_round_off_all_topologies() {
         }
     }
 }
+
+/// The coupling's rigid-body constraint relies on the step being affine in its force:
+/// `step(s, f₀ + f) − step(s, f₀)` equals `linear_response(f)` (velocity and pressure) to
+/// round-off, on every topology, with moving walls, both viscous schemes and both pressure
+/// updates, and `D δu = 0`.
+#[test]
+fn linear_response_is_the_steps_dependence_on_its_force() {
+    use cellflow_core::field::Field;
+    use cellflow_core::fluid::{PressureUpdate, ViscousScheme};
+    use cellflow_core::grid::Center;
+    use Topology::*;
+    for (topo, viscous, pressure) in [
+        (
+            [Periodic, Periodic, Periodic],
+            ViscousScheme::CrankNicolson,
+            PressureUpdate::Standard,
+        ),
+        (
+            [Periodic, Bounded, Periodic],
+            ViscousScheme::BackwardEuler,
+            PressureUpdate::Rotational,
+        ),
+        (
+            [Bounded, Bounded, Bounded],
+            ViscousScheme::CrankNicolson,
+            PressureUpdate::Rotational,
+        ),
+    ] {
+        let g = Grid::new([12, 10, 8], [1.0, 1.1, 0.9], [0.0; 3], topo).unwrap();
+        let mut bc = FluidBoundaries::no_slip(&g);
+        bc.set_wall_velocity(Axis::Y, Side::High, Vec3::new(1.0, 0.0, 0.3))
+            .ok();
+        let mut solver = FluidSolver::new(
+            g.clone(),
+            bc,
+            FluidParams {
+                reynolds: 5.0,
+                viscous,
+                pressure,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let mut s = FluidState::at_rest(&g);
+        s.u.x.fill_with(&g, |p| (7.0 * p.y).sin() + p.z * p.x);
+        s.u.y.fill_with(&g, |p| (5.0 * p.x).cos() * p.z);
+        s.u.z.fill_with(&g, |p| (3.0 * p.x + p.y).sin());
+        solver.prepare(&mut s);
+        solver.step(&mut s, None, 0.01).unwrap();
+        let mut f0 = MacVector::zeros(&g);
+        f0.x.fill_with(&g, |p| (4.0 * p.y).cos());
+        let mut f = MacVector::zeros(&g);
+        f.x.fill_with(&g, |p| {
+            30.0 * (-20.0 * (p - Vec3::splat(0.5)).length_squared()).exp()
+        });
+        f.y.fill_with(&g, |p| 10.0 * (3.0 * p.z).sin() * p.x);
+        f.z.fill_with(&g, |p| {
+            -20.0 * (-10.0 * (p - Vec3::splat(0.4)).length_squared()).exp()
+        });
+        let mut sum = f0.clone();
+        for (a, b) in [
+            (sum.x.data_mut(), f.x.data()),
+            (sum.y.data_mut(), f.y.data()),
+            (sum.z.data_mut(), f.z.data()),
+        ] {
+            a.iter_mut().zip(b).for_each(|(a, b)| *a += b);
+        }
+        let (mut a, mut b) = (s.clone(), s.clone());
+        solver.step(&mut a, Some(&f0), 0.02).unwrap();
+        solver.step(&mut b, Some(&sum), 0.02).unwrap();
+        let mut du = MacVector::zeros(&g);
+        let mut dp: Field<Center> = Field::zeros(&g);
+        solver.linear_response(&f, 0.02, &mut du, &mut dp).unwrap();
+        let (mut err_u, mut scale_u) = (0.0_f64, 0.0_f64);
+        for (x, (y, z)) in [
+            (a.u.x.data(), (b.u.x.data(), du.x.data())),
+            (a.u.y.data(), (b.u.y.data(), du.y.data())),
+            (a.u.z.data(), (b.u.z.data(), du.z.data())),
+        ] {
+            for ((x, y), z) in x.iter().zip(y).zip(z) {
+                err_u = err_u.max((y - x - z).abs());
+                scale_u = scale_u.max(z.abs());
+            }
+        }
+        let (mut err_p, mut scale_p) = (0.0_f64, 0.0_f64);
+        a.p.for_each_interior(|i, j, k, x| {
+            let d = dp.get(i, j, k);
+            err_p = err_p.max((b.p.get(i, j, k) - x - d).abs());
+            scale_p = scale_p.max(d.abs());
+        });
+        assert!(scale_u > 1e-3 && scale_p > 1e-3, "{topo:?}: no response");
+        assert!(
+            err_u <= 1e-11 * scale_u && err_p <= 1e-10 * scale_p,
+            "{topo:?} {viscous:?} {pressure:?}: |step difference − response| = {err_u:.2e} \
+             (of {scale_u:.2e}) in u, {err_p:.2e} (of {scale_p:.2e}) in p"
+        );
+        let mut div: Field<Center> = Field::zeros(&g);
+        cellflow_core::ops::stencil::divergence(&g, &du, &mut div);
+        assert!(
+            div.max_abs() <= 1e-11 * scale_u / g.h()[0],
+            "{topo:?}: D δu = {:.2e}",
+            div.max_abs()
+        );
+    }
+}

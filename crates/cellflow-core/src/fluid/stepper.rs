@@ -188,6 +188,8 @@ pub struct FluidSolver {
     div: Field<Center>,
     buf_r: Vec<Real>,
     buf_x: Vec<Real>,
+    /// The same walls at rest: the boundary conditions of [`FluidSolver::linear_response`].
+    bc_rest: FluidBoundaries,
 }
 
 impl std::fmt::Debug for FluidSolver {
@@ -263,6 +265,7 @@ impl FluidSolver {
             div: Field::zeros(&grid),
             buf_r: vec![0.0; maxlen],
             buf_x: vec![0.0; maxlen],
+            bc_rest: FluidBoundaries::no_slip(&grid),
             grid,
             bc,
             params,
@@ -467,6 +470,116 @@ impl FluidSolver {
             helmholtz_iterations: hit,
             poisson_iterations: pstats.iterations,
         })
+    }
+}
+
+impl FluidSolver {
+    /// The linear part of [`FluidSolver::step`]: the velocity and pressure changes
+    /// `(δu, δp)` that adding the face force `f` to a step of size `dt` makes, from any
+    /// state (the step is affine in its force, and the advection term is explicit):
+    ///
+    /// ```text
+    /// (I − αL) δu# = Δt f          (walls at rest, α = Δtν/2 or Δtν as in the step)
+    /// L δφ = D δu# / Δt,  δu = δu# − Δt G δφ,  δp = δφ (− (α/Δt) D δu# rotational)
+    /// ```
+    ///
+    /// so `step(s, f₀ + f) = step(s, f₀) + (δu, δp)` to round-off (tested in
+    /// `tests/analytic_fluid_steady.rs`), and `D δu = 0`. **Overwrites** `du` (ghosts
+    /// filled, walls at rest) and `dp` (ghosts filled). One Helmholtz solve per component
+    /// and one Poisson solve: the rigid-body constraint of the coupling applies it once per
+    /// Krylov iteration.
+    pub fn linear_response(
+        &mut self,
+        f: &MacVector,
+        dt: Real,
+        du: &mut MacVector,
+        dp: &mut Field<Center>,
+    ) -> Result<(), SolveError> {
+        let grid = &self.grid;
+        let nu = 1.0 / self.params.reynolds;
+        let alpha = match self.params.viscous {
+            ViscousScheme::CrankNicolson => 0.5 * dt * nu,
+            ViscousScheme::BackwardEuler => dt * nu,
+        };
+        for (r, s) in [
+            (self.rhs.x.data_mut(), f.x.data()),
+            (self.rhs.y.data_mut(), f.y.data()),
+            (self.rhs.z.data_mut(), f.z.data()),
+        ] {
+            r.par_iter_mut()
+                .zip(s.par_iter())
+                .for_each(|(r, s)| *r = dt * s);
+        }
+        du.clear();
+        solve_into(
+            &mut *self.helmholtz[0],
+            &self.specs[0],
+            1.0,
+            -alpha,
+            &self.rhs.x,
+            &mut du.x,
+            &mut self.buf_r,
+            &mut self.buf_x,
+        )?;
+        solve_into(
+            &mut *self.helmholtz[1],
+            &self.specs[1],
+            1.0,
+            -alpha,
+            &self.rhs.y,
+            &mut du.y,
+            &mut self.buf_r,
+            &mut self.buf_x,
+        )?;
+        solve_into(
+            &mut *self.helmholtz[2],
+            &self.specs[2],
+            1.0,
+            -alpha,
+            &self.rhs.z,
+            &mut du.z,
+            &mut self.buf_r,
+            &mut self.buf_x,
+        )?;
+        fill_ghosts_velocity(grid, &self.bc_rest, du);
+        divergence(grid, du, &mut self.div);
+        let inv_dt = 1.0 / dt;
+        let n = self.pspec.len();
+        self.div
+            .gather_box([0; 3], self.pspec.dims(), &mut self.buf_r[..n]);
+        self.buf_r[..n].par_iter_mut().for_each(|v| *v *= inv_dt);
+        if self.poisson.prefers_in_place() {
+            self.poisson
+                .solve_in_place(0.0, 1.0, &mut self.buf_r[..n])?;
+            self.phi
+                .scatter_box([0; 3], self.pspec.dims(), &self.buf_r[..n]);
+        } else {
+            self.buf_x[..n].iter_mut().for_each(|v| *v = 0.0);
+            self.poisson
+                .solve(0.0, 1.0, &self.buf_r[..n], &mut self.buf_x[..n])?;
+            self.phi
+                .scatter_box([0; 3], self.pspec.dims(), &self.buf_x[..n]);
+        }
+        fill_ghosts_center(grid, &mut self.phi);
+        add_gradient(grid, &self.phi, -dt, du);
+        let rot = if self.params.pressure == PressureUpdate::Rotational {
+            -alpha / dt
+        } else {
+            0.0
+        };
+        {
+            let phi = &self.phi;
+            let div = &self.div;
+            par_rows(grid, dp, |j, k, i0, row| {
+                let b = phi.idx(i0, j, k);
+                for (q, v) in row.iter_mut().enumerate() {
+                    *v = phi.data()[b + q] + rot * div.data()[b + q];
+                }
+            });
+        }
+        fill_ghosts_velocity(grid, &self.bc_rest, du);
+        fill_ghosts_center(grid, dp);
+        Ok(())
     }
 }
 
