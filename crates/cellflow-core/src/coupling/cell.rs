@@ -54,6 +54,11 @@ pub trait CellMechanics: Send + Sync + std::fmt::Debug {
     fn add_stiffness(&self, x: &[Vec3], k: &mut BlockStiffness) {
         let _ = (x, k);
     }
+    /// The rigid body, when the cell is rigid ([`super::rigid`]): the coupled step then
+    /// moves it by the rigid-body constraint instead of its scheme's solid step.
+    fn rigid(&self) -> Option<&super::rigid::RigidBody> {
+        None
+    }
 }
 
 /// A [`MembraneModel`] (µm, pN) seen in solver units.

@@ -11,6 +11,8 @@
 //!   adapter of a physical [`crate::membrane::model::MembraneModel`];
 //! * [`forcing`]: the active-forcing hook (extra membrane and fluid point forces per step)
 //!   and the force- and torque-free bacterial propulsion model;
+//! * [`rigid`]: rigid cells (body model, pose, inertia) for the rigid-body constraint;
+//! * [`gmres`]: restarted flexible GMRES for linear systems given by their action;
 //! * [`contact`]: short-range cell–cell and cell–wall repulsion through cell lists;
 //! * [`stepper`]: the coupled step — DLM-IE (default), the paper's literal scheme, explicit IB.
 //! * [`stability`]: the measured time-step bound of a set-up (tangent-map power iteration).
@@ -18,10 +20,12 @@
 pub mod cell;
 pub mod contact;
 pub mod forcing;
+pub mod gmres;
 pub mod health;
 pub mod kernel;
 pub mod newton;
 pub mod precond;
+pub mod rigid;
 pub mod stability;
 pub mod stepper;
 pub mod transfer;
@@ -31,6 +35,7 @@ pub use contact::{Contact, ContactParams, ContactStats};
 pub use forcing::{ActiveForcing, BodyFrame, Propulsion, PropulsionParams};
 pub use kernel::Kernel;
 pub use newton::{NewtonKrylov, NewtonOptions, NewtonStats};
+pub use rigid::{Pose, RigidBody, RigidMotion};
 pub use stepper::{
     CellState, CoupledSolver, CoupledState, CoupledStepStats, CouplingError, CouplingParams,
     CouplingScheme,

@@ -67,11 +67,15 @@
 //! **Slip monitor** (every scheme): `‖Uⁿ⁺¹ − I(Xⁿ⁺¹)uⁿ⁺¹‖ / ‖Uⁿ⁺¹‖` (RMS over the vertices
 //! of all cells), `U = (Xⁿ⁺¹ − Xⁿ)/Δt`; choose Δt so it stays ≤ 1 %.
 
+mod rigid_constraint;
 mod stages;
+
+use rigid_constraint::RigidConstraint;
 
 use super::cell::CellMechanics;
 use super::contact::{Contact, ContactStats};
 use super::forcing::ActiveForcing;
+use super::gmres::GmresOptions;
 use super::kernel::Kernel;
 use super::newton::{NewtonFailure, NewtonKrylov, NewtonOptions};
 use super::precond::StiffnessPreconditioner;
@@ -134,6 +138,11 @@ pub struct CouplingParams {
     pub newton: NewtonOptions,
     /// Largest vertex displacement per step, in grid spacings, before the step is refused.
     pub max_displacement: Real,
+    /// GMRES options of the rigid-body constraint (rigid cells only).
+    pub rigid: GmresOptions,
+    /// Smallest distance between the constraint points of a rigid cell, in grid spacings
+    /// (a subset of its vertices; 0: every vertex).
+    pub rigid_spacing: Real,
 }
 
 impl Default for CouplingParams {
@@ -153,6 +162,13 @@ impl CouplingParams {
             extrapolate: true,
             newton: NewtonOptions::default(),
             max_displacement: 1.5,
+            rigid: GmresOptions {
+                rtol: 1e-8,
+                atol: 0.0,
+                restart: 50,
+                max_iterations: 300,
+            },
+            rigid_spacing: 1.3,
         }
     }
     /// The paper's literal scheme (`c = 1`, `Λ* = Λⁿ`, `ρ_r = 1.18`).
@@ -198,6 +214,18 @@ impl CouplingParams {
             return Err(BuildError::invalid(
                 "coupling.newton_tolerance",
                 "must be positive",
+            ));
+        }
+        if !(self.rigid.rtol.is_finite() && self.rigid.rtol > 0.0 && self.rigid.rtol < 1.0) {
+            return Err(BuildError::invalid(
+                "coupling.rigid_tolerance",
+                format!("must be in (0, 1), got {}", self.rigid.rtol),
+            ));
+        }
+        if !(self.rigid_spacing.is_finite() && self.rigid_spacing >= 0.0) {
+            return Err(BuildError::invalid(
+                "coupling.rigid_spacing",
+                format!("must be ≥ 0, got {}", self.rigid_spacing),
             ));
         }
         if !(self.max_displacement.is_finite() && self.max_displacement > 0.0) {
@@ -266,6 +294,12 @@ pub struct CoupledStepStats {
     pub contact: ContactStats,
     /// Wall-clock seconds of the contact evaluation (part of `seconds[2]`).
     pub contact_seconds: Real,
+    /// GMRES iterations of the rigid-body constraint (0 without rigid cells).
+    pub rigid_iterations: usize,
+    /// Its final relative residual.
+    pub rigid_residual: Real,
+    /// Wall-clock seconds of the rigid-body constraint (part of `seconds[1]`).
+    pub rigid_seconds: Real,
 }
 
 /// Why a coupled step failed.
@@ -327,6 +361,19 @@ pub enum CouplingError {
         /// The point and why.
         error: PlacementError,
     },
+    /// The rigid-body constraint did not converge.
+    #[error(
+        "rigid cells (first: cell {cell}): the rigid-body constraint did not converge: relative \
+         residual {residual:.3e} after {iterations} GMRES iterations"
+    )]
+    Rigid {
+        /// The first rigid cell.
+        cell: usize,
+        /// GMRES iterations.
+        iterations: usize,
+        /// Relative residual reached.
+        residual: Real,
+    },
     /// The fluid step failed.
     #[error("fluid step: {0}")]
     Fluid(#[from] SolveError),
@@ -359,6 +406,8 @@ struct Work {
     non_finite: Option<usize>,
     /// Whether the cell has an active forcing this step.
     forced: bool,
+    /// Whether the cell is rigid (moved by the rigid-body constraint, stage 2b).
+    rigid: bool,
     /// The cell's share `(ΣΛ*, Σ X × Λ*)` of the net force and torque.
     net: (Vec3, Vec3),
     /// Per-cell slip sums `(Σ|U − Iu|², Σ|U|²)` of the last step.
@@ -384,6 +433,10 @@ pub struct CoupledSolver {
     forcing_dirty: bool,
     work: Vec<Work>,
     contact: Option<Contact>,
+    /// The rigid cells' constraint (`None` without rigid cells).
+    rigid: Option<RigidConstraint>,
+    /// An empty stencil set (the rigid cells' share of the DLM correction).
+    no_stencils: Stencils,
 }
 
 fn max_disp(a: &[Vec3], b: &[Vec3], h: Real) -> (usize, Real) {
@@ -431,10 +484,19 @@ impl CoupledSolver {
             .map(|c| Work {
                 precond: c
                     .stiffness_pairs()
+                    .filter(|_| c.rigid().is_none())
                     .map(|e| StiffnessPreconditioner::new(c.vertex_count(), e)),
+                rigid: c.rigid().is_some(),
                 ..Default::default()
             })
             .collect();
+        let rigid = RigidConstraint::new(
+            &cells,
+            &grid,
+            params.density_ratio,
+            params.rigid,
+            params.rigid_spacing,
+        );
         Ok(CoupledSolver {
             forcings: cells.iter().map(|_| None).collect(),
             transfer: Transfer::new(&grid, params.kernel),
@@ -448,6 +510,8 @@ impl CoupledSolver {
             newton: NewtonKrylov::new(params.newton),
             work,
             contact: None,
+            rigid,
+            no_stencils: Stencils::new(),
         })
     }
 
@@ -587,6 +651,18 @@ impl CoupledSolver {
                     vertex: k,
                     quantity: "initial elastic force",
                 });
+            }
+            if let Some(b) = self.cells[c].rigid() {
+                // The positions must be a rigid image of the body's shape; its multiplier
+                // starts at zero (the constraint determines it in the first step).
+                let err = b.rigidity_error(&x);
+                if !(err <= 1e-9 * b.radius().max(Real::MIN_POSITIVE)) {
+                    return Err(CouplingError::State(format!(
+                        "cell {c}: rigid, but its positions are not a rigid motion of its shape \
+                         (largest deviation {err:.3e})"
+                    )));
+                }
+                f.iter_mut().for_each(|v| *v = Vec3::ZERO);
             }
             cells.push(CellState {
                 x_prev: x.clone(),

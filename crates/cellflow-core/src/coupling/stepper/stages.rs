@@ -5,6 +5,7 @@
 //! |---|---|---|
 //! | 1 | [`CoupledSolver::predict`] | contact at `Xⁿ`; per cell the predictor nodal force (IB: `F(Xⁿ) + F^a + F^c`; DLM: `Λ*`), kernel weights at `Xⁿ`, active point forces; all spread onto the face force |
 //! | 2 | [`CoupledSolver::advance_fluid`] | the projection step with that force → `u*`, `pⁿ⁺¹`; the force field cleared where written |
+//! | 2b | [`CoupledSolver::constrain_rigid`] | rigid cells: `ΔΛ`, `(U, ω)` from the rigid-body constraint, `u ← u* + A S ΔΛ`, `Xⁿ⁺¹` rigidly (`rigid_constraint.rs`) |
 //! | 3 | [`CoupledSolver::solve_solid`] | `Xⁿ⁺¹` and `Λⁿ⁺¹`: IB moves with `I(Xⁿ)u*`, DLM solves `G(X) = 0` by Newton–Krylov |
 //! | 4 | [`CoupledSolver::correct`] | displacement check; DLM: `uⁿ⁺¹ = u* + Δt S(Xⁿ⁺¹)(Λⁿ⁺¹ − Λ*)` |
 //! | 5 | [`CoupledSolver::finish`] | slip `‖U − I(Xⁿ⁺¹)uⁿ⁺¹‖/‖U‖`, commit `Xⁿ⁺¹`, `Λⁿ⁺¹`, stencils |
@@ -62,6 +63,8 @@ impl CoupledSolver {
         let t_predict = t0.elapsed().as_secs_f64();
         let t_clear = self.advance_fluid(state, dt, &mut stats)?;
         let t2 = Instant::now();
+        self.constrain_rigid(state, dt, &mut stats)?;
+        stats.rigid_seconds = t2.elapsed().as_secs_f64();
         self.solve_solid(state, dt, &mut stats)?;
         stats.seconds[1] = t2.elapsed().as_secs_f64();
         let t3 = Instant::now();
@@ -106,6 +109,13 @@ impl CoupledSolver {
                 .for_each(|(c, ((w, cs), (mech, forcing)))| {
                     let n = cs.x.len();
                     w.lambda_star.resize(n, Vec3::ZERO);
+                    // A rigid cell's nodal forces reach the fluid through its multiplier
+                    // (stage 2b): its predictor is Λⁿ, its active forces are loads.
+                    let (rule, spread_active) = if w.rigid {
+                        (Predictor::Lagged, false)
+                    } else {
+                        (rule, spread_active)
+                    };
                     match rule {
                         Predictor::ElasticForce => {
                             w.lambda_star.iter_mut().for_each(|v| *v = Vec3::ZERO);
@@ -264,7 +274,28 @@ impl CoupledSolver {
         Ok(t_clear.elapsed().as_secs_f64())
     }
 
-    /// Stage 3: the new positions `Xⁿ⁺¹` and multipliers `Λⁿ⁺¹` of every cell.
+    /// Stage 2b: the rigid-body constraint of all rigid cells (none: nothing to do).
+    fn constrain_rigid(
+        &mut self,
+        state: &mut CoupledState,
+        dt: Real,
+        stats: &mut CoupledStepStats,
+    ) -> Result<(), CouplingError> {
+        let Some(rc) = self.rigid.as_mut() else {
+            return Ok(());
+        };
+        rc.solve(
+            &self.cells,
+            &mut self.fluid,
+            &self.transfer,
+            &mut self.work,
+            state,
+            dt,
+            stats,
+        )
+    }
+
+    /// Stage 3: the new positions `Xⁿ⁺¹` and multipliers `Λⁿ⁺¹` of every deformable cell.
     fn solve_solid(
         &mut self,
         state: &CoupledState,
@@ -288,6 +319,7 @@ impl CoupledSolver {
         self.work
             .par_iter_mut()
             .zip(state.cells.par_iter())
+            .filter(|(w, _)| !w.rigid)
             .for_each(|(w, cs)| {
                 let n = cs.x.len();
                 w.x_new.resize(n, Vec3::ZERO);
@@ -313,6 +345,9 @@ impl CoupledSolver {
     ) -> Result<(), CouplingError> {
         let h = self.h;
         for c in 0..self.cells.len() {
+            if self.work[c].rigid {
+                continue;
+            }
             let cs = &state.cells[c];
             let w = &mut self.work[c];
             let n = cs.x.len();
@@ -471,15 +506,23 @@ impl CoupledSolver {
             CouplingScheme::DlmIe | CouplingScheme::DlmPaper => {
                 // st_trial holds the stencils at Xⁿ⁺¹ (located after the solve); all cells
                 // in one slab-coloured pass.
-                self.work.par_iter_mut().for_each(|w| {
+                self.work.par_iter_mut().filter(|w| !w.rigid).for_each(|w| {
                     for k in 0..w.lambda_new.len() {
                         w.force[k] = dt * (w.lambda_new[k] - w.lambda_star[k]);
                     }
                 });
+                // Rigid cells' fluid correction was made in stage 2b.
                 let work = &self.work;
+                let none = &self.no_stencils;
                 self.transfer.spread_sets(
                     work.len(),
-                    |c| (&work[c].st_trial, work[c].force.as_slice()),
+                    |c| {
+                        if work[c].rigid {
+                            (none, &[][..])
+                        } else {
+                            (&work[c].st_trial, work[c].force.as_slice())
+                        }
+                    },
                     &mut state.fluid.u,
                 );
                 self.fluid.prepare(&mut state.fluid);
@@ -496,7 +539,7 @@ impl CoupledSolver {
         dt: Real,
         stats: &mut CoupledStepStats,
     ) -> Result<(), CouplingError> {
-        // DLM located Xⁿ⁺¹ after its solve; IB has not located them yet.
+        // DLM located Xⁿ⁺¹ after its solve; IB and the rigid constraint have not yet.
         let locate_new = self.params.scheme == CouplingScheme::Ib;
         {
             let transfer = &self.transfer;
@@ -505,7 +548,7 @@ impl CoupledSolver {
                 .par_iter_mut()
                 .zip(state.cells.par_iter())
                 .for_each(|(w, cs)| {
-                    if locate_new {
+                    if locate_new || w.rigid {
                         w.located = transfer.locate(&w.x_new, &mut w.st_trial).err();
                         if w.located.is_some() {
                             return;

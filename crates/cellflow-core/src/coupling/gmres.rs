@@ -1,0 +1,252 @@
+//! Restarted flexible GMRES for a linear system `A z = b` given by its action.
+//!
+//! Right preconditioning (Saad 1993, "A flexible inner–outer preconditioned GMRES"): the
+//! Arnoldi process builds an orthonormal basis `V` of the Krylov space of `A P⁻¹` by modified
+//! Gram–Schmidt, keeps `Z = P⁻¹V`, and the iterate `z = z₀ + Z y` minimises `‖b − A z‖₂` over
+//! it (Givens rotations on the Hessenberg matrix). Converged when
+//! `‖b − A z‖₂ ≤ max(rtol ‖b‖₂, atol)`; the residual norm is the Givens estimate, exact in
+//! exact arithmetic; it ends a cycle, and the true residual `b − A z` of the new iterate
+//! (one extra application of `A`) decides convergence. Restarted every `restart`
+//! iterations from the current iterate.
+//!
+//! Used by the rigid-body constraint of the coupled step ([`super::rigid`]), where one
+//! application of `A` is one linear fluid solve. The workspace is kept between solves.
+
+use crate::real::Real;
+
+/// Options of [`Gmres::solve`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GmresOptions {
+    /// Relative tolerance on `‖b − A z‖₂ / ‖b‖₂`.
+    pub rtol: Real,
+    /// Absolute tolerance on `‖b − A z‖₂`.
+    pub atol: Real,
+    /// Iterations between restarts.
+    pub restart: usize,
+    /// Iterations allowed in all.
+    pub max_iterations: usize,
+}
+
+impl Default for GmresOptions {
+    fn default() -> Self {
+        GmresOptions {
+            rtol: 1e-8,
+            atol: 0.0,
+            restart: 40,
+            max_iterations: 200,
+        }
+    }
+}
+
+/// What one solve did.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct GmresStats {
+    /// Iterations (applications of `A P⁻¹`).
+    pub iterations: usize,
+    /// Applications of `A` (iterations plus one per restart).
+    pub operator_applications: usize,
+    /// `‖b − A z‖₂` at the end.
+    pub residual: Real,
+    /// `‖b‖₂`.
+    pub rhs_norm: Real,
+    /// Whether the tolerance was met.
+    pub converged: bool,
+}
+
+/// The action `v ↦ A v` of a linear operator: **overwrites** its second argument.
+pub type LinearOperator<'a, E> = dyn FnMut(&[Real], &mut [Real]) -> Result<(), E> + 'a;
+
+/// Reusable workspace.
+#[derive(Debug, Clone, Default)]
+pub struct Gmres {
+    n: usize,
+    m: usize,
+    v: Vec<Vec<Real>>,
+    z: Vec<Vec<Real>>,
+    w: Vec<Real>,
+    hess: Vec<Real>,
+    cs: Vec<Real>,
+    sn: Vec<Real>,
+    g: Vec<Real>,
+    y: Vec<Real>,
+}
+
+fn dot(a: &[Real], b: &[Real]) -> Real {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+impl Gmres {
+    fn resize(&mut self, n: usize, m: usize) {
+        if self.n == n && self.m == m {
+            return;
+        }
+        self.n = n;
+        self.m = m;
+        self.v = vec![vec![0.0; n]; m + 1];
+        self.z = vec![vec![0.0; n]; m];
+        self.w = vec![0.0; n];
+        self.hess = vec![0.0; (m + 1) * m];
+        self.cs = vec![0.0; m];
+        self.sn = vec![0.0; m];
+        self.g = vec![0.0; m + 1];
+        self.y = vec![0.0; m];
+    }
+
+    /// Solves `A z = b` from the initial guess in `z` (overwritten with the iterate).
+    ///
+    /// `op(v, out)` **overwrites** `out` with `A v`; `pc(v, out)` overwrites `out` with
+    /// `P⁻¹ v`. `r0`, when given, is `b − A z` at the initial guess (saves one application
+    /// of `A` when the caller has it cheaply). An error of `op` ends the solve.
+    pub fn solve<E>(
+        &mut self,
+        options: &GmresOptions,
+        op: &mut LinearOperator<'_, E>,
+        pc: &mut dyn FnMut(&[Real], &mut [Real]),
+        b: &[Real],
+        r0: Option<&[Real]>,
+        z: &mut [Real],
+    ) -> Result<GmresStats, E> {
+        let n = b.len();
+        let m = options.restart.max(1);
+        self.resize(n, m);
+        let mut stats = GmresStats {
+            rhs_norm: dot(b, b).sqrt(),
+            ..Default::default()
+        };
+        let target = (options.rtol * stats.rhs_norm).max(options.atol);
+        let mut first = true;
+        loop {
+            // r = b − A z into v[0].
+            if first && r0.is_some() {
+                self.v[0].copy_from_slice(r0.unwrap_or(b));
+            } else {
+                op(z, &mut self.w)?;
+                stats.operator_applications += 1;
+                for i in 0..n {
+                    self.v[0][i] = b[i] - self.w[i];
+                }
+            }
+            first = false;
+            let beta = dot(&self.v[0], &self.v[0]).sqrt();
+            stats.residual = beta;
+            if beta <= target || !beta.is_finite() {
+                stats.converged = beta <= target;
+                return Ok(stats);
+            }
+            if stats.iterations >= options.max_iterations {
+                return Ok(stats);
+            }
+            self.v[0].iter_mut().for_each(|x| *x /= beta);
+            self.g.iter_mut().for_each(|x| *x = 0.0);
+            self.g[0] = beta;
+            let mut k = 0;
+            while k < m && stats.iterations < options.max_iterations {
+                pc(&self.v[k], &mut self.z[k]);
+                op(&self.z[k], &mut self.w)?;
+                stats.operator_applications += 1;
+                stats.iterations += 1;
+                // Modified Gram–Schmidt.
+                for i in 0..=k {
+                    let hik = dot(&self.w, &self.v[i]);
+                    self.hess[i * m + k] = hik;
+                    let vi = &self.v[i];
+                    self.w.iter_mut().zip(vi).for_each(|(w, v)| *w -= hik * v);
+                }
+                let hn = dot(&self.w, &self.w).sqrt();
+                self.hess[(k + 1) * m + k] = hn;
+                if hn > 0.0 {
+                    let (w, v) = (&self.w, &mut self.v[k + 1]);
+                    v.iter_mut().zip(w).for_each(|(v, w)| *v = w / hn);
+                }
+                // Apply the earlier rotations, then a new one that zeroes h[k+1][k].
+                for i in 0..k {
+                    let (a, c) = (self.hess[i * m + k], self.hess[(i + 1) * m + k]);
+                    self.hess[i * m + k] = self.cs[i] * a + self.sn[i] * c;
+                    self.hess[(i + 1) * m + k] = -self.sn[i] * a + self.cs[i] * c;
+                }
+                let (a, c) = (self.hess[k * m + k], self.hess[(k + 1) * m + k]);
+                let r = a.hypot(c);
+                let (cs, sn) = if r > 0.0 { (a / r, c / r) } else { (1.0, 0.0) };
+                self.cs[k] = cs;
+                self.sn[k] = sn;
+                self.hess[k * m + k] = r;
+                self.hess[(k + 1) * m + k] = 0.0;
+                self.g[k + 1] = -sn * self.g[k];
+                self.g[k] *= cs;
+                k += 1;
+                let est = self.g[k].abs();
+                if est <= target || hn == 0.0 {
+                    break;
+                }
+            }
+            // Back substitution H y = g, then z += Z y.
+            let y = &mut self.y[..k];
+            for i in (0..k).rev() {
+                let mut s = self.g[i];
+                for j in (i + 1)..k {
+                    s -= self.hess[i * m + j] * y[j];
+                }
+                y[i] = s / self.hess[i * m + i];
+            }
+            for (j, yj) in y.iter().enumerate() {
+                let zj = &self.z[j];
+                z.iter_mut().zip(zj).for_each(|(z, v)| *z += yj * v);
+            }
+            // The loop's head recomputes the true residual of the updated iterate.
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A non-symmetric, diagonally dominant tridiagonal system: converges to the tolerance,
+    /// and the iterate solves it.
+    #[test]
+    fn solves_a_nonsymmetric_tridiagonal_system_with_restarts() {
+        let n = 120;
+        let apply = |v: &[Real], out: &mut [Real]| {
+            for i in 0..n {
+                let mut s = 4.0 * v[i];
+                if i > 0 {
+                    s -= 1.3 * v[i - 1];
+                }
+                if i + 1 < n {
+                    s -= 0.7 * v[i + 1];
+                }
+                out[i] = s;
+            }
+        };
+        let b: Vec<Real> = (0..n).map(|i| ((i * 7) % 11) as Real - 5.0).collect();
+        let mut z = vec![0.0; n];
+        let mut g = Gmres::default();
+        let opts = GmresOptions {
+            rtol: 1e-10,
+            restart: 5,
+            ..Default::default()
+        };
+        let mut op = |v: &[Real], out: &mut [Real]| -> Result<(), ()> {
+            apply(v, out);
+            Ok(())
+        };
+        let mut pc = |v: &[Real], out: &mut [Real]| {
+            for i in 0..n {
+                out[i] = v[i] / 4.0;
+            }
+        };
+        let st = g.solve(&opts, &mut op, &mut pc, &b, None, &mut z).unwrap();
+        assert!(st.converged, "{st:?}");
+        let mut r = vec![0.0; n];
+        apply(&z, &mut r);
+        let err = r
+            .iter()
+            .zip(&b)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<Real>()
+            .sqrt();
+        let bn = b.iter().map(|x| x * x).sum::<Real>().sqrt();
+        assert!(err <= 1e-9 * bn, "residual {err:.3e} of {bn:.3e}, {st:?}");
+        assert!(st.iterations > 5, "should need a restart: {st:?}");
+    }
+}

@@ -1,0 +1,728 @@
+//! Stage 2b of the coupled step: the rigid-body constraint of every rigid cell, solved
+//! together (their hydrodynamic interaction is inside the fluid response).
+//!
+//! Unknowns, stacked per rigid cell `b`: the multiplier increment `ΔΛ_b` (3 per vertex) and
+//! `Y_b = (U_b, ω_b)`. With `N = I(Xⁿ) A S(Xⁿ)` (interpolated linear fluid response to
+//! spread nodal forces, [`crate::fluid::FluidSolver::linear_response`]), `K` the rigid
+//! velocity map, `D = diag(M_ex, J_ex)/Δt` (see [`crate::coupling::rigid`]):
+//!
+//! ```text
+//! [  N   −K ] [ΔΛ]   [ −I u*                          ]
+//! [ −Kᵀ  −D ] [ Y ] = [ KᵀΛ* − (F_ext, T_ext) − D Yⁿ   ]     (free body)
+//!              Y    =   Y_prescribed                         (prescribed body)
+//! ```
+//!
+//! The force and torque rows are scaled by `n₀` and `n₀/r_b` (`n₀` the mean self-mobility of
+//! a vertex, `r_b` the body radius) so that every row is a velocity. Solved by restarted
+//! flexible GMRES ([`crate::coupling::gmres`]); one iteration is one spreading, one linear
+//! fluid solve and one interpolation.
+//!
+//! **Preconditioner** (after Kallemov et al. 2016, §4): per body, the exact solve of the
+//! system above with `N` replaced by a dense approximation `Ñ` built once per shape and time
+//! step: the response of the grid to a unit point force at the domain centre `x_s`,
+//! `G(r)_{:,d} = I(x_s + r) A S(x_s) e_d` (three linear solves), gives
+//! `Ñ_ij = G(r_i − r_j)` over the body-frame vertices, symmetrised and Cholesky-factored
+//! (faer). The grid operator is nearly translation invariant and nearly isotropic (the
+//! kernels' grid dependence is a few per cent), so `Ñ` serves the body at any position and
+//! orientation (residuals are rotated into the body frame). The Schur complement
+//! `KᵀÑ⁻¹K + D` (6 × 6) is factored with it. Walls are not in `Ñ`; GMRES supplies them.
+//! `Ñ` depends only on the grid, kernel, time step and shape, so a restart rebuilds the
+//! same one (restarts stay bit-identical).
+
+use faer::linalg::solvers::Solve;
+use faer::{Mat, MatMut, Side};
+use glam::DMat3;
+use rayon::prelude::*;
+
+use super::{CoupledState, CoupledStepStats, CouplingError, Work};
+use crate::coupling::cell::CellMechanics;
+use crate::coupling::gmres::{Gmres, GmresOptions};
+use crate::coupling::rigid::{Pose, RigidBody, RigidMotion};
+use crate::coupling::transfer::{Stencils, Transfer};
+use crate::error::SolveError;
+use crate::field::{Field, MacVector};
+use crate::fluid::stepper::FluidSolver;
+use crate::grid::{Center, Topology};
+use crate::real::{Real, Vec3};
+
+/// One rigid cell in the stacked system.
+#[derive(Debug)]
+struct Entry {
+    cell: usize,
+    offset: usize,
+    /// The constraint points: vertex indices of the cell, and their count.
+    markers: Vec<u32>,
+    n: usize,
+    /// Their positions and kernel weights at Xⁿ.
+    xm: Vec<Vec3>,
+    st: Stencils,
+    shape: usize,
+    motion: RigidMotion,
+    /// Pose at Xⁿ, lever arms X_k − g, the rigid velocity of the last step, the external
+    /// force and torque of this step, the lab-frame excess inertia J_ex/Δt.
+    pose: Pose,
+    arm: Vec<Vec3>,
+    y_prev: (Vec3, Vec3),
+    ext: (Vec3, Vec3),
+    j_lab: DMat3,
+}
+
+/// The dense preconditioner of one shape.
+struct Shape {
+    reference: Vec<Vec3>,
+    radius: Real,
+    m_ex: Real,
+    j_ex: DMat3,
+    /// Built for this time step (bits).
+    dt_bits: Option<u64>,
+    llt: Option<faer::linalg::solvers::Llt<Real>>,
+    /// Ñ⁻¹K, 3n × 6, column-major.
+    c: Vec<Real>,
+    schur: Option<faer::linalg::solvers::Llt<Real>>,
+    /// Mean diagonal of Ñ (vertex self-mobility).
+    n0: Real,
+}
+
+impl std::fmt::Debug for Shape {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Shape")
+            .field("vertices", &self.reference.len())
+            .field("n0", &self.n0)
+            .finish()
+    }
+}
+
+/// Scratch of the operator (one per entry).
+#[derive(Debug, Default)]
+struct Scratch {
+    dl: Vec<Vec3>,
+    iu: Vec<Vec3>,
+}
+
+/// The rigid cells of a coupled solver and the workspace of their constraint.
+#[derive(Debug)]
+pub(super) struct RigidConstraint {
+    entries: Vec<Entry>,
+    shapes: Vec<Shape>,
+    scratch: Vec<Scratch>,
+    pc_buf: Vec<Real>,
+    options: GmresOptions,
+    gmres: Gmres,
+    force: MacVector,
+    du: MacVector,
+    dp: Field<Center>,
+    z: Vec<Real>,
+    b: Vec<Real>,
+    r0: Vec<Real>,
+    probe: Stencils,
+}
+
+fn body(cells: &[Box<dyn CellMechanics>], c: usize) -> &RigidBody {
+    cells[c]
+        .rigid()
+        .expect("rigid constraint entries are rigid cells")
+}
+
+/// The constraint points of a body: vertex indices, greedily chosen in vertex order so
+/// that no two lie closer than `spacing` (all vertices when the mesh is coarser). Markers
+/// denser than the grid resolves make `N` nearly singular (its null space is the
+/// marker-scale oscillation the kernel cannot see) and GMRES stalls; about one grid spacing
+/// apart the system is well conditioned (measured in `tests/coupling_rigid.rs`). A cell
+/// list on `spacing` keeps the selection linear in the vertex count.
+fn select_markers(reference: &[Vec3], spacing: Real) -> Vec<u32> {
+    use std::collections::HashMap;
+    if !(spacing > 0.0) {
+        return (0..reference.len() as u32).collect();
+    }
+    let key = |p: Vec3| {
+        let q = (p / spacing).floor();
+        (q.x as i64, q.y as i64, q.z as i64)
+    };
+    let mut cells: HashMap<(i64, i64, i64), Vec<u32>> = HashMap::new();
+    let mut out = Vec::new();
+    let s2 = spacing * spacing;
+    for (k, p) in reference.iter().enumerate() {
+        let (i, j, l) = key(*p);
+        let mut near = false;
+        'search: for di in -1..=1 {
+            for dj in -1..=1 {
+                for dl in -1..=1 {
+                    if let Some(v) = cells.get(&(i + di, j + dj, l + dl)) {
+                        if v.iter()
+                            .any(|&m| (reference[m as usize] - *p).length_squared() < s2)
+                        {
+                            near = true;
+                            break 'search;
+                        }
+                    }
+                }
+            }
+        }
+        if !near {
+            cells.entry((i, j, l)).or_default().push(k as u32);
+            out.push(k as u32);
+        }
+    }
+    out
+}
+
+/// `K Y` at vertex arm `r`.
+#[inline]
+fn rigid_velocity(y: &[Real], r: Vec3) -> Vec3 {
+    let u = Vec3::new(y[0], y[1], y[2]);
+    let w = Vec3::new(y[3], y[4], y[5]);
+    u + w.cross(r)
+}
+
+impl RigidConstraint {
+    /// The constraint of the rigid cells among `cells` (`None` if there are none).
+    pub(super) fn new(
+        cells: &[Box<dyn CellMechanics>],
+        grid: &crate::grid::Grid,
+        density_ratio: Real,
+        options: GmresOptions,
+        spacing: Real,
+    ) -> Option<RigidConstraint> {
+        let h = grid.h().iter().copied().fold(Real::INFINITY, Real::min);
+        let mut entries = Vec::new();
+        let mut shapes: Vec<Shape> = Vec::new();
+        let mut offset = 0;
+        for (c, cell) in cells.iter().enumerate() {
+            let Some(b) = cell.rigid() else { continue };
+            let markers = select_markers(b.reference(), spacing * h);
+            let n = markers.len();
+            let reference: Vec<Vec3> = markers.iter().map(|&k| b.reference()[k as usize]).collect();
+            let shape = match shapes.iter().position(|s| s.reference == reference) {
+                Some(s) => s,
+                None => {
+                    shapes.push(Shape {
+                        reference,
+                        radius: b.radius(),
+                        m_ex: (density_ratio - 1.0) * b.volume(),
+                        j_ex: b.inertia() * (density_ratio - 1.0),
+                        dt_bits: None,
+                        llt: None,
+                        c: Vec::new(),
+                        schur: None,
+                        n0: 1.0,
+                    });
+                    shapes.len() - 1
+                }
+            };
+            entries.push(Entry {
+                cell: c,
+                offset,
+                markers,
+                n,
+                xm: vec![Vec3::ZERO; n],
+                st: Stencils::new(),
+                shape,
+                motion: b.motion(),
+                pose: b.pose(b.reference()),
+                arm: vec![Vec3::ZERO; n],
+                y_prev: (Vec3::ZERO, Vec3::ZERO),
+                ext: (Vec3::ZERO, Vec3::ZERO),
+                j_lab: DMat3::ZERO,
+            });
+            offset += 3 * n + 6;
+        }
+        if entries.is_empty() {
+            return None;
+        }
+        let max_n = entries.iter().map(|e| e.n).max().unwrap_or(0);
+        Some(RigidConstraint {
+            scratch: entries
+                .iter()
+                .map(|e| Scratch {
+                    dl: vec![Vec3::ZERO; e.n],
+                    iu: vec![Vec3::ZERO; e.n],
+                })
+                .collect(),
+            pc_buf: vec![0.0; 3 * max_n + 6],
+            entries,
+            shapes,
+            options,
+            gmres: Gmres::default(),
+            force: MacVector::zeros(grid),
+            du: MacVector::zeros(grid),
+            dp: Field::zeros(grid),
+            z: vec![0.0; offset],
+            b: vec![0.0; offset],
+            r0: vec![0.0; offset],
+            probe: Stencils::new(),
+        })
+    }
+
+    /// Builds the dense preconditioner of every shape for `dt` (when not built for it).
+    fn build(
+        &mut self,
+        fluid: &mut FluidSolver,
+        transfer: &Transfer,
+        dt: Real,
+    ) -> Result<(), CouplingError> {
+        if self.shapes.iter().all(|s| s.dt_bits == Some(dt.to_bits())) {
+            return Ok(());
+        }
+        let grid = transfer.grid().clone();
+        let (o, l, topo) = (grid.origin(), grid.lengths(), grid.topology());
+        let clear = transfer.wall_clearance();
+        let site = Vec3::new(o[0] + 0.5 * l[0], o[1] + 0.5 * l[1], o[2] + 0.5 * l[2]);
+        // The grid's response to a unit point force at the site, per direction.
+        let mut g = [
+            MacVector::zeros(&grid),
+            MacVector::zeros(&grid),
+            MacVector::zeros(&grid),
+        ];
+        transfer
+            .locate(&[site], &mut self.probe)
+            .map_err(|error| CouplingError::Placement { cell: 0, error })?;
+        for (d, gd) in g.iter_mut().enumerate() {
+            self.force.clear();
+            let mut e = Vec3::ZERO;
+            e[d] = 1.0;
+            transfer.spread(&self.probe, &[e], &mut self.force);
+            fluid.linear_response(&self.force, dt, gd, &mut self.dp)?;
+        }
+        let clamp = |mut p: Vec3| {
+            for a in 0..3 {
+                if topo[a] == Topology::Bounded {
+                    let eps = 1e-9 * l[a];
+                    p[a] = p[a].clamp(o[a] + clear[a] + eps, o[a] + l[a] - clear[a] - eps);
+                }
+            }
+            p
+        };
+        for shape in &mut self.shapes {
+            let n = shape.reference.len();
+            let r = &shape.reference;
+            // Rows of Ñ in parallel: row block i from the responses at site + r_i − r_j.
+            let rows: Vec<Vec<[Vec3; 3]>> = (0..n)
+                .into_par_iter()
+                .map(|i| {
+                    let pts: Vec<Vec3> = r.iter().map(|rj| clamp(site + r[i] - *rj)).collect();
+                    let mut st = Stencils::new();
+                    let mut out = vec![[Vec3::ZERO; 3]; n];
+                    if transfer.locate(&pts, &mut st).is_ok() {
+                        let mut v = vec![Vec3::ZERO; n];
+                        for (d, gd) in g.iter().enumerate() {
+                            transfer.interpolate(&st, gd, &mut v);
+                            for j in 0..n {
+                                out[j][d] = v[j];
+                            }
+                        }
+                    }
+                    out
+                })
+                .collect();
+            let m = 3 * n;
+            let mut nm = Mat::<Real>::from_fn(m, m, |p, q| rows[p / 3][q / 3][q % 3][p % 3]);
+            for p in 0..m {
+                for q in 0..p {
+                    let s = 0.5 * (nm[(p, q)] + nm[(q, p)]);
+                    nm[(p, q)] = s;
+                    nm[(q, p)] = s;
+                }
+            }
+            let n0 = (0..m).map(|p| nm[(p, p)]).sum::<Real>() / m as Real;
+            if !(n0 > 0.0 && n0.is_finite()) {
+                return Err(CouplingError::State(format!(
+                    "rigid preconditioner: vertex self-mobility {n0:.3e} is not positive"
+                )));
+            }
+            let mut eps = 1e-10;
+            let llt = loop {
+                let mut a = nm.clone();
+                for p in 0..m {
+                    a[(p, p)] += eps * n0;
+                }
+                match a.llt(Side::Lower) {
+                    Ok(f) => break f,
+                    Err(_) if eps < 1e-2 => eps *= 100.0,
+                    Err(_) => {
+                        return Err(CouplingError::State(
+                            "rigid preconditioner: the dense mobility is not positive definite"
+                                .into(),
+                        ))
+                    }
+                }
+            };
+            // C = Ñ⁻¹K and the Schur complement KᵀC + D.
+            let mut c = Mat::<Real>::from_fn(m, 6, |p, q| {
+                let k = p / 3;
+                let mut e = Vec3::ZERO;
+                e[q % 3] = 1.0;
+                let col = if q < 3 { e } else { e.cross(r[k]) };
+                col[p % 3]
+            });
+            llt.solve_in_place(c.as_mut());
+            let mut s = Mat::<Real>::zeros(6, 6);
+            for q in 0..6 {
+                let (mut f, mut t) = (Vec3::ZERO, Vec3::ZERO);
+                for k in 0..n {
+                    let v = Vec3::new(c[(3 * k, q)], c[(3 * k + 1, q)], c[(3 * k + 2, q)]);
+                    f += v;
+                    t += r[k].cross(v);
+                }
+                for a in 0..3 {
+                    s[(a, q)] = f[a];
+                    s[(3 + a, q)] = t[a];
+                }
+            }
+            for a in 0..3 {
+                s[(a, a)] += shape.m_ex / dt;
+                for b in 0..3 {
+                    s[(3 + a, 3 + b)] += shape.j_ex.col(b)[a] / dt;
+                }
+            }
+            for p in 0..6 {
+                for q in 0..p {
+                    let v = 0.5 * (s[(p, q)] + s[(q, p)]);
+                    s[(p, q)] = v;
+                    s[(q, p)] = v;
+                }
+            }
+            shape.schur = s.llt(Side::Lower).ok();
+            shape.c = (0..6)
+                .flat_map(|q| (0..m).map(move |p| (p, q)))
+                .map(|(p, q)| c[(p, q)])
+                .collect();
+            shape.llt = Some(llt);
+            shape.n0 = n0;
+            shape.dt_bits = Some(dt.to_bits());
+        }
+        Ok(())
+    }
+
+    /// Solves the constraint after the fluid step: corrects `state.fluid` to `uⁿ⁺¹`, `pⁿ⁺¹`
+    /// and writes each rigid cell's `Xⁿ⁺¹` and `Λⁿ⁺¹` into its work (`x_new`, `lambda_new`).
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn solve(
+        &mut self,
+        cells: &[Box<dyn CellMechanics>],
+        fluid: &mut FluidSolver,
+        transfer: &Transfer,
+        work: &mut [Work],
+        state: &mut CoupledState,
+        dt: Real,
+        stats: &mut CoupledStepStats,
+    ) -> Result<(), CouplingError> {
+        self.build(fluid, transfer, dt)?;
+        let u = &state.fluid.u;
+        // Poses, lever arms, last velocities, external loads; right-hand side; initial guess.
+        for (e, sc) in self.entries.iter_mut().zip(&mut self.scratch) {
+            let b = body(cells, e.cell);
+            let cs = &state.cells[e.cell];
+            let w = &work[e.cell];
+            let shape = &self.shapes[e.shape];
+            e.pose = b.pose(&cs.x);
+            let prev = b.pose(&cs.x_prev);
+            e.y_prev = b.velocity_between(&prev, &e.pose, state.dt_prev);
+            for (k, &m) in e.markers.iter().enumerate() {
+                e.xm[k] = cs.x[m as usize];
+                e.arm[k] = e.xm[k] - e.pose.centre;
+            }
+            transfer
+                .locate(&e.xm, &mut e.st)
+                .map_err(|error| CouplingError::Placement {
+                    cell: e.cell,
+                    error,
+                })?;
+            let (mut f, mut t) = match e.motion {
+                RigidMotion::Free { force, torque } => (force, torque),
+                RigidMotion::Prescribed { .. } => (Vec3::ZERO, Vec3::ZERO),
+            };
+            for (x, fa) in cs.x.iter().zip(&w.active) {
+                f += *fa;
+                t += (*x - e.pose.centre).cross(*fa);
+            }
+            e.ext = (f, t);
+            let rot = e.pose.rotation;
+            e.j_lab = rot * shape.j_ex * rot.transpose() * (1.0 / dt);
+            transfer.interpolate(&e.st, u, &mut sc.iu);
+            let o = e.offset;
+            let (s_f, s_t) = (shape.n0, shape.n0 / shape.radius);
+            let y0 = match e.motion {
+                RigidMotion::Free { .. } => e.y_prev,
+                RigidMotion::Prescribed {
+                    velocity,
+                    angular_velocity,
+                } => (velocity, angular_velocity),
+            };
+            let y0a = [y0.0.x, y0.0.y, y0.0.z, y0.1.x, y0.1.y, y0.1.z];
+            for k in 0..e.n {
+                let b1 = -sc.iu[k];
+                let r1 = b1 + rigid_velocity(&y0a, e.arm[k]);
+                for a in 0..3 {
+                    self.b[o + 3 * k + a] = b1[a];
+                    self.r0[o + 3 * k + a] = r1[a];
+                    self.z[o + 3 * k + a] = 0.0;
+                }
+            }
+            let q = o + 3 * e.n;
+            match e.motion {
+                RigidMotion::Free { .. } => {
+                    let (mut fl, mut tl) = (Vec3::ZERO, Vec3::ZERO);
+                    for (x, l) in cs.x.iter().zip(&w.lambda_star) {
+                        fl += *l;
+                        tl += (*x - e.pose.centre).cross(*l);
+                    }
+                    let du = shape.m_ex / dt * y0.0;
+                    let dw = e.j_lab * y0.1;
+                    let bf = (fl - e.ext.0 - shape.m_ex / dt * e.y_prev.0) * s_f;
+                    let bt = (tl - e.ext.1 - e.j_lab * e.y_prev.1) * s_t;
+                    for a in 0..3 {
+                        self.b[q + a] = bf[a];
+                        self.b[q + 3 + a] = bt[a];
+                        self.r0[q + a] = bf[a] + s_f * du[a];
+                        self.r0[q + 3 + a] = bt[a] + s_t * dw[a];
+                    }
+                }
+                RigidMotion::Prescribed { .. } => {
+                    for a in 0..6 {
+                        self.b[q + a] = y0a[a];
+                        self.r0[q + a] = 0.0;
+                    }
+                }
+            }
+            self.z[q..q + 6].copy_from_slice(&y0a);
+        }
+        let RigidConstraint {
+            entries,
+            shapes,
+            scratch,
+            pc_buf,
+            options,
+            gmres,
+            force,
+            du,
+            dp,
+            z,
+            b,
+            r0,
+            ..
+        } = self;
+        let entries_ro: &[Entry] = entries;
+        let shapes_ro: &[Shape] = shapes;
+        let mut op = |v: &[Real], out: &mut [Real]| -> Result<(), SolveError> {
+            apply(
+                entries_ro, shapes_ro, scratch, transfer, fluid, force, du, dp, dt, v, out,
+            )
+        };
+        let mut pc =
+            |v: &[Real], out: &mut [Real]| precondition(entries_ro, shapes_ro, pc_buf, v, out);
+        let gs = gmres.solve(options, &mut op, &mut pc, b, Some(r0), z)?;
+        stats.rigid_iterations = gs.iterations;
+        stats.rigid_residual = if gs.rhs_norm > 0.0 {
+            gs.residual / gs.rhs_norm
+        } else {
+            0.0
+        };
+        if !gs.converged {
+            return Err(CouplingError::Rigid {
+                cell: entries_ro.first().map(|e| e.cell).unwrap_or(0),
+                iterations: gs.iterations,
+                residual: stats.rigid_residual,
+            });
+        }
+        // uⁿ⁺¹ = u* + A S ΔΛ, pⁿ⁺¹ = p* + δp.
+        spread_increment(entries_ro, scratch, transfer, force, z);
+        fluid.linear_response(force, dt, du, dp)?;
+        for (a, d) in [
+            (state.fluid.u.x.data_mut(), du.x.data()),
+            (state.fluid.u.y.data_mut(), du.y.data()),
+            (state.fluid.u.z.data_mut(), du.z.data()),
+            (state.fluid.p.data_mut(), dp.data()),
+        ] {
+            a.par_iter_mut()
+                .zip(d.par_iter())
+                .for_each(|(a, d)| *a += d);
+        }
+        fluid.prepare(&mut state.fluid);
+        for e in entries_ro {
+            let b = body(cells, e.cell);
+            let w = &mut work[e.cell];
+            let nv = state.cells[e.cell].x.len();
+            let n = e.n;
+            w.x_new.resize(nv, Vec3::ZERO);
+            w.lambda_new.resize(nv, Vec3::ZERO);
+            w.ju.resize(nv, Vec3::ZERO);
+            w.force.resize(nv, Vec3::ZERO);
+            w.lambda_new.copy_from_slice(&w.lambda_star);
+            let o = e.offset;
+            for (k, &m) in e.markers.iter().enumerate() {
+                let d = Vec3::new(z[o + 3 * k], z[o + 3 * k + 1], z[o + 3 * k + 2]);
+                w.lambda_new[m as usize] += d;
+            }
+            let y = &z[o + 3 * n..o + 3 * n + 6];
+            let next =
+                e.pose
+                    .advanced(Vec3::new(y[0], y[1], y[2]), Vec3::new(y[3], y[4], y[5]), dt);
+            b.place(&next, &mut w.x_new);
+        }
+        Ok(())
+    }
+}
+
+/// `force = Σ_b S_b ΔΛ_b` (cleared first), the increments read from `v`.
+fn spread_increment(
+    entries: &[Entry],
+    scratch: &mut [Scratch],
+    transfer: &Transfer,
+    force: &mut MacVector,
+    v: &[Real],
+) {
+    for (e, sc) in entries.iter().zip(scratch.iter_mut()) {
+        let o = e.offset;
+        for (k, d) in sc.dl.iter_mut().enumerate() {
+            *d = Vec3::new(v[o + 3 * k], v[o + 3 * k + 1], v[o + 3 * k + 2]);
+        }
+    }
+    force.clear();
+    let scratch: &[Scratch] = scratch;
+    transfer.spread_sets(
+        entries.len(),
+        |i| (&entries[i].st, scratch[i].dl.as_slice()),
+        force,
+    );
+}
+
+/// `out = A v` of the stacked system (module docs).
+#[allow(clippy::too_many_arguments)]
+fn apply(
+    entries: &[Entry],
+    shapes: &[Shape],
+    scratch: &mut [Scratch],
+    transfer: &Transfer,
+    fluid: &mut FluidSolver,
+    force: &mut MacVector,
+    du: &mut MacVector,
+    dp: &mut Field<Center>,
+    dt: Real,
+    v: &[Real],
+    out: &mut [Real],
+) -> Result<(), SolveError> {
+    spread_increment(entries, scratch, transfer, force, v);
+    fluid.linear_response(force, dt, du, dp)?;
+    for (e, sc) in entries.iter().zip(scratch.iter_mut()) {
+        let o = e.offset;
+        let n = e.n;
+        transfer.interpolate(&e.st, du, &mut sc.iu);
+        let y = &v[o + 3 * n..o + 3 * n + 6];
+        for k in 0..n {
+            let r = sc.iu[k] - rigid_velocity(y, e.arm[k]);
+            out[o + 3 * k] = r.x;
+            out[o + 3 * k + 1] = r.y;
+            out[o + 3 * k + 2] = r.z;
+        }
+        let q = o + 3 * n;
+        match e.motion {
+            RigidMotion::Free { .. } => {
+                let shape = &shapes[e.shape];
+                let (mut f, mut t) = (Vec3::ZERO, Vec3::ZERO);
+                for (a, d) in e.arm.iter().zip(&sc.dl) {
+                    f += *d;
+                    t += a.cross(*d);
+                }
+                let uu = Vec3::new(y[0], y[1], y[2]);
+                let w = Vec3::new(y[3], y[4], y[5]);
+                let f = -(f + shape.m_ex / dt * uu) * shape.n0;
+                let t = -(t + e.j_lab * w) * (shape.n0 / shape.radius);
+                for a in 0..3 {
+                    out[q + a] = f[a];
+                    out[q + 3 + a] = t[a];
+                }
+            }
+            RigidMotion::Prescribed { .. } => out[q..q + 6].copy_from_slice(y),
+        }
+    }
+    Ok(())
+}
+
+/// `out = P⁻¹ v`: per body the exact solve with the dense `Ñ` in the body frame.
+fn precondition(
+    entries: &[Entry],
+    shapes: &[Shape],
+    buf: &mut [Real],
+    v: &[Real],
+    out: &mut [Real],
+) {
+    for e in entries {
+        let shape = &shapes[e.shape];
+        let (o, n) = (e.offset, e.n);
+        let m = 3 * n;
+        let rot = e.pose.rotation;
+        let rt = rot.transpose();
+        let (Some(llt), r) = (shape.llt.as_ref(), &shape.reference) else {
+            out[o..o + m + 6].copy_from_slice(&v[o..o + m + 6]);
+            continue;
+        };
+        let x1 = &mut buf[..m];
+        for k in 0..n {
+            let vb = rt * Vec3::new(v[o + 3 * k], v[o + 3 * k + 1], v[o + 3 * k + 2]);
+            x1[3 * k] = vb.x;
+            x1[3 * k + 1] = vb.y;
+            x1[3 * k + 2] = vb.z;
+        }
+        let q = o + m;
+        let y: [Real; 6];
+        match e.motion {
+            RigidMotion::Free { .. } => {
+                // w = Ñ⁻¹ v₁; (KᵀÑ⁻¹K + D) x₂ = −f − Kᵀw; x₁ = w + C x₂.
+                llt.solve_in_place(MatMut::from_column_major_slice_mut(x1, m, 1));
+                let fb = rt * (Vec3::new(v[q], v[q + 1], v[q + 2]) / shape.n0);
+                let tb = rt * (Vec3::new(v[q + 3], v[q + 4], v[q + 5]) * (shape.radius / shape.n0));
+                let (mut kf, mut kt) = (Vec3::ZERO, Vec3::ZERO);
+                for k in 0..n {
+                    let wk = Vec3::new(x1[3 * k], x1[3 * k + 1], x1[3 * k + 2]);
+                    kf += wk;
+                    kt += r[k].cross(wk);
+                }
+                let rhs = -(fb + kf);
+                let rhs_t = -(tb + kt);
+                let mut ys = [rhs.x, rhs.y, rhs.z, rhs_t.x, rhs_t.y, rhs_t.z];
+                if let Some(s) = shape.schur.as_ref() {
+                    s.solve_in_place(MatMut::from_column_major_slice_mut(&mut ys, 6, 1));
+                }
+                y = ys;
+                for (qq, yq) in y.iter().enumerate() {
+                    let col = &shape.c[qq * m..(qq + 1) * m];
+                    x1.iter_mut().zip(col).for_each(|(x, c)| *x += yq * c);
+                }
+            }
+            RigidMotion::Prescribed { .. } => {
+                // x₂ = v₂; x₁ = Ñ⁻¹(v₁ + K x₂).
+                let ub = rt * Vec3::new(v[q], v[q + 1], v[q + 2]);
+                let wb = rt * Vec3::new(v[q + 3], v[q + 4], v[q + 5]);
+                for k in 0..n {
+                    let kv = ub + wb.cross(r[k]);
+                    x1[3 * k] += kv.x;
+                    x1[3 * k + 1] += kv.y;
+                    x1[3 * k + 2] += kv.z;
+                }
+                llt.solve_in_place(MatMut::from_column_major_slice_mut(x1, m, 1));
+                let (ul, wl) = (rot * ub, rot * wb);
+                let yp = [ul.x, ul.y, ul.z, wl.x, wl.y, wl.z];
+                for k in 0..n {
+                    let xb = Vec3::new(x1[3 * k], x1[3 * k + 1], x1[3 * k + 2]);
+                    let xl = rot * xb;
+                    out[o + 3 * k] = xl.x;
+                    out[o + 3 * k + 1] = xl.y;
+                    out[o + 3 * k + 2] = xl.z;
+                }
+                out[q..q + 6].copy_from_slice(&yp);
+                continue;
+            }
+        }
+        for k in 0..n {
+            let xl = rot * Vec3::new(x1[3 * k], x1[3 * k + 1], x1[3 * k + 2]);
+            out[o + 3 * k] = xl.x;
+            out[o + 3 * k + 1] = xl.y;
+            out[o + 3 * k + 2] = xl.z;
+        }
+        let (ul, wl) = (
+            rot * Vec3::new(y[0], y[1], y[2]),
+            rot * Vec3::new(y[3], y[4], y[5]),
+        );
+        out[q..q + 6].copy_from_slice(&[ul.x, ul.y, ul.z, wl.x, wl.y, wl.z]);
+    }
+}

@@ -1,0 +1,389 @@
+//! Rigid cells in the coupled step: a free sphere in linear shear between walls, Stokes
+//! linearity, force and torque balance of the multiplier, prescribed motion.
+
+use cellflow_core::coupling::{
+    CellMechanics, CoupledSolver, CoupledState, CouplingParams, Kernel, RigidBody, RigidMotion,
+};
+use cellflow_core::fluid::bc::FluidBoundaries;
+use cellflow_core::fluid::stepper::{
+    AdvectionScheme, FluidParams, FluidSolver, FluidState, ViscousScheme,
+};
+use cellflow_core::grid::{Axis, Grid, Side, Topology};
+use cellflow_core::membrane::generate;
+use cellflow_core::{Real, Vec3};
+
+struct Shear {
+    solver: CoupledSolver,
+    state: CoupledState,
+    body: RigidBody,
+}
+
+/// How a shear run is set up.
+#[derive(Clone, Copy)]
+struct Setup {
+    n: usize,
+    vertices: usize,
+    rate: Real,
+    kernel: Kernel,
+    advection: AdvectionScheme,
+    motion: RigidMotion,
+}
+
+impl Setup {
+    /// 32³, 1000 vertices, γ̇ = 1, Peskin's kernel, Stokes advection, free.
+    fn base() -> Setup {
+        Setup {
+            n: 32,
+            vertices: 1000,
+            rate: 1.0,
+            kernel: Kernel::Peskin4,
+            advection: AdvectionScheme::Stokes,
+            motion: RigidMotion::FREE,
+        }
+    }
+}
+
+/// A box 8³ (walls at y = ±4 moving at ±4γ̇ in x, periodic in x and z) with `n` cells per
+/// side, Re = 0.1 (ν = 10), backward-Euler viscosity, started from the exact Couette flow;
+/// a rigid sphere of radius 1 at the centre (constraint points 1.3 h apart, the default).
+fn shear(setup: Setup) -> Shear {
+    let Setup {
+        n,
+        vertices,
+        rate,
+        kernel,
+        advection,
+        motion,
+    } = setup;
+    let grid = Grid::new(
+        [n; 3],
+        [8.0; 3],
+        [-4.0; 3],
+        [Topology::Periodic, Topology::Bounded, Topology::Periodic],
+    )
+    .unwrap();
+    let mut bc = FluidBoundaries::no_slip(&grid);
+    bc.set_wall_velocity(Axis::Y, Side::Low, Vec3::new(-4.0 * rate, 0.0, 0.0))
+        .unwrap();
+    bc.set_wall_velocity(Axis::Y, Side::High, Vec3::new(4.0 * rate, 0.0, 0.0))
+        .unwrap();
+    let fluid = FluidSolver::new(
+        grid.clone(),
+        bc,
+        FluidParams {
+            reynolds: 0.1,
+            advection,
+            viscous: ViscousScheme::BackwardEuler,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let mesh = generate::sphere(vertices, 1.0).unwrap();
+    let body = RigidBody::new(mesh.vertices(), mesh.triangles().to_vec(), motion).unwrap();
+    let cells: Vec<Box<dyn CellMechanics>> = vec![Box::new(body.clone())];
+    let params = CouplingParams {
+        kernel,
+        density_ratio: 1.0,
+        ..CouplingParams::dlm()
+    };
+    let solver = CoupledSolver::new(fluid, cells, params).unwrap();
+    let mut fs = FluidState::at_rest(&grid);
+    fs.u.x.fill_with(&grid, |p| rate * p.y);
+    solver.fluid().prepare(&mut fs);
+    let state = solver
+        .initial_state(fs, vec![mesh.vertices().to_vec()])
+        .unwrap();
+    Shear {
+        solver,
+        state,
+        body,
+    }
+}
+
+/// The rigid velocity of the last step.
+fn velocity(s: &Shear) -> (Vec3, Vec3) {
+    let c = &s.state.cells[0];
+    let a = s.body.pose(&c.x_prev);
+    let b = s.body.pose(&c.x);
+    s.body.velocity_between(&a, &b, s.state.dt_prev)
+}
+
+/// What a run measured.
+struct Run {
+    /// ω_z / (−γ̇/2) after each step.
+    spin: Vec<Real>,
+    /// Largest |ω_x|, |ω_y| and |U| over the run, over γ̇.
+    off_axis: Real,
+    drift: Real,
+    /// Largest GMRES iteration count.
+    iterations: usize,
+    /// Largest |ΣΛ| / Σ|Λ| and |Σ (X − g) × Λ| / (r Σ|Λ|) over the steps.
+    force: Real,
+    torque: Real,
+}
+
+fn run(s: &mut Shear, rate: Real, dt: Real, steps: usize) -> Run {
+    let mut r = Run {
+        spin: vec![],
+        off_axis: 0.0,
+        drift: 0.0,
+        iterations: 0,
+        force: 0.0,
+        torque: 0.0,
+    };
+    for step in 0..steps {
+        let st = s
+            .solver
+            .step(&mut s.state, dt)
+            .unwrap_or_else(|e| panic!("step {step}: {e}"));
+        r.iterations = r.iterations.max(st.rigid_iterations);
+        let (u, w) = velocity(s);
+        r.spin.push(-w.z / (0.5 * rate));
+        r.off_axis = r.off_axis.max(w.x.abs().max(w.y.abs()) / rate);
+        r.drift = r.drift.max(u.length() / rate);
+        let c = &s.state.cells[0];
+        let g = s.body.pose(&c.x_prev).centre;
+        let (mut f, mut t, mut a) = (Vec3::ZERO, Vec3::ZERO, 0.0);
+        for (x, l) in c.x_prev.iter().zip(&c.lambda) {
+            f += *l;
+            t += (*x - g).cross(*l);
+            a += l.length();
+        }
+        r.force = r.force.max(f.length() / a);
+        r.torque = r.torque.max(t.length() / (s.body.radius() * a));
+    }
+    r
+}
+
+fn mean_tail(v: &[Real], k: usize) -> Real {
+    v[v.len() - k..].iter().sum::<Real>() / k as Real
+}
+
+/// A free rigid sphere midway between two walls in Couette flow: on three grids
+/// (h = 1/4, 1/6, 1/8 of its radius) it settles at a rotation rate that converges with h
+/// (observed order ≥ 1) to within 1.5 % of γ̇/2 (the walls are 4 radii away, the periodic
+/// images 8 radii), at ten times the explicit time step of a stiff membrane (νΔt/h² = 32 on
+/// the coarsest grid) with ≤ 30 GMRES iterations per step; the body's multiplier is force-
+/// and torque-free to the solver tolerance, the shape stays exactly rigid, and it neither
+/// drifts nor tumbles off the vorticity axis.
+#[test]
+fn free_sphere_in_shear_converges_to_half_the_shear_rate() {
+    let mut spins = Vec::new();
+    for n in [32, 48, 64] {
+        let mut s = shear(Setup {
+            n,
+            vertices: if n == 32 { 1000 } else { 2000 },
+            ..Setup::base()
+        });
+        let r = run(&mut s, 1.0, 0.2, 25);
+        let spin = mean_tail(&r.spin, 5);
+        spins.push(spin);
+        assert!(
+            r.iterations <= 30,
+            "n = {n}: {} GMRES iterations",
+            r.iterations
+        );
+        assert!(
+            r.force <= 1e-6 && r.torque <= 1e-6,
+            "n = {n}: net force {:.2e}, torque {:.2e}",
+            r.force,
+            r.torque
+        );
+        assert!(
+            r.off_axis <= 1e-3 && r.drift <= 1e-3,
+            "n = {n}: off-axis spin {:.2e}, drift {:.2e}",
+            r.off_axis,
+            r.drift
+        );
+        let err = s.body.rigidity_error(&s.state.cells[0].x);
+        assert!(err <= 1e-12, "n = {n}: deformed by {err:.2e}");
+    }
+    let h: [Real; 3] = [0.25, 1.0 / 6.0, 0.125];
+    let (d1, d2) = (spins[1] - spins[0], spins[2] - spins[1]);
+    assert!(d1 > 0.0 && d2 > 0.0, "not monotone: {spins:?}");
+    // Observed order from three grids with ratios r1 = h0/h1 = 1.5, r2 = h1/h2 = 4/3:
+    // solve d1/d2 = (h0^p − h1^p)/(h1^p − h2^p) for p by bisection.
+    let f = |p: Real| (h[0].powf(p) - h[1].powf(p)) / (h[1].powf(p) - h[2].powf(p)) - d1 / d2;
+    let (mut lo, mut hi) = (0.2, 6.0);
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if f(lo) * f(mid) <= 0.0 {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    let p = 0.5 * (lo + hi);
+    let c = d2 / (h[1].powf(p) - h[2].powf(p));
+    let limit = spins[2] + c * h[2].powf(p);
+    assert!(p >= 1.0, "observed order {p:.2} < 1: {spins:?}");
+    assert!(
+        (limit - 1.0).abs() <= 0.015,
+        "extrapolated ω/(γ̇/2) = {limit:.4} (order {p:.2}) from {spins:?}"
+    );
+}
+
+/// Stokes linearity: the settled ω/γ̇ does not depend on γ̇ — within 0.5 % at particle
+/// Reynolds numbers γ̇a²/ν = 0.025 and 0.05 with Adams–Bashforth advection, and to the
+/// solver's resolution with Stokes advection at γ̇ = 1 (the same grid and mesh).
+#[test]
+fn rotation_rate_is_independent_of_the_shear_rate() {
+    let mut spins = Vec::new();
+    for (rate, advection) in [
+        (0.25, AdvectionScheme::AdamsBashforth2),
+        (0.5, AdvectionScheme::AdamsBashforth2),
+        (1.0, AdvectionScheme::Stokes),
+    ] {
+        let mut s = shear(Setup {
+            rate,
+            advection,
+            ..Setup::base()
+        });
+        let r = run(&mut s, rate, 0.2, 25);
+        spins.push(mean_tail(&r.spin, 5));
+    }
+    for w in &spins {
+        assert!(
+            (w / spins[2] - 1.0).abs() <= 5e-3,
+            "ω/(γ̇/2) = {spins:?} at γ̇ = 0.25, 0.5 (AB2), 1 (Stokes)"
+        );
+    }
+}
+
+/// The paper's cosine kernel lacks the first-moment condition (`kernel.rs`): spreading
+/// shifts each nodal force by up to 0.0215 h, a torque error proportional to the force. On
+/// a rigid body, whose constraint forces are large, that error spins it off the vorticity
+/// axis and makes its rate fluctuate with its position on the grid; Peskin's kernel on the
+/// same set-up does neither. (One measured symptom behind the stiff-cell issue; with the
+/// implicit rigid constraint it is a fraction of a per cent, not the 5–20 % of the
+/// explicitly coupled stiff capsule.)
+#[test]
+fn cosine_kernel_gives_a_rigid_sphere_a_spurious_torque() {
+    let mut out = Vec::new();
+    for kernel in [Kernel::Cosine4, Kernel::Peskin4] {
+        let mut s = shear(Setup {
+            kernel,
+            ..Setup::base()
+        });
+        let r = run(&mut s, 1.0, 0.2, 20);
+        let tail = &r.spin[10..];
+        let spread = tail.iter().fold(Real::NEG_INFINITY, |a: Real, b| a.max(*b))
+            - tail.iter().fold(Real::INFINITY, |a: Real, b| a.min(*b));
+        out.push((r.off_axis, spread, mean_tail(&r.spin, 5)));
+    }
+    let (cos, pes) = (out[0], out[1]);
+    println!("cosine (off-axis, spread, mean) {cos:?}, Peskin {pes:?}");
+    assert!(
+        pes.0 <= 1e-3 && pes.1 <= 2e-3,
+        "Peskin: off-axis {:.2e}, spread {:.2e}",
+        pes.0,
+        pes.1
+    );
+    // Measured (32³, 1000 vertices, constraint points 1.3 h apart): cosine 1.2e-3 off-axis
+    // and 4.5e-3 spread, Peskin 2.0e-4 and 1.3e-3; the mean rates 0.985 and 0.989.
+    assert!(
+        cos.0 >= 3.0 * pes.0 && cos.1 >= 2.0 * pes.1,
+        "cosine (off-axis {:.2e}, spread {:.2e}) vs Peskin ({:.2e}, {:.2e})",
+        cos.0,
+        cos.1,
+        pes.0,
+        pes.1
+    );
+}
+
+/// Prescribed motion is followed exactly (the pose after the run is the integrated one),
+/// and in Stokes flow the force and torque it takes are linear in the motion: from the same
+/// positions, doubling the velocity doubles them (to the solver tolerance). The body pushes the fluid along its
+/// motion (ΣΛ·U > 0, Σ(X − g)×Λ·ω > 0: it does work on the fluid).
+#[test]
+fn prescribed_motion_is_followed_and_its_load_is_linear() {
+    let mut loads = Vec::new();
+    for scale in [1.0, 2.0] {
+        let (u, w) = (
+            Vec3::new(0.2, 0.05, 0.0) * scale,
+            Vec3::new(0.0, 0.1, 0.3) * scale,
+        );
+        let mut s = shear(Setup {
+            n: 24,
+            vertices: 500,
+            rate: 0.0,
+            motion: RigidMotion::Prescribed {
+                velocity: u,
+                angular_velocity: w,
+            },
+            ..Setup::base()
+        });
+        let start = s.body.pose(&s.state.cells[0].x);
+        let dt = 0.1;
+        let steps = 5;
+        let mut expect = start;
+        for step in 0..steps {
+            s.solver.step(&mut s.state, dt).unwrap();
+            expect = expect.advanced(u, w, dt);
+            if step == 0 {
+                // The load of the first step (same positions for both motions).
+                let c = &s.state.cells[0];
+                let g = s.body.pose(&c.x_prev).centre;
+                let (mut f, mut t) = (Vec3::ZERO, Vec3::ZERO);
+                for (x, l) in c.x_prev.iter().zip(&c.lambda) {
+                    f += *l;
+                    t += (*x - g).cross(*l);
+                }
+                assert!(f.dot(u) > 0.0 && t.dot(w) > 0.0, "F = {f}, T = {t}");
+                loads.push((f, t));
+            }
+        }
+        let got = s.body.pose(&s.state.cells[0].x);
+        assert!((got.centre - expect.centre).length() <= 1e-12);
+        let d = (got.rotation - expect.rotation).abs().to_cols_array();
+        assert!(d.iter().all(|v| *v <= 1e-12), "{d:?}");
+    }
+    let (a, b) = (loads[0], loads[1]);
+    assert!(
+        (b.0 - 2.0 * a.0).length() <= 1e-6 * b.0.length()
+            && (b.1 - 2.0 * a.1).length() <= 1e-6 * b.1.length(),
+        "loads {a:?} and {b:?} at twice the motion"
+    );
+}
+
+/// A step is deterministic (a copy stepped from the same state gives the same bits) and a
+/// fresh solver, started from a state after some steps, continues with the same bits: the
+/// dense preconditioner depends on the grid, kernel, time step and shape only, so a restart
+/// is bit-identical for rigid cells too.
+#[test]
+fn rigid_steps_are_bit_identical_after_a_restart() {
+    let setup = Setup {
+        n: 24,
+        vertices: 500,
+        advection: AdvectionScheme::AdamsBashforth2,
+        ..Setup::base()
+    };
+    let mut a = shear(setup);
+    for _ in 0..3 {
+        a.solver.step(&mut a.state, 0.1).unwrap();
+    }
+    let mut b = shear(setup);
+    b.state = a.state.clone();
+    for _ in 0..2 {
+        a.solver.step(&mut a.state, 0.1).unwrap();
+        b.solver.step(&mut b.state, 0.1).unwrap();
+    }
+    assert!(a.state == b.state, "the restarted solver's state differs");
+}
+
+/// Positions that are not a rigid image of the shape are refused when the state is built.
+#[test]
+fn a_deformed_rigid_cell_is_refused() {
+    let s = shear(Setup {
+        n: 24,
+        vertices: 200,
+        ..Setup::base()
+    });
+    let mut x = s.state.cells[0].x.clone();
+    x[7].x += 0.05;
+    let e = s
+        .solver
+        .initial_state(s.state.fluid.clone(), vec![x])
+        .unwrap_err();
+    assert!(e.to_string().contains("not a rigid motion"), "{e}");
+}
