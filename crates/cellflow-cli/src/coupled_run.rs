@@ -96,6 +96,23 @@ pub fn print_cells(rc: &ResolvedCase) {
                 rc.cells.len() - 1
             );
         }
+        if let Some(motion) = cell.rigid {
+            println!(
+                "# cell {i}           rigid, {} vertices, {}",
+                cell.mesh.vertex_count(),
+                match motion {
+                    cellflow_core::coupling::RigidMotion::Free { force, torque } =>
+                        format!("free (external force {force}, torque {torque}, solver units)"),
+                    cellflow_core::coupling::RigidMotion::Prescribed {
+                        velocity,
+                        angular_velocity,
+                    } => format!(
+                        "prescribed (velocity {velocity}, angular velocity {angular_velocity}, solver units)"
+                    ),
+                }
+            );
+            continue;
+        }
         match MembraneModel::from_mesh(&cell.mesh, &cell.parameters) {
             Ok(m) => {
                 let s = m.summary();

@@ -370,7 +370,7 @@ fn coupled_restart_is_bit_identical_dlm_and_ib() {
                 &a,
                 other,
                 "coupling.csv",
-                &["fluid_s", "solid_s", "transfer_s"],
+                &["fluid_s", "solid_s", "transfer_s", "rigid_s"],
             );
             same_bytes(&a, other, "cells.pvd");
             same_bytes(&a, other, "fluid.pvd");
@@ -385,6 +385,51 @@ fn coupled_restart_is_bit_identical_dlm_and_ib() {
         assert_eq!(rows.lines().count(), 9, "{scheme}: {rows}");
         let _ = std::fs::remove_dir_all(&d);
     }
+}
+
+/// The rigid platelet (`cases/platelet-rigid.toml` on a 24³ grid): 8 steps, or 4 steps, a
+/// restart and 4 more, give the same bits (the rigid constraint's dense preconditioner is
+/// rebuilt from the grid, kernel, time step and shape alone) and the same coupling rows,
+/// GMRES counts included.
+#[test]
+fn rigid_cell_restart_is_bit_identical() {
+    let d = tmp("rigid");
+    let case = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../cases/platelet-rigid.toml");
+    let common = [
+        "domain.cells=[24, 24, 24]",
+        "time.dt=\"1e-5 s\"",
+        "output.diagnostics_every=1",
+        "output.checkpoint_every=4",
+    ];
+    let with = |end: &str| -> Vec<String> {
+        let mut v: Vec<String> = common.iter().map(|x| x.to_string()).collect();
+        v.push(format!("time.end=\"{end}\""));
+        v
+    };
+    let full = with("8e-5 s");
+    let full: Vec<&str> = full.iter().map(String::as_str).collect();
+    let half = with("4e-5 s");
+    let half: Vec<&str> = half.iter().map(String::as_str).collect();
+    let (a, b) = (d.join("a"), d.join("b"));
+    run_case(&case, &a, &full);
+    run_case(&case, &b, &half);
+    restart(&case, &b, &full);
+    assert_same_state(&a, &b, 8);
+    same_csv(&a, &b, "cells.csv", &[]);
+    same_csv(
+        &a,
+        &b,
+        "coupling.csv",
+        &["fluid_s", "solid_s", "transfer_s", "rigid_s"],
+    );
+    let rows = std::fs::read_to_string(a.join("coupling.csv")).unwrap();
+    let last = rows.lines().last().unwrap();
+    let gmres: usize = last.split(',').nth(11).unwrap().parse().unwrap();
+    assert!(
+        (1..=60).contains(&gmres),
+        "GMRES iterations {gmres}: {last}"
+    );
+    let _ = std::fs::remove_dir_all(&d);
 }
 
 /// Sends `signal` to `pid` with the `kill` command.

@@ -18,7 +18,9 @@
 //!   of vertex 0 about the centroid in the x–y plane (a material marker: its rate is the
 //!   tank-treading frequency);
 //! * `coupling.csv` — per diagnostics step: `step, time, slip, slip_rms, newton, krylov,
-//!   residual_evaluations, max_displacement_h, fluid_s, solid_s, transfer_s`.
+//!   residual_evaluations, max_displacement_h, fluid_s, solid_s, transfer_s, rigid_gmres,
+//!   rigid_residual, rigid_s` (the last three: the rigid-body constraint's GMRES iterations,
+//!   relative residual and seconds, part of `solid_s`; 0 without rigid cells).
 //!
 //! [`CellOutput::resume`] continues these files after the step of a checkpoint, as
 //! [`crate::run_output::RunDir::resume`] does for the fluid files; the writer's own state
@@ -64,7 +66,7 @@ impl std::fmt::Debug for CellOutput {
 }
 
 const CELLS_HEADER: &str = "step,time,time_s,cell,cx,cy,cz,volume,area,volume_change,area_change,elastic_energy,energy_springs,energy_area,energy_volume,energy_bending,semi_a,semi_b,semi_c,inclination_deg,taylor_d,marker_angle";
-const COUPLING_HEADER: &str = "step,time,slip,slip_rms,newton,krylov,residual_evaluations,max_displacement_h,fluid_s,solid_s,transfer_s";
+const COUPLING_HEADER: &str = "step,time,slip,slip_rms,newton,krylov,residual_evaluations,max_displacement_h,fluid_s,solid_s,transfer_s,rigid_gmres,rigid_residual,rigid_s";
 
 fn io(path: &Path, e: std::io::Error) -> String {
     format!("{}: {e}", path.display())
@@ -227,7 +229,7 @@ impl CellOutput {
             let p = self.dir.join("coupling.csv");
             writeln!(
                 self.coupling_csv,
-                "{},{:.12e},{:.4e},{:.4e},{},{},{},{:.4e},{:.4e},{:.4e},{:.4e}",
+                "{},{:.12e},{:.4e},{:.4e},{},{},{},{:.4e},{:.4e},{:.4e},{:.4e},{},{:.4e},{:.4e}",
                 fs.step,
                 fs.time,
                 s.slip,
@@ -238,7 +240,10 @@ impl CellOutput {
                 s.max_displacement,
                 s.seconds[0],
                 s.seconds[1],
-                s.seconds[2]
+                s.seconds[2],
+                s.rigid_iterations,
+                s.rigid_residual,
+                s.rigid_seconds
             )
             .map_err(|e| io(&p, e))?;
         }

@@ -13,6 +13,14 @@
 //! [cells.membrane]
 //! shear_modulus = "6.3 uN/m"
 //! bending_modulus = "2.4e-19 J"
+//!
+//! [[cells]]                 # a rigid cell: no [cells.membrane]
+//! model = "rigid"           # membrane (default) | rigid
+//! shape = "oblate-spheroid"
+//! center = ["0 um", "0 um", "0 um"]
+//! [cells.motion]            # optional: free (default) or prescribed
+//! kind = "free"             # free: force = [...], torque = [...] (external, default 0)
+//!                           # prescribed: velocity = [...] and angular_velocity = [...]
 //! ```
 //!
 //! Units (physical cases): the mesh is built in µm, the membrane model works in µm and pN,
@@ -27,7 +35,7 @@ use std::path::Path;
 
 use cellflow_core::coupling::{
     ActiveForcing, Contact, ContactParams, CouplingParams, CouplingScheme, Kernel, Propulsion,
-    PropulsionParams, Transfer,
+    PropulsionParams, RigidMotion, Transfer,
 };
 use cellflow_core::grid::{Grid, Topology};
 use cellflow_core::membrane::generate::{self, EvansFung};
@@ -71,6 +79,16 @@ pub struct CouplingSection {
     /// Largest vertex displacement per step in grid spacings (default 1.5).
     #[serde(default)]
     pub max_displacement: Option<f64>,
+    /// Relative GMRES tolerance of the rigid-body constraint (default 1e-8).
+    #[serde(default)]
+    pub rigid_tolerance: Option<f64>,
+    /// GMRES iterations allowed per step for the rigid-body constraint (default 300).
+    #[serde(default)]
+    pub max_rigid_iterations: Option<usize>,
+    /// Smallest distance between a rigid cell's constraint points, in grid spacings
+    /// (default 1.3; 0 = every vertex).
+    #[serde(default)]
+    pub rigid_spacing: Option<f64>,
 }
 
 /// Coupling scheme names.
@@ -214,10 +232,65 @@ pub struct MembraneSpec {
     pub level_set_stencil: Option<LevelSetStencilName>,
 }
 
+/// The mechanical model of a `[[cells]]` entry.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CellModel {
+    /// A deformable membrane (`[cells.membrane]`).
+    #[default]
+    Membrane,
+    /// A rigid body ([`cellflow_core::coupling::RigidBody`]), no elastic moduli.
+    Rigid,
+}
+
+impl CellModel {
+    fn is_membrane(&self) -> bool {
+        *self == CellModel::Membrane
+    }
+}
+
+/// How a rigid cell moves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MotionKind {
+    /// Moved by the fluid (force- and torque-free unless `force`/`torque` are given).
+    #[default]
+    Free,
+    /// Velocity and angular velocity prescribed.
+    Prescribed,
+}
+
+/// `[cells.motion]` of a rigid cell.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotionSpec {
+    /// `free` (default) or `prescribed`.
+    #[serde(default)]
+    pub kind: MotionKind,
+    /// Centroid velocity (prescribed; all three components).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity: Option<[Quantity; 3]>,
+    /// Angular velocity (1/s; prescribed; all three components).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub angular_velocity: Option<[Quantity; 3]>,
+    /// External force on a free body (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub force: Option<[Quantity; 3]>,
+    /// External torque about the centroid of a free body (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub torque: Option<[Quantity; 3]>,
+}
+
 /// One `[[cells]]` entry.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CellSpec {
+    /// `membrane` (default) or `rigid`.
+    #[serde(default, skip_serializing_if = "CellModel::is_membrane")]
+    pub model: CellModel,
+    /// How a rigid cell moves (rigid cells only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub motion: Option<MotionSpec>,
     /// The shape.
     pub shape: ShapeName,
     /// Vertex count of a generated shape (default 1000; any count ≥ 12).
@@ -342,6 +415,9 @@ pub struct PackingSection {
     /// Membrane parameters of every packed cell.
     #[serde(default)]
     pub membrane: MembraneSpec,
+    /// `membrane` (default) or `rigid` (free, force- and torque-free) for every packed cell.
+    #[serde(default)]
+    pub model: CellModel,
 }
 
 /// Orientation of packed cells.
@@ -417,6 +493,8 @@ pub struct ResolvedCell {
     pub level_set_stencil: LevelSetStencilName,
     /// Propulsion in solver units, if the cell swims.
     pub propulsion: Option<PropulsionParams>,
+    /// The motion in solver units, if the cell is rigid.
+    pub rigid: Option<RigidMotion>,
 }
 
 /// Resolves `[coupling]` into the core's parameters.
@@ -483,6 +561,36 @@ pub fn resolve_coupling(c: &CouplingSection, file: &str) -> Result<CouplingParam
         }
         p.max_displacement = v;
     }
+    if let Some(v) = c.rigid_tolerance {
+        if !(v.is_finite() && v > 0.0 && v < 1.0) {
+            return Err(cerr(
+                file,
+                "coupling.rigid_tolerance",
+                format!("must lie in (0, 1), got {v}"),
+            ));
+        }
+        p.rigid.rtol = v;
+    }
+    if let Some(v) = c.max_rigid_iterations {
+        if v == 0 || v > 10_000 {
+            return Err(cerr(
+                file,
+                "coupling.max_rigid_iterations",
+                "must lie in 1..=10000",
+            ));
+        }
+        p.rigid.max_iterations = v;
+    }
+    if let Some(v) = c.rigid_spacing {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(cerr(
+                file,
+                "coupling.rigid_spacing",
+                format!("must be ≥ 0 grid spacings, got {v}"),
+            ));
+        }
+        p.rigid_spacing = v;
+    }
     Ok(p)
 }
 
@@ -518,6 +626,7 @@ pub fn resolve_cells(
     case_dir: Option<&Path>,
     dimless: bool,
     length_scale: Real,
+    velocity_scale: Real,
     force_scale_n: Real,
     grid: &Grid,
     coupling: &CouplingParams,
@@ -562,6 +671,15 @@ pub fn resolve_cells(
         let mesh = mesh
             .with_positions(placed)
             .map_err(|e| cerr(file, &key("shape"), e.to_string()))?;
+        let rigid = resolve_motion(
+            c,
+            ci,
+            file,
+            dimless,
+            length_scale,
+            velocity_scale,
+            force_scale_n,
+        )?;
         // Membrane parameters.
         let m = &c.membrane;
         let mut p = MembraneParameters::default();
@@ -753,9 +871,130 @@ pub fn resolve_cells(
             level_set_surface: m.level_set_surface.unwrap_or_default(),
             level_set_stencil: m.level_set_stencil.unwrap_or_default(),
             propulsion,
+            rigid,
         });
     }
     Ok(out)
+}
+
+/// The rigid motion of entry `ci` in solver units (`None` for a membrane cell), with the
+/// refusals of what a rigid cell cannot have (moduli, propulsion, a half-prescribed motion).
+fn resolve_motion(
+    c: &CellSpec,
+    ci: usize,
+    file: &str,
+    dimless: bool,
+    length_scale: Real,
+    velocity_scale: Real,
+    force_scale_n: Real,
+) -> Result<Option<RigidMotion>, ConfigError> {
+    let key = |k: &str| format!("cells[{ci}].{k}");
+    if c.model == CellModel::Membrane {
+        if c.motion.is_some() {
+            return Err(cerr(
+                file,
+                &key("motion"),
+                "applies to rigid cells only: set model = \"rigid\" or remove [cells.motion]",
+            ));
+        }
+        return Ok(None);
+    }
+    if c.membrane != MembraneSpec::default() {
+        return Err(cerr(
+            file,
+            &key("membrane"),
+            "a rigid cell has no elastic moduli: remove [cells.membrane], or set model = \"membrane\"",
+        ));
+    }
+    if c.propulsion.is_some() {
+        return Err(cerr(
+            file,
+            &key("propulsion"),
+            "propulsion is not available for rigid cells",
+        ));
+    }
+    let (lc, uc) = if dimless {
+        (1.0, 1.0)
+    } else {
+        (length_scale, velocity_scale)
+    };
+    let f_scale = if dimless { 1.0 } else { force_scale_n };
+    let vec3 = |q: &Option<[Quantity; 3]>, k: &str, dim: Dim, scale: Real| {
+        q.as_ref()
+            .map(|q| -> Result<Vec3, ConfigError> {
+                let mut v = Vec3::ZERO;
+                for a in 0..3 {
+                    let x = q[a].si(file, &key(&format!("motion.{k}[{a}]")), dim, dimless)?;
+                    if !x.is_finite() {
+                        return Err(cerr(
+                            file,
+                            &key(&format!("motion.{k}[{a}]")),
+                            "must be finite",
+                        ));
+                    }
+                    v[a] = x / scale;
+                }
+                Ok(v)
+            })
+            .transpose()
+    };
+    let m = c.motion.clone().unwrap_or_default();
+    let velocity = vec3(&m.velocity, "velocity", Dim::VELOCITY, uc)?;
+    let angular = vec3(&m.angular_velocity, "angular_velocity", Dim::RATE, uc / lc)?;
+    let force = vec3(&m.force, "force", Dim::FORCE, f_scale)?;
+    let torque = vec3(&m.torque, "torque", Dim::ENERGY, f_scale * lc)?;
+    Ok(Some(match m.kind {
+        MotionKind::Free => {
+            for (given, k) in [
+                (velocity.is_some(), "velocity"),
+                (angular.is_some(), "angular_velocity"),
+            ] {
+                if given {
+                    return Err(cerr(
+                        file,
+                        &key(&format!("motion.{k}")),
+                        "a free body's motion is the fluid's answer: set kind = \"prescribed\" \
+                         or remove the key",
+                    ));
+                }
+            }
+            RigidMotion::Free {
+                force: force.unwrap_or(Vec3::ZERO),
+                torque: torque.unwrap_or(Vec3::ZERO),
+            }
+        }
+        MotionKind::Prescribed => {
+            for (given, k) in [(force.is_some(), "force"), (torque.is_some(), "torque")] {
+                if given {
+                    return Err(cerr(
+                        file,
+                        &key(&format!("motion.{k}")),
+                        "a prescribed motion takes whatever load it needs: remove the key or \
+                         set kind = \"free\"",
+                    ));
+                }
+            }
+            match (velocity, angular) {
+                (Some(v), Some(w)) => RigidMotion::Prescribed {
+                    velocity: v,
+                    angular_velocity: w,
+                },
+                (v, _) => {
+                    let missing = if v.is_none() {
+                        "velocity"
+                    } else {
+                        "angular_velocity"
+                    };
+                    return Err(cerr(
+                        file,
+                        &key(&format!("motion.{missing}")),
+                        "a prescribed motion needs both velocity and angular_velocity (a \
+                         component left out would be a free axis; give 0 to hold it)",
+                    ));
+                }
+            }
+        }
+    }))
 }
 
 /// Whether two entries generate the same mesh (before placement).
@@ -1091,6 +1330,8 @@ pub fn expand_packing(
         rotation: None,
         membrane: p.membrane.clone(),
         propulsion: None,
+        model: p.model,
+        motion: None,
     };
     let mesh = generate_mesh(&spec, fixed.len(), file, case_dir, dimless)
         .map_err(|e| cerr(file, "packing", e.msg))?;

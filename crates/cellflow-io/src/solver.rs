@@ -6,7 +6,7 @@
 //! the flow-case validations, so both run exactly what a case file says.
 
 use cellflow_core::coupling::{
-    CellMechanics, Contact, CoupledSolver, CoupledState, Propulsion, ScaledMembrane,
+    CellMechanics, Contact, CoupledSolver, CoupledState, Propulsion, RigidBody, ScaledMembrane,
 };
 use cellflow_core::fluid::FluidSolver;
 use cellflow_core::levelset::bending::{LevelSetBending, LevelSetBendingParams};
@@ -23,6 +23,13 @@ pub fn build_coupled_solver(rc: &ResolvedCase) -> Result<CoupledSolver, String> 
         .map_err(|e| e.to_string())?;
     let mut cells: Vec<Box<dyn CellMechanics>> = Vec::with_capacity(rc.cells.len());
     for (i, c) in rc.cells.iter().enumerate() {
+        if let Some(motion) = c.rigid {
+            // Body frame: the placed positions (solver units) about their centroid.
+            let b = RigidBody::new(&c.positions, c.mesh.triangles().to_vec(), motion)
+                .map_err(|e| format!("cells[{i}]: {e}"))?;
+            cells.push(Box::new(b));
+            continue;
+        }
         let mut model = MembraneModel::from_mesh(&c.mesh, &c.parameters)
             .map_err(|e| format!("cells[{i}].membrane: {e}"))?;
         if c.bending == BendingName::LevelSet && c.parameters.bending_modulus > 0.0 {

@@ -198,3 +198,106 @@ fn centred_stencils_across_the_medial_axis_are_refused_when_the_solver_is_built(
     let rc = parse_case(&text, "case.toml", &o[..1]).unwrap();
     assert!(build_coupled_solver(&rc).is_ok());
 }
+
+/// The rigid platelet case: a rigid cell, free by default, in solver units; a prescribed
+/// motion converts its velocity (velocity scale) and angular velocity (1/time scale).
+#[test]
+fn rigid_cells_resolve_free_and_prescribed_motion() {
+    use cellflow_core::coupling::RigidMotion;
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../cases/platelet-rigid.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let rc = parse_case(&text, "case.toml", &[]).unwrap();
+    assert_eq!(rc.cells[0].rigid, Some(RigidMotion::FREE));
+    let o: Vec<String> = [
+        "cells.0.motion.kind=\"prescribed\"",
+        "cells.0.motion.velocity=[\"100 um/s\", \"0 um/s\", \"0 um/s\"]",
+        "cells.0.motion.angular_velocity=[\"0 1/s\", \"0 1/s\", \"1000 1/s\"]",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let rc = parse_case(&text, "case.toml", &o).unwrap();
+    let (l, u) = (rc.length_scale, rc.velocity_scale);
+    match rc.cells[0].rigid {
+        Some(RigidMotion::Prescribed {
+            velocity,
+            angular_velocity,
+        }) => {
+            assert!((velocity.x - 1e-4 / u).abs() < 1e-12 * velocity.x.abs());
+            assert!((angular_velocity.z - 1000.0 * l / u).abs() < 1e-9 * angular_velocity.z);
+        }
+        m => panic!("{m:?}"),
+    }
+    // The solver builds, with the rigid cell.
+    let solver = cellflow_io::solver::build_coupled_solver(&rc).unwrap();
+    assert!(solver.cells()[0].rigid().is_some());
+}
+
+/// What a rigid cell cannot have is refused naming the key: elastic moduli, a prescribed
+/// motion with an axis left free, loads on a prescribed body, a prescribed velocity on a
+/// free body, motion on a membrane cell, propulsion; and a rigid cell overlapping a wall.
+#[test]
+fn bad_rigid_cells_are_refused_naming_the_key() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../cases/platelet-rigid.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    for (sets, key, words) in [
+        (
+            vec!["cells.0.membrane.shear_modulus=\"5 uN/m\""],
+            "cells[0].membrane",
+            "no elastic moduli",
+        ),
+        (
+            vec![
+                "cells.0.motion.kind=\"prescribed\"",
+                "cells.0.motion.velocity=[\"0 um/s\", \"0 um/s\", \"0 um/s\"]",
+            ],
+            "cells[0].motion.angular_velocity",
+            "free axis",
+        ),
+        (
+            vec![
+                "cells.0.motion.kind=\"prescribed\"",
+                "cells.0.motion.velocity=[\"0 um/s\", \"0 um/s\", \"0 um/s\"]",
+                "cells.0.motion.angular_velocity=[\"0 1/s\", \"0 1/s\", \"0 1/s\"]",
+                "cells.0.motion.force=[\"1 pN\", \"0 pN\", \"0 pN\"]",
+            ],
+            "cells[0].motion.force",
+            "prescribed",
+        ),
+        (
+            vec!["cells.0.motion.velocity=[\"0 um/s\", \"0 um/s\", \"0 um/s\"]"],
+            "cells[0].motion.velocity",
+            "free body",
+        ),
+        (
+            vec!["cells.0.model=\"membrane\"", "cells.0.motion.kind=\"free\""],
+            "cells[0].motion",
+            "rigid cells only",
+        ),
+        (
+            vec!["cells.0.center=[\"0 um\", \"4.2 um\", \"0 um\"]"],
+            "cells[0].center",
+            "wall",
+        ),
+        (
+            vec![
+                "cells.0.motion.angular_velocity=[\"0 1/s\", \"0 1/s\", \"1 m/s\"]",
+                "cells.0.motion.kind=\"prescribed\"",
+                "cells.0.motion.velocity=[\"0 um/s\", \"0 um/s\", \"0 um/s\"]",
+            ],
+            "cells[0].motion.angular_velocity[2]",
+            "",
+        ),
+    ] {
+        let e = err(&text, &sets);
+        assert!(e.contains(key) && e.contains(words), "{sets:?}: {e}");
+    }
+    let e = err(
+        &text,
+        &["cells.0.propulsion={thrust = \"1 pN\", bundle_length = \"1 um\"}"],
+    );
+    assert!(
+        e.contains("cells[0].propulsion") && e.contains("rigid"),
+        "{e}"
+    );
+}
