@@ -94,9 +94,10 @@ enum Command {
     /// Timing runs: `fluid` (projection step and solvers), `membrane` (membrane forces),
     /// `levelset` (level-set bending), `coupling` (spreading/interpolation, coupled step),
     /// `tank-treading` (one step of the paper's tank-treading case at 80³, its split),
-    /// `many-cells` (the cell part of an IB step with many RBCs, split).
+    /// `many-cells` (the cell part of an IB step with many RBCs, split), `rigid` (a rigid
+    /// platelet's step at 40³ and 64³ against the fluid step alone).
     Bench {
-        /// What to time: fluid, membrane, levelset, coupling, tank-treading or many-cells.
+        /// What to time: fluid, membrane, levelset, coupling, tank-treading, many-cells or rigid.
         name: String,
         /// RBC counts for `many-cells` (each in a 63 µm box, larger where the packing would
         /// exceed about 30 % volume fraction; packed by compression, its time reported apart).
@@ -236,6 +237,10 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                 print_table(&cellflow_validation::bench_flowcases::bench_tank_treading(reps)?);
                 Ok(ExitCode::SUCCESS)
             }
+            "rigid" => {
+                print_table(&cellflow_validation::bench_rigid::bench_rigid(reps)?);
+                Ok(ExitCode::SUCCESS)
+            }
             "many-cells" => {
                 use cellflow_validation::bench_many_cells::{bench_many_cells, ManyCellsRun};
                 // About 94 µm³ per RBC (92.3 µm³ at 500 vertices); compression packs them to
@@ -251,7 +256,7 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                 Ok(ExitCode::SUCCESS)
             }
             other => Err(format!(
-                "unknown benchmark '{other}' (known: fluid, membrane, levelset, coupling, tank-treading, many-cells)"
+                "unknown benchmark '{other}' (known: fluid, membrane, levelset, coupling, tank-treading, many-cells, rigid)"
             )),
         },
         Command::Validate {

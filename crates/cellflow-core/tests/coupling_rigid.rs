@@ -141,14 +141,8 @@ fn run(s: &mut Shear, rate: Real, dt: Real, steps: usize) -> Run {
         r.spin.push(-w.z / (0.5 * rate));
         r.off_axis = r.off_axis.max(w.x.abs().max(w.y.abs()) / rate);
         r.drift = r.drift.max(u.length() / rate);
-        let c = &s.state.cells[0];
-        let g = s.body.pose(&c.x_prev).centre;
-        let (mut f, mut t, mut a) = (Vec3::ZERO, Vec3::ZERO, 0.0);
-        for (x, l) in c.x_prev.iter().zip(&c.lambda) {
-            f += *l;
-            t += (*x - g).cross(*l);
-            a += l.length();
-        }
+        let ((f, t), lambda) = s.solver.rigid_load(0).expect("a rigid cell");
+        let a: Real = lambda.iter().map(|l| l.length()).sum();
         r.force = r.force.max(f.length() / a);
         r.torque = r.torque.max(t.length() / (s.body.radius() * a));
     }
@@ -322,13 +316,7 @@ fn prescribed_motion_is_followed_and_its_load_is_linear() {
             expect = expect.advanced(u, w, dt);
             if step == 0 {
                 // The load of the first step (same positions for both motions).
-                let c = &s.state.cells[0];
-                let g = s.body.pose(&c.x_prev).centre;
-                let (mut f, mut t) = (Vec3::ZERO, Vec3::ZERO);
-                for (x, l) in c.x_prev.iter().zip(&c.lambda) {
-                    f += *l;
-                    t += (*x - g).cross(*l);
-                }
+                let ((f, t), _) = s.solver.rigid_load(0).expect("a rigid cell");
                 assert!(f.dot(u) > 0.0 && t.dot(w) > 0.0, "F = {f}, T = {t}");
                 loads.push((f, t));
             }

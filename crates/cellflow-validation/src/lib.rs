@@ -11,6 +11,7 @@ pub mod bench_fluid;
 pub mod bench_levelset;
 pub mod bench_many_cells;
 pub mod bench_membrane;
+pub mod bench_rigid;
 pub mod bending_models;
 pub mod channel;
 pub mod coupling;
@@ -18,6 +19,7 @@ pub mod ellipsoid_curvature;
 pub mod jeffery;
 pub mod keller_skalak;
 pub mod report;
+pub mod rigid;
 pub mod shear_cell;
 pub mod stretching;
 pub mod swimming;
@@ -80,6 +82,11 @@ pub fn registry() -> Vec<Validation> {
             jeffery::jeffery,
         ),
         (
+            "rigid",
+            "rigid cells: Jeffery orbits of two oblate and one prolate spheroid on five grids, membrane ladder, shear-rate scaling, deformable twin, sphere in shear",
+            rigid::rigid,
+        ),
+        (
             "swimming",
             "bacterial swimming: force- and torque-free swimmer, speed vs Stokes drag, helical path (§4.6)",
             swimming::swimming,
@@ -128,6 +135,15 @@ mod tests {
     #[test]
     fn bending_models_quick_passes() {
         let r = crate::bending_models::bending_models(true).unwrap();
+        assert!(r.passed(), "{}", r.markdown());
+    }
+
+    /// The quick rigid run (the 0.47 platelet at 32³ and 40³, within 3 % of Jeffery's half
+    /// period; the 32³ membrane ladder's ends within 1 % of each other): the report's
+    /// verdict.
+    #[test]
+    fn rigid_quick_passes() {
+        let r = crate::rigid::rigid(true).unwrap();
         assert!(r.passed(), "{}", r.markdown());
     }
 

@@ -12,17 +12,19 @@
 //! Update over a step: `gⁿ⁺¹ = gⁿ + Δt U`, `Rⁿ⁺¹ = exp(Δt [ω]×) Rⁿ` (Rodrigues), positions
 //! rebuilt from the reference, so the body never deforms.
 //!
-//! **Constraint** (solved in the coupled step, `stepper/rigid_constraint.rs`): the nodal
-//! forces `Λ_k` the body exerts on the fluid are such that, with `A` the linear response of
-//! one fluid step to a face force ([`crate::fluid::FluidSolver::linear_response`]),
+//! **Constraint** (solved in the coupled step, `stepper/rigid_constraint.rs`) at points
+//! `P_k = g + R p_k` on the surface ([`RigidBody::surface_points`], about one grid spacing
+//! apart, independent of the mesh's vertices): the point forces `Λ_k` the body exerts on
+//! the fluid are such that, with `A` the linear response of one fluid step to a face force
+//! ([`crate::fluid::FluidSolver::linear_response`]),
 //!
 //! ```text
-//! I(Xⁿ) [u* + A S(Xⁿ) ΔΛ] = K Y                     (no slip at every vertex)
+//! I(Pⁿ) [u* + A S(Pⁿ) Λ] = K Y                      (no slip at every constraint point)
 //! Σ_k Λ_k = F_ext − M_ex (U − Uⁿ)/Δt                 (force balance)
-//! Σ_k (X_k − g) × Λ_k = T_ext − J_ex (ω − ωⁿ)/Δt     (torque balance)
+//! Σ_k (P_k − g) × Λ_k = T_ext − J_ex (ω − ωⁿ)/Δt     (torque balance)
 //! ```
 //!
-//! with `Λ = Λ* + ΔΛ`, `u*` the fluid step with `S(Xⁿ)Λ*` already spread, `M_ex = (ρ_r − 1)V`
+//! with `u*` the fluid step without the body's force, `M_ex = (ρ_r − 1)V`
 //! and `J_ex = (ρ_r − 1)J` the excess mass and inertia tensor of the body over the fluid it
 //! displaces (the fictitious domain fills the body with fluid), and `F_ext`, `T_ext` the
 //! external force and torque (about `g`; contact and active nodal forces add to them). A
@@ -260,6 +262,71 @@ impl RigidBody {
         }
     }
 
+    /// Points on the surface (body frame) no two closer than `spacing`, spread uniformly
+    /// and independently of the mesh's vertex density: the constraint points of the rigid
+    /// coupling. Random sequential addition (a fixed-seed permutation, so the set is the same
+    /// on every run) over dense candidates: on each triangle the barycentric lattice of
+    /// step ≤ spacing/4 (vertices and edges included). Its jamming density on a plane is
+    /// about 0.55 disk coverage, i.e. ≈ 0.70 area/spacing² points (mean nearest-neighbour
+    /// distance ≈ 1.2 spacing). A cell list on `spacing` keeps it linear in the candidates.
+    pub fn surface_points(&self, spacing: Real) -> Vec<Vec3> {
+        use std::collections::HashMap;
+        let r = &self.reference;
+        let mut cand: Vec<Vec3> = Vec::new();
+        for t in &self.triangles {
+            let [a, b, c] = t.map(|v| r[v as usize]);
+            let longest = (b - a).length().max((c - b).length()).max((a - c).length());
+            let k = ((4.0 * longest / spacing).ceil() as usize).clamp(1, 64);
+            for i in 0..=k {
+                for j in 0..=(k - i) {
+                    let (u, v) = (i as Real / k as Real, j as Real / k as Real);
+                    cand.push(a + u * (b - a) + v * (c - a));
+                }
+            }
+        }
+        // A fixed permutation: order by a hash of the candidate index (splitmix64).
+        let mut order: Vec<(u64, u32)> = (0..cand.len() as u64)
+            .map(|i| {
+                let mut z = i.wrapping_add(0x9E37_79B9_7F4A_7C15);
+                z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+                z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+                (z ^ (z >> 31), i as u32)
+            })
+            .collect();
+        order.sort_unstable();
+        let key = |p: Vec3| {
+            let q = (p / spacing).floor();
+            (q.x as i64, q.y as i64, q.z as i64)
+        };
+        let mut cells: HashMap<(i64, i64, i64), Vec<u32>> = HashMap::new();
+        let mut out: Vec<Vec3> = Vec::new();
+        let s2 = spacing * spacing;
+        for &(_, i) in &order {
+            let p = cand[i as usize];
+            let (x, y, z) = key(p);
+            let mut near = false;
+            'search: for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for dz in -1..=1 {
+                        if let Some(v) = cells.get(&(x + dx, y + dy, z + dz)) {
+                            if v.iter()
+                                .any(|&m| (out[m as usize] - p).length_squared() < s2)
+                            {
+                                near = true;
+                                break 'search;
+                            }
+                        }
+                    }
+                }
+            }
+            if !near {
+                cells.entry((x, y, z)).or_default().push(out.len() as u32);
+                out.push(p);
+            }
+        }
+        out
+    }
+
     /// The largest distance of a position from the rigid image of the reference at the
     /// pose of `x` (zero for a rigid motion of the reference).
     pub fn rigidity_error(&self, x: &[Vec3]) -> Real {
@@ -371,6 +438,42 @@ mod tests {
         // A deformed copy is not rigid.
         let z: Vec<Vec3> = y.iter().map(|p| Vec3::new(1.01 * p.x, p.y, p.z)).collect();
         assert!(b.rigidity_error(&z) > 1e-3);
+    }
+
+    /// Surface points: none closer than the spacing, none farther than a spacing from the
+    /// surface's vertices (coverage), their count near 0.70 area/spacing², and the same for
+    /// a mesh of the same surface with four times the vertices.
+    #[test]
+    fn surface_points_cover_the_surface_uniformly_whatever_the_mesh() {
+        let area = 4.0 * std::f64::consts::PI;
+        let mut counts = Vec::new();
+        for nv in [200, 800] {
+            let m = generate::sphere(nv, 1.0).unwrap();
+            let b =
+                RigidBody::new(m.vertices(), m.triangles().to_vec(), RigidMotion::FREE).unwrap();
+            let s = 0.3;
+            let p = b.surface_points(s);
+            for (i, a) in p.iter().enumerate() {
+                for c in &p[..i] {
+                    assert!((*a - *c).length() >= s * (1.0 - 1e-12));
+                }
+            }
+            for v in b.reference() {
+                let d = p
+                    .iter()
+                    .map(|q| (*q - *v).length())
+                    .fold(f64::INFINITY, f64::min);
+                assert!(d < s, "vertex {v} is {d} from the nearest point");
+            }
+            let expect = 0.70 * area / (s * s);
+            assert!(
+                (p.len() as f64 / expect - 1.0).abs() < 0.2,
+                "{} points, expected about {expect:.0}",
+                p.len()
+            );
+            counts.push(p.len() as f64);
+        }
+        assert!((counts[1] / counts[0] - 1.0).abs() < 0.05, "{counts:?}");
     }
 
     /// Bad shapes are refused with a message.

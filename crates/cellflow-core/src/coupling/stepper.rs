@@ -678,6 +678,13 @@ impl CoupledSolver {
         })
     }
 
+    /// For a rigid cell `c`: the force and torque about its centroid that it exerted on the
+    /// fluid in the last step (the sum of its constraint points' multiplier, which its
+    /// vertices do not carry), and that multiplier; `None` for other cells.
+    pub fn rigid_load(&self, c: usize) -> Option<((Vec3, Vec3), &[Vec3])> {
+        self.rigid.as_ref().and_then(|r| r.load(c))
+    }
+
     /// Elastic energy of every cell, summed (solver units).
     pub fn elastic_energy(&self, state: &CoupledState) -> Real {
         self.cells

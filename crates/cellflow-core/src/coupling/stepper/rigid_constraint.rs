@@ -1,8 +1,9 @@
 //! Stage 2b of the coupled step: the rigid-body constraint of every rigid cell, solved
 //! together (their hydrodynamic interaction is inside the fluid response).
 //!
-//! Unknowns, stacked per rigid cell `b`: the multiplier increment `ΔΛ_b` (3 per vertex) and
-//! `Y_b = (U_b, ω_b)`. With `N = I(Xⁿ) A S(Xⁿ)` (interpolated linear fluid response to
+//! Unknowns, stacked per rigid cell `b`: the multiplier `ΔΛ_b` at its constraint points (3
+//! per point; stage 1 spreads nothing for a rigid cell, `Λ* = 0`, so `ΔΛ` is the whole
+//! multiplier and the state needs no history of it) and `Y_b = (U_b, ω_b)`. With `N = I(Xⁿ) A S(Xⁿ)` (interpolated linear fluid response to
 //! spread nodal forces, [`crate::fluid::FluidSolver::linear_response`]), `K` the rigid
 //! velocity map, `D = diag(M_ex, J_ex)/Δt` (see [`crate::coupling::rigid`]):
 //!
@@ -26,8 +27,9 @@
 //! kernels' grid dependence is a few per cent), so `Ñ` serves the body at any position and
 //! orientation (residuals are rotated into the body frame). The Schur complement
 //! `KᵀÑ⁻¹K + D` (6 × 6) is factored with it. Walls are not in `Ñ`; GMRES supplies them.
-//! `Ñ` depends only on the grid, kernel, time step and shape, so a restart rebuilds the
-//! same one (restarts stay bit-identical).
+//! `Ñ` depends only on the grid, kernel, time step and shape, and the initial guess
+//! `(0, Yⁿ)` only on the positions, so a restart rebuilds the same solve (restarts stay
+//! bit-identical).
 
 use faer::linalg::solvers::Solve;
 use faer::{Mat, MatMut, Side};
@@ -50,8 +52,8 @@ use crate::real::{Real, Vec3};
 struct Entry {
     cell: usize,
     offset: usize,
-    /// The constraint points: vertex indices of the cell, and their count.
-    markers: Vec<u32>,
+    /// The constraint points in the body frame ([`RigidBody::surface_points`]), their count.
+    points: Vec<Vec3>,
     n: usize,
     /// Their positions and kernel weights at Xⁿ.
     xm: Vec<Vec3>,
@@ -65,6 +67,10 @@ struct Entry {
     y_prev: (Vec3, Vec3),
     ext: (Vec3, Vec3),
     j_lab: DMat3,
+    /// The multiplier of the last step at the constraint points, and its force and torque
+    /// about the centroid (what the body exerts on the fluid).
+    lambda: Vec<Vec3>,
+    load: (Vec3, Vec3),
 }
 
 /// The dense preconditioner of one shape.
@@ -123,47 +129,9 @@ fn body(cells: &[Box<dyn CellMechanics>], c: usize) -> &RigidBody {
         .expect("rigid constraint entries are rigid cells")
 }
 
-/// The constraint points of a body: vertex indices, greedily chosen in vertex order so
-/// that no two lie closer than `spacing` (all vertices when the mesh is coarser). Markers
-/// denser than the grid resolves make `N` nearly singular (its null space is the
-/// marker-scale oscillation the kernel cannot see) and GMRES stalls; about one grid spacing
-/// apart the system is well conditioned (measured in `tests/coupling_rigid.rs`). A cell
-/// list on `spacing` keeps the selection linear in the vertex count.
-fn select_markers(reference: &[Vec3], spacing: Real) -> Vec<u32> {
-    use std::collections::HashMap;
-    if !(spacing > 0.0) {
-        return (0..reference.len() as u32).collect();
-    }
-    let key = |p: Vec3| {
-        let q = (p / spacing).floor();
-        (q.x as i64, q.y as i64, q.z as i64)
-    };
-    let mut cells: HashMap<(i64, i64, i64), Vec<u32>> = HashMap::new();
-    let mut out = Vec::new();
-    let s2 = spacing * spacing;
-    for (k, p) in reference.iter().enumerate() {
-        let (i, j, l) = key(*p);
-        let mut near = false;
-        'search: for di in -1..=1 {
-            for dj in -1..=1 {
-                for dl in -1..=1 {
-                    if let Some(v) = cells.get(&(i + di, j + dj, l + dl)) {
-                        if v.iter()
-                            .any(|&m| (reference[m as usize] - *p).length_squared() < s2)
-                        {
-                            near = true;
-                            break 'search;
-                        }
-                    }
-                }
-            }
-        }
-        if !near {
-            cells.entry((i, j, l)).or_default().push(k as u32);
-            out.push(k as u32);
-        }
-    }
-    out
+/// The body-frame constraint points of shape `s`.
+fn reference_points(shapes: &[Shape], s: usize) -> Vec<Vec3> {
+    shapes[s].reference.clone()
 }
 
 /// `K Y` at vertex arm `r`.
@@ -189,9 +157,12 @@ impl RigidConstraint {
         let mut offset = 0;
         for (c, cell) in cells.iter().enumerate() {
             let Some(b) = cell.rigid() else { continue };
-            let markers = select_markers(b.reference(), spacing * h);
-            let n = markers.len();
-            let reference: Vec<Vec3> = markers.iter().map(|&k| b.reference()[k as usize]).collect();
+            let reference = if spacing > 0.0 {
+                b.surface_points(spacing * h)
+            } else {
+                b.reference().to_vec()
+            };
+            let n = reference.len();
             let shape = match shapes.iter().position(|s| s.reference == reference) {
                 Some(s) => s,
                 None => {
@@ -212,7 +183,7 @@ impl RigidConstraint {
             entries.push(Entry {
                 cell: c,
                 offset,
-                markers,
+                points: reference_points(&shapes, shape),
                 n,
                 xm: vec![Vec3::ZERO; n],
                 st: Stencils::new(),
@@ -223,6 +194,8 @@ impl RigidConstraint {
                 y_prev: (Vec3::ZERO, Vec3::ZERO),
                 ext: (Vec3::ZERO, Vec3::ZERO),
                 j_lab: DMat3::ZERO,
+                lambda: vec![Vec3::ZERO; n],
+                load: (Vec3::ZERO, Vec3::ZERO),
             });
             offset += 3 * n + 6;
         }
@@ -251,6 +224,15 @@ impl RigidConstraint {
             r0: vec![0.0; offset],
             probe: Stencils::new(),
         })
+    }
+
+    /// The force and torque (about the centroid) rigid cell `c` exerted on the fluid in the
+    /// last step, and its constraint points' multiplier; `None` if `c` is not rigid.
+    pub(super) fn load(&self, c: usize) -> Option<((Vec3, Vec3), &[Vec3])> {
+        self.entries
+            .iter()
+            .find(|e| e.cell == c)
+            .map(|e| (e.load, e.lambda.as_slice()))
     }
 
     /// Builds the dense preconditioner of every shape for `dt` (when not built for it).
@@ -417,9 +399,9 @@ impl RigidConstraint {
             e.pose = b.pose(&cs.x);
             let prev = b.pose(&cs.x_prev);
             e.y_prev = b.velocity_between(&prev, &e.pose, state.dt_prev);
-            for (k, &m) in e.markers.iter().enumerate() {
-                e.xm[k] = cs.x[m as usize];
-                e.arm[k] = e.xm[k] - e.pose.centre;
+            for k in 0..e.n {
+                e.arm[k] = e.pose.rotation * e.points[k];
+                e.xm[k] = e.pose.centre + e.arm[k];
             }
             transfer
                 .locate(&e.xm, &mut e.st)
@@ -461,11 +443,9 @@ impl RigidConstraint {
             let q = o + 3 * e.n;
             match e.motion {
                 RigidMotion::Free { .. } => {
-                    let (mut fl, mut tl) = (Vec3::ZERO, Vec3::ZERO);
-                    for (x, l) in cs.x.iter().zip(&w.lambda_star) {
-                        fl += *l;
-                        tl += (*x - e.pose.centre).cross(*l);
-                    }
+                    // Λ* = 0 at the constraint points (stage 1 spreads nothing for a rigid
+                    // cell), so ΔΛ is the whole multiplier.
+                    let (fl, tl) = (Vec3::ZERO, Vec3::ZERO);
                     let du = shape.m_ex / dt * y0.0;
                     let dw = e.j_lab * y0.1;
                     let bf = (fl - e.ext.0 - shape.m_ex / dt * e.y_prev.0) * s_f;
@@ -501,16 +481,18 @@ impl RigidConstraint {
             r0,
             ..
         } = self;
-        let entries_ro: &[Entry] = entries;
-        let shapes_ro: &[Shape] = shapes;
-        let mut op = |v: &[Real], out: &mut [Real]| -> Result<(), SolveError> {
-            apply(
-                entries_ro, shapes_ro, scratch, transfer, fluid, force, du, dp, dt, v, out,
-            )
+        let gs = {
+            let entries_ro: &[Entry] = entries;
+            let shapes_ro: &[Shape] = shapes;
+            let mut op = |v: &[Real], out: &mut [Real]| -> Result<(), SolveError> {
+                apply(
+                    entries_ro, shapes_ro, scratch, transfer, fluid, force, du, dp, dt, v, out,
+                )
+            };
+            let mut pc =
+                |v: &[Real], out: &mut [Real]| precondition(entries_ro, shapes_ro, pc_buf, v, out);
+            gmres.solve(options, &mut op, &mut pc, b, Some(r0), z)?
         };
-        let mut pc =
-            |v: &[Real], out: &mut [Real]| precondition(entries_ro, shapes_ro, pc_buf, v, out);
-        let gs = gmres.solve(options, &mut op, &mut pc, b, Some(r0), z)?;
         stats.rigid_iterations = gs.iterations;
         stats.rigid_residual = if gs.rhs_norm > 0.0 {
             gs.residual / gs.rhs_norm
@@ -519,13 +501,13 @@ impl RigidConstraint {
         };
         if !gs.converged {
             return Err(CouplingError::Rigid {
-                cell: entries_ro.first().map(|e| e.cell).unwrap_or(0),
+                cell: entries.first().map(|e| e.cell).unwrap_or(0),
                 iterations: gs.iterations,
                 residual: stats.rigid_residual,
             });
         }
         // uⁿ⁺¹ = u* + A S ΔΛ, pⁿ⁺¹ = p* + δp.
-        spread_increment(entries_ro, scratch, transfer, force, z);
+        spread_increment(entries, scratch, transfer, force, z);
         fluid.linear_response(force, dt, du, dp)?;
         for (a, d) in [
             (state.fluid.u.x.data_mut(), du.x.data()),
@@ -538,8 +520,17 @@ impl RigidConstraint {
                 .for_each(|(a, d)| *a += d);
         }
         fluid.prepare(&mut state.fluid);
-        for e in entries_ro {
+        for e in entries.iter_mut() {
             let b = body(cells, e.cell);
+            let o = e.offset;
+            let (mut f, mut t) = (Vec3::ZERO, Vec3::ZERO);
+            for k in 0..e.n {
+                let l = Vec3::new(z[o + 3 * k], z[o + 3 * k + 1], z[o + 3 * k + 2]);
+                e.lambda[k] = l;
+                f += l;
+                t += e.arm[k].cross(l);
+            }
+            e.load = (f, t);
             let w = &mut work[e.cell];
             let nv = state.cells[e.cell].x.len();
             let n = e.n;
@@ -547,12 +538,8 @@ impl RigidConstraint {
             w.lambda_new.resize(nv, Vec3::ZERO);
             w.ju.resize(nv, Vec3::ZERO);
             w.force.resize(nv, Vec3::ZERO);
-            w.lambda_new.copy_from_slice(&w.lambda_star);
-            let o = e.offset;
-            for (k, &m) in e.markers.iter().enumerate() {
-                let d = Vec3::new(z[o + 3 * k], z[o + 3 * k + 1], z[o + 3 * k + 2]);
-                w.lambda_new[m as usize] += d;
-            }
+            // The cell's vertices carry no multiplier: it lives on the constraint points.
+            w.lambda_new.iter_mut().for_each(|v| *v = Vec3::ZERO);
             let y = &z[o + 3 * n..o + 3 * n + 6];
             let next =
                 e.pose

@@ -32,6 +32,9 @@ enum Predictor {
     Extrapolated,
     /// `Λ* = Λⁿ` (the literal scheme, or DLM-IE without extrapolation).
     Lagged,
+    /// Nothing at the vertices: a rigid cell's multiplier lives on its constraint points
+    /// and is found whole in stage 2b.
+    Zero,
 }
 
 impl Predictor {
@@ -109,10 +112,10 @@ impl CoupledSolver {
                 .for_each(|(c, ((w, cs), (mech, forcing)))| {
                     let n = cs.x.len();
                     w.lambda_star.resize(n, Vec3::ZERO);
-                    // A rigid cell's nodal forces reach the fluid through its multiplier
-                    // (stage 2b): its predictor is Λⁿ, its active forces are loads.
+                    // A rigid cell's forces reach the fluid through the multiplier at its
+                    // constraint points (stage 2b); its active forces are loads on it.
                     let (rule, spread_active) = if w.rigid {
-                        (Predictor::Lagged, false)
+                        (Predictor::Zero, false)
                     } else {
                         (rule, spread_active)
                     };
@@ -127,6 +130,7 @@ impl CoupledSolver {
                             }
                         }
                         Predictor::Lagged => w.lambda_star.copy_from_slice(&cs.lambda),
+                        Predictor::Zero => w.lambda_star.iter_mut().for_each(|v| *v = Vec3::ZERO),
                     }
                     // Active forcing at Xⁿ: IB spreads it with the membrane force; DLM adds
                     // it to the solid equation (stage 3) and its multiplier carries it.

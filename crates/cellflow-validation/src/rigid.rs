@@ -1,0 +1,638 @@
+//! `cellflow validate rigid`: rigid cells ([`cellflow_core::coupling::rigid`]) against
+//! Jeffery's (1922) orbit and the rigid limit of a sphere in shear.
+//!
+//! **Jeffery.** The rigid platelet of `cases/platelet-rigid.toml` (oblate spheroid, diameter
+//! 2 µm, S2/S1 = 0.47, symmetry axis along the velocity gradient at t = 0), a second oblate
+//! spheroid (S2/S1 = 0.7) and a prolate spheroid (semi-axes 1, 0.5, 0.5 µm, axis along the
+//! flow at t = 0), each in the case's box (10 µm, walls at y = ±5 µm moving at ±10 mm/s,
+//! γ̇ = 2000 1/s, plasma viscosity), on five grids (32³ … 64³, h = 0.3125 … 0.156 µm) with
+//! the membrane refined alongside (mesh edge ≈ 0.7 h; the constraint points are 1.3 h
+//! apart). Measured: the time for the inclination θ of the shear-plane section's major axis
+//! to fall by π (one flip = half of Jeffery's period `T = 2π(r + 1/r)/γ̇`), by linear
+//! interpolation between samples ([`crate::shear_cell`]). Extrapolation to h → 0: the model
+//! `T½(h) = T₀ + c h^p` fitted by least squares over the five grids with `p` measured (the
+//! `p` of least residual on a fine scan of [0.25, 4]; `T₀`, `c` linear in it), the standard
+//! error of `T₀` from the linear fit at that `p`, and `T₀`'s change for `p ± 0.5`.
+//! Criteria (the stiff-cell issue's targets): every single-grid half period within 3 % of
+//! Jeffery's; the extrapolated one within 1 %. Jeffery's reference uses the nominal aspect
+//! ratio (the mesh's equivalent ellipsoid is reported beside it).
+//!
+//! **Other points, none tuned on:** the 0.47 platelet at a fixed 32³ grid with 50 … 400
+//! vertices (the period may change by < 1 %: the constraint points, not the mesh, carry the
+//! body); at half the shear rate (1000 1/s, 40³: `T½ γ̇` within 1 % of the 2000 1/s run);
+//! and, in the full run, the deformable platelet of `cases/platelet-flipping.toml` (stiff
+//! membrane, explicit IB, Δt = 1e-6 s) beside its rigid twin on the same 40³ grid.
+//!
+//! **Sphere in shear** (solver units: box 8, walls at ±4 moving at ±4γ̇, Re = 0.1, sphere of
+//! radius 1 at the centre, Stokes advection, backward Euler, Δt = 0.2): the settled
+//! ω/(γ̇/2) on 32³, 48³, 64³, its observed order and extrapolation. The reference γ̇/2 is
+//! that of an unbounded sphere; the walls 4 radii away and the periodic images 8 radii away
+//! slow it by an amount not computed here, so that criterion (within 1.5 %) bounds the sum
+//! of the discretisation and confinement effects.
+//!
+//! The quick run (`cargo test`): the shipped case at its own grid and mesh (40³, 160
+//! vertices: half period within 3 % of Jeffery's), the 0.47 platelet at 32³ with 300 and
+//! 1200 vertices (< 1 % apart: the constraint points, not the mesh, carry the body), and at
+//! 32³ the two shear rates (`T½ γ̇` within 1 %).
+
+use serde_json::json;
+
+use crate::keller_skalak::jeffery_period;
+use crate::report::{Plot, Report, Series, Table};
+use crate::shear_cell::{crossing_times, run_shear_case, StopRule};
+
+const CASE: &str = include_str!("../../../cases/platelet-rigid.toml");
+const CASE_FILE: &str = "cases/platelet-rigid.toml";
+const MEMBRANE_CASE: &str = include_str!("../../../cases/platelet-flipping.toml");
+const MEMBRANE_CASE_FILE: &str = "cases/platelet-flipping.toml";
+const SHEAR_RATE: f64 = 2000.0;
+const BOX_UM: f64 = 10.0;
+
+/// A body of the Jeffery study.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Body {
+    /// Oblate spheroid of diameter 2 µm and this S2/S1.
+    Oblate(f64),
+    /// Prolate spheroid, semi-axes (a, b, b) µm along (x, y, z), axis along the flow.
+    Prolate(f64, f64),
+}
+
+impl Body {
+    /// Jeffery's aspect ratio r (symmetry axis over equatorial).
+    pub fn aspect(self) -> f64 {
+        match self {
+            Body::Oblate(r) => r,
+            Body::Prolate(a, b) => a / b,
+        }
+    }
+    /// Surface area (µm²) of the spheroid.
+    pub fn area(self) -> f64 {
+        let pi = std::f64::consts::PI;
+        match self {
+            Body::Oblate(r) => {
+                // a = 1 (equatorial), c = r < 1.
+                let e = (1.0 - r * r).sqrt();
+                2.0 * pi * (1.0 + r * r / e * e.atanh())
+            }
+            Body::Prolate(a, b) => {
+                let e = (1.0 - b * b / (a * a)).sqrt();
+                2.0 * pi * b * b * (1.0 + a / (b * e) * e.asin())
+            }
+        }
+    }
+    fn label(self) -> String {
+        match self {
+            Body::Oblate(r) => format!("oblate S2/S1 = {r}"),
+            Body::Prolate(a, b) => format!("prolate {a}:{b}"),
+        }
+    }
+    /// The case text with this body.
+    fn case(self) -> String {
+        match self {
+            Body::Oblate(r) => CASE.replace("aspect = 0.47", &format!("aspect = {r}")),
+            Body::Prolate(a, b) => CASE
+                .replace(
+                    "shape = \"oblate-spheroid\"\ndiameter = \"2 um\"\naspect = 0.47",
+                    &format!(
+                        "shape = \"ellipsoid\"\nsemi_axes = [\"{a} um\", \"{b} um\", \"{b} um\"]"
+                    ),
+                )
+                .replace("rotation = [90, 0, 0]\n", ""),
+        }
+    }
+}
+
+/// Vertices for a mesh edge of about 0.7 h on `body` at `cells`³ in the 10 µm box.
+pub fn vertices_for(body: Body, cells: usize) -> usize {
+    let h = BOX_UM / cells as f64;
+    (1.15 * body.area() / (0.7 * h).powi(2)).ceil() as usize
+}
+
+/// One rigid flip: the half period (s) and the mesh's aspect ratio, or why it failed.
+#[derive(Debug, Clone)]
+pub struct Flip {
+    /// Body.
+    pub body: Body,
+    /// Grid cells per axis.
+    pub cells: usize,
+    /// Vertices.
+    pub vertices: usize,
+    /// Shear rate (1/s).
+    pub shear_rate: f64,
+    /// Measured half period (s), NaN if θ did not fall by π.
+    pub half_period: f64,
+    /// Jeffery's half period for the nominal aspect (s).
+    pub jeffery: f64,
+    /// Aspect ratio of the mesh's equivalent ellipsoid.
+    pub mesh_aspect: f64,
+    /// Steps and wall seconds.
+    pub steps: u64,
+    /// Wall seconds.
+    pub wall: f64,
+}
+
+/// Runs one flip of `body` (rigid, or the case file's deformable platelet when `membrane`).
+pub fn flip(
+    body: Body,
+    cells: usize,
+    vertices: usize,
+    shear_rate: f64,
+    membrane: bool,
+) -> Result<Flip, String> {
+    let r = body.aspect();
+    let t_half = 0.5 * jeffery_period(r, shear_rate);
+    let t_max = 1.5 * t_half;
+    let u = 0.5 * shear_rate * BOX_UM;
+    let h = BOX_UM / cells as f64;
+    // CFL 0.32 at the walls (the rigid step has no other limit); the membrane case's own
+    // explicit step.
+    let dt = if membrane {
+        1e-6
+    } else {
+        0.32 * h * 1e-6 / (u * 1e-6)
+    };
+    let overrides = vec![
+        format!("domain.cells=[{0}, {0}, {0}]", cells),
+        format!("walls.y_low=[\"{} um/s\", \"0 um/s\", \"0 um/s\"]", -u),
+        format!("walls.y_high=[\"{u} um/s\", \"0 um/s\", \"0 um/s\"]"),
+        format!("cells.0.vertices={vertices}"),
+        format!("time.dt=\"{dt} s\""),
+        format!("time.end=\"{t_max} s\""),
+    ];
+    let (text, file) = if membrane {
+        (MEMBRANE_CASE.to_string(), MEMBRANE_CASE_FILE)
+    } else {
+        (body.case(), CASE_FILE)
+    };
+    let every = ((t_half / 200.0 / dt).round() as u64).max(1);
+    let run = run_shear_case(
+        &text,
+        file,
+        &overrides,
+        every,
+        StopRule::HalfTurns(1.0, t_max),
+    )?;
+    let tr = run.trace;
+    let c = crossing_times(&tr.t, &tr.theta, 0.0, std::f64::consts::PI);
+    let a = tr.ks_axes[0];
+    let lo = a.iter().cloned().fold(f64::INFINITY, f64::min);
+    let hi = a.iter().cloned().fold(0.0, f64::max);
+    let mesh_aspect = match body {
+        Body::Oblate(_) => lo / hi,
+        Body::Prolate(..) => hi / lo,
+    };
+    Ok(Flip {
+        body,
+        cells,
+        vertices,
+        shear_rate,
+        half_period: c.get(1).map_or(f64::NAN, |t| t - c[0]),
+        jeffery: t_half,
+        mesh_aspect,
+        steps: tr.steps,
+        wall: tr.wall,
+    })
+}
+
+/// Least-squares fit of `y = y₀ + c hᵖ` with `p` measured: `(y₀, p, standard error of y₀,
+/// largest |residual|, y₀(p − ½), y₀(p + ½))`; `None` with fewer than 3 points.
+pub fn power_extrapolation(h: &[f64], y: &[f64]) -> Option<[f64; 6]> {
+    let n = h.len();
+    if n < 3 || y.len() != n {
+        return None;
+    }
+    let fit = |p: f64| -> (f64, f64, f64, f64) {
+        let x: Vec<f64> = h.iter().map(|v| v.powf(p)).collect();
+        let mx = x.iter().sum::<f64>() / n as f64;
+        let my = y.iter().sum::<f64>() / n as f64;
+        let sxx: f64 = x.iter().map(|v| (v - mx).powi(2)).sum();
+        let c = x
+            .iter()
+            .zip(y)
+            .map(|(a, b)| (a - mx) * (b - my))
+            .sum::<f64>()
+            / sxx;
+        let y0 = my - c * mx;
+        let res: Vec<f64> = x.iter().zip(y).map(|(a, b)| b - y0 - c * a).collect();
+        let ss: f64 = res.iter().map(|r| r * r).sum();
+        let s2 = if n > 2 { ss / (n - 2) as f64 } else { 0.0 };
+        let se = (s2 * (1.0 / n as f64 + mx * mx / sxx)).sqrt();
+        (y0, ss, se, res.iter().fold(0.0, |m: f64, r| m.max(r.abs())))
+    };
+    let mut best = (f64::INFINITY, 1.0);
+    let mut p = 0.25;
+    while p <= 4.0 + 1e-12 {
+        let (_, ss, _, _) = fit(p);
+        if ss < best.0 {
+            best = (ss, p);
+        }
+        p += 0.01;
+    }
+    let p = best.1;
+    let (y0, _, se, worst) = fit(p);
+    Some([y0, p, se, worst, fit((p - 0.5).max(0.1)).0, fit(p + 0.5).0])
+}
+
+/// The settled ω/(γ̇/2) of a free rigid sphere in shear on `n`³ (module docs).
+pub fn sphere_spin(n: usize) -> Result<f64, String> {
+    use cellflow_core::coupling::{
+        CellMechanics, CoupledSolver, CouplingParams, Kernel, RigidBody, RigidMotion,
+    };
+    use cellflow_core::fluid::bc::FluidBoundaries;
+    use cellflow_core::fluid::stepper::{
+        AdvectionScheme, FluidParams, FluidSolver, FluidState, ViscousScheme,
+    };
+    use cellflow_core::grid::{Axis, Grid, Side, Topology};
+    use cellflow_core::membrane::generate;
+    use cellflow_core::Vec3;
+    let e = |e: &dyn std::fmt::Display| e.to_string();
+    let grid = Grid::new(
+        [n; 3],
+        [8.0; 3],
+        [-4.0; 3],
+        [Topology::Periodic, Topology::Bounded, Topology::Periodic],
+    )
+    .map_err(|x| e(&x))?;
+    let mut bc = FluidBoundaries::no_slip(&grid);
+    bc.set_wall_velocity(Axis::Y, Side::Low, Vec3::new(-4.0, 0.0, 0.0))
+        .map_err(|x| e(&x))?;
+    bc.set_wall_velocity(Axis::Y, Side::High, Vec3::new(4.0, 0.0, 0.0))
+        .map_err(|x| e(&x))?;
+    let fluid = FluidSolver::new(
+        grid.clone(),
+        bc,
+        FluidParams {
+            reynolds: 0.1,
+            advection: AdvectionScheme::Stokes,
+            viscous: ViscousScheme::BackwardEuler,
+            ..Default::default()
+        },
+    )
+    .map_err(|x| e(&x))?;
+    let h = 8.0 / n as f64;
+    let vertices = (1.15 * 4.0 * std::f64::consts::PI / (0.7 * h).powi(2)).ceil() as usize;
+    let mesh = generate::sphere(vertices, 1.0).map_err(|x| e(&x))?;
+    let body = RigidBody::new(
+        mesh.vertices(),
+        mesh.triangles().to_vec(),
+        RigidMotion::FREE,
+    )
+    .map_err(|x| e(&x))?;
+    let cells: Vec<Box<dyn CellMechanics>> = vec![Box::new(body.clone())];
+    let params = CouplingParams {
+        kernel: Kernel::Peskin4,
+        density_ratio: 1.0,
+        ..CouplingParams::dlm()
+    };
+    let mut solver = CoupledSolver::new(fluid, cells, params).map_err(|x| e(&x))?;
+    let mut fs = FluidState::at_rest(&grid);
+    fs.u.x.fill_with(&grid, |p| p.y);
+    solver.fluid().prepare(&mut fs);
+    let mut state = solver
+        .initial_state(fs, vec![mesh.vertices().to_vec()])
+        .map_err(|x| e(&x))?;
+    let mut tail = Vec::new();
+    for step in 0..25 {
+        solver.step(&mut state, 0.2).map_err(|x| e(&x))?;
+        if step >= 20 {
+            let c = &state.cells[0];
+            let (a, b) = (body.pose(&c.x_prev), body.pose(&c.x));
+            let (_, w) = body.velocity_between(&a, &b, 0.2);
+            tail.push(-w.z / 0.5);
+        }
+    }
+    Ok(tail.iter().sum::<f64>() / tail.len() as f64)
+}
+
+/// `cellflow validate rigid`.
+pub fn rigid(quick: bool) -> Result<Report, String> {
+    let start = std::time::Instant::now();
+    let mut report = Report::new(
+        "rigid",
+        "Rigid cells: Jeffery orbits of spheroids and a sphere in shear, implicit rigid-body constraint",
+        quick,
+    );
+    report.case = json!({
+        "case_file": CASE_FILE,
+        "shear_rate_per_s": SHEAR_RATE,
+        "box_um": BOX_UM,
+        "kernel": "peskin4",
+        "constraint_spacing_h": cellflow_core::coupling::CouplingParams::dlm().rigid_spacing,
+        "time_step": "CFL 0.32 at the walls (5e-6 s at 64³)",
+    });
+    let grids: Vec<usize> = if quick {
+        vec![]
+    } else {
+        vec![32, 40, 48, 56, 64]
+    };
+    let bodies: Vec<Body> = if quick {
+        vec![Body::Oblate(0.47)]
+    } else {
+        vec![
+            Body::Oblate(0.47),
+            Body::Oblate(0.7),
+            Body::Prolate(1.0, 0.5),
+        ]
+    };
+    let mut table = Table {
+        title: "Rigid flips: half period against Jeffery's (nominal aspect)".into(),
+        header: [
+            "body",
+            "grid",
+            "h (µm)",
+            "vertices",
+            "mesh aspect",
+            "T/2 (ms)",
+            "vs Jeffery",
+            "steps",
+            "wall (s)",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows: vec![],
+    };
+    let mut ladder_rows = Vec::new();
+    let mut plot = Plot {
+        title: "Rigid half period over Jeffery's against h".into(),
+        x_label: "h (µm)".into(),
+        y_label: "(T/2) / (T/2)_Jeffery".into(),
+        series: vec![],
+        log_x: false,
+        log_y: false,
+    };
+    let push_row = |table: &mut Table, f: &Flip| {
+        table.rows.push(vec![
+            f.body.label(),
+            format!("{}³", f.cells),
+            format!("{:.4}", BOX_UM / f.cells as f64),
+            f.vertices.to_string(),
+            format!("{:.4}", f.mesh_aspect),
+            format!("{:.4}", f.half_period * 1e3),
+            format!("{:+.2} %", 100.0 * (f.half_period / f.jeffery - 1.0)),
+            f.steps.to_string(),
+            format!("{:.1}", f.wall),
+        ]);
+    };
+    for &body in &bodies {
+        let (mut hs, mut ts) = (Vec::new(), Vec::new());
+        let mut t_j = f64::NAN;
+        for &n in &grids {
+            let f = flip(body, n, vertices_for(body, n), SHEAR_RATE, false)?;
+            push_row(&mut table, &f);
+            let h = BOX_UM / n as f64;
+            report.metric(
+                format!("{}, {n}³: half period", body.label()),
+                f.half_period,
+                "s",
+            );
+            report.check_rel(
+                format!("{}, {n}³: half period vs Jeffery", body.label()),
+                f.half_period,
+                f.jeffery,
+                0.03,
+            );
+            hs.push(h);
+            ts.push(f.half_period);
+            t_j = f.jeffery;
+        }
+        plot.series.push(Series::points(
+            body.label(),
+            hs.clone(),
+            ts.iter().map(|t| t / t_j).collect(),
+        ));
+        if hs.len() >= 3 {
+            if let Some([y0, p, se, worst, lo, hi]) = power_extrapolation(&hs, &ts) {
+                report.metric(
+                    format!("{}: extrapolated half period", body.label()),
+                    y0,
+                    "s",
+                );
+                report.metric(format!("{}: observed order", body.label()), p, "-");
+                report.metric(
+                    format!("{}: standard error of the limit", body.label()),
+                    se / t_j,
+                    "of Jeffery",
+                );
+                report.metric(
+                    format!("{}: largest fit residual", body.label()),
+                    worst / t_j,
+                    "of Jeffery",
+                );
+                report.metric(
+                    format!("{}: limit with order − 0.5", body.label()),
+                    lo / t_j - 1.0,
+                    "vs Jeffery",
+                );
+                report.metric(
+                    format!("{}: limit with order + 0.5", body.label()),
+                    hi / t_j - 1.0,
+                    "vs Jeffery",
+                );
+                report.check_rel(
+                    format!("{}: extrapolated half period vs Jeffery", body.label()),
+                    y0,
+                    t_j,
+                    0.01,
+                );
+                ladder_rows.push(vec![
+                    body.label(),
+                    format!("{:+.2} %", 100.0 * (y0 / t_j - 1.0)),
+                    format!("{p:.2}"),
+                    format!("{:.2} %", 100.0 * se / t_j),
+                    format!("{:.2} %", 100.0 * worst / t_j),
+                    format!(
+                        "{:+.2} % … {:+.2} %",
+                        100.0 * (lo / t_j - 1.0),
+                        100.0 * (hi / t_j - 1.0)
+                    ),
+                ]);
+            }
+        }
+    }
+    if !ladder_rows.is_empty() {
+        report.tables.push(Table {
+            title: "Extrapolation T½(h) = T₀ + c hᵖ over the ladder (p measured)".into(),
+            header: [
+                "body",
+                "T₀ vs Jeffery",
+                "order p",
+                "std. error of T₀",
+                "largest residual",
+                "T₀ for p ∓ 0.5",
+            ]
+            .map(String::from)
+            .to_vec(),
+            rows: ladder_rows,
+        });
+    }
+    if quick {
+        // The shipped case as it is (40³, 160 vertices).
+        let f = flip(Body::Oblate(0.47), 40, 160, SHEAR_RATE, false)?;
+        push_row(&mut table, &f);
+        report.check_rel(
+            "shipped case (40³, 160 vertices): half period vs Jeffery",
+            f.half_period,
+            f.jeffery,
+            0.03,
+        );
+    }
+    report.tables.push(table);
+    // Membrane ladder at a fixed grid.
+    let counts: Vec<usize> = if quick {
+        vec![300, 1200]
+    } else {
+        vec![50, 100, 200, 400, 1200]
+    };
+    let mut mem = Table {
+        title: "The 0.47 platelet at 32³, membrane refined alone".into(),
+        header: ["vertices", "T/2 (ms)", "vs Jeffery", "mesh aspect"]
+            .map(String::from)
+            .to_vec(),
+        rows: vec![],
+    };
+    let mut periods = Vec::new();
+    for &nv in &counts {
+        let f = flip(Body::Oblate(0.47), 32, nv, SHEAR_RATE, false)?;
+        mem.rows.push(vec![
+            nv.to_string(),
+            format!("{:.4}", f.half_period * 1e3),
+            format!("{:+.2} %", 100.0 * (f.half_period / f.jeffery - 1.0)),
+            format!("{:.4}", f.mesh_aspect),
+        ]);
+        periods.push(f.half_period);
+    }
+    let spread = periods.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+        / periods.iter().cloned().fold(f64::INFINITY, f64::min)
+        - 1.0;
+    report.check_le(
+        format!(
+            "membrane ladder {}–{} vertices at 32³: half period spread",
+            counts[0],
+            counts[counts.len() - 1]
+        ),
+        spread,
+        0.01,
+    );
+    report.tables.push(mem);
+    // Half the shear rate: T½ γ̇ must not change (Stokes flow).
+    let ns = if quick { 32 } else { 40 };
+    let nvs = vertices_for(Body::Oblate(0.47), ns);
+    let a = flip(Body::Oblate(0.47), ns, nvs, SHEAR_RATE, false)?;
+    let b = flip(Body::Oblate(0.47), ns, nvs, 0.5 * SHEAR_RATE, false)?;
+    report.metric(
+        format!("{ns}³, γ̇ = 1000 1/s: half period"),
+        b.half_period,
+        "s",
+    );
+    report.check_rel(
+        format!("{ns}³: (T/2)·γ̇ at 1000 1/s vs at 2000 1/s"),
+        b.half_period * b.shear_rate,
+        a.half_period * a.shear_rate,
+        0.01,
+    );
+    if !quick {
+        // The deformable twin (membrane case, explicit IB) on the same grid.
+        let m = flip(Body::Oblate(0.47), 40, 160, SHEAR_RATE, true)?;
+        report.metric(
+            "40³: deformable platelet (cases/platelet-flipping.toml) half period vs Jeffery",
+            m.half_period / m.jeffery - 1.0,
+            "-",
+        );
+        report.metric(
+            "40³: rigid twin half period vs Jeffery",
+            a.half_period / a.jeffery - 1.0,
+            "-",
+        );
+        report.metric(
+            "40³: deformable / rigid half period",
+            m.half_period / a.half_period,
+            "-",
+        );
+        report.tables.push(Table {
+            title: "The deformable platelet against its rigid twin (40³)".into(),
+            header: [
+                "model",
+                "vertices",
+                "Δt (s)",
+                "T/2 (ms)",
+                "vs Jeffery",
+                "steps",
+                "wall (s)",
+            ]
+            .map(String::from)
+            .to_vec(),
+            rows: [
+                (&m, "membrane (explicit IB)", 1e-6),
+                (&a, "rigid", 0.32 * 0.25e-6 / 1e-2),
+            ]
+            .iter()
+            .map(|(f, name, dt)| {
+                vec![
+                    name.to_string(),
+                    f.vertices.to_string(),
+                    format!("{dt:.1e}"),
+                    format!("{:.4}", f.half_period * 1e3),
+                    format!("{:+.2} %", 100.0 * (f.half_period / f.jeffery - 1.0)),
+                    f.steps.to_string(),
+                    format!("{:.1}", f.wall),
+                ]
+            })
+            .collect(),
+        });
+        // Sphere in shear.
+        let ns = [32, 48, 64];
+        let mut spins = Vec::new();
+        for &n in &ns {
+            let s = sphere_spin(n)?;
+            report.metric(format!("sphere in shear, {n}³: ω/(γ̇/2)"), s, "-");
+            spins.push(s);
+        }
+        let h: Vec<f64> = ns.iter().map(|&n| 8.0 / n as f64).collect();
+        if let Some([y0, p, ..]) = power_extrapolation(&h, &spins) {
+            report.metric("sphere in shear: observed order", p, "-");
+            report.check_abs(
+                "sphere in shear: extrapolated ω/(γ̇/2) vs 1 (unbounded)",
+                y0,
+                1.0,
+                0.015,
+            );
+        }
+    }
+    report.plots.push(plot);
+    report.wall_seconds = start.elapsed().as_secs_f64();
+    report.notes.push(format!(
+        "Rigid cells move by the implicit rigid-body constraint (GMRES with the fluid's linear response \
+         inside, dense body-frame mobility preconditioner); Δt is set by the walls' CFL (0.32), not by a \
+         membrane stiffness. Wall time {:.0} s.",
+        start.elapsed().as_secs_f64()
+    ));
+    Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The fit recovers y₀, p of an exact power law.
+    #[test]
+    fn power_extrapolation_recovers_a_power_law() {
+        let h = [0.3, 0.25, 0.2, 0.15, 0.1];
+        let y: Vec<f64> = h.iter().map(|v: &f64| 2.0 + 0.7 * v.powf(1.6)).collect();
+        let [y0, p, se, worst, ..] = power_extrapolation(&h, &y).unwrap();
+        assert!(
+            (y0 - 2.0).abs() < 2e-3 && (p - 1.6).abs() < 0.02,
+            "{y0} {p}"
+        );
+        assert!(se < 1e-3 && worst < 1e-3);
+    }
+
+    /// Spheroid areas: the sphere limit 4π and a known prolate value.
+    #[test]
+    fn spheroid_areas() {
+        let s = 4.0 * std::f64::consts::PI;
+        assert!((Body::Oblate(0.999).area() - s).abs() < 1e-2);
+        assert!((Body::Prolate(1.0, 0.999).area() - s).abs() < 2e-2);
+        // Prolate 2:1 (a = 1, b = 0.5): 5.3713.
+        assert!((Body::Prolate(1.0, 0.5).area() - 5.3713).abs() < 1e-3);
+    }
+}
