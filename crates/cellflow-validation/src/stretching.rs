@@ -20,7 +20,7 @@
 //! agree in the weak sense (`tests/levelset_bending.rs`), so the frozen part is meant to be
 //! small and the fixed point to contract ([`stretch_curve_with`],
 //! [`StretchBending::LevelSet`]), accelerated by Anderson mixing of depth
-//! [`LEVEL_SET_ANDERSON`]. The full report runs it at N = 5000, h = 0.12 µm, sextic
+//! `LEVEL_SET_ANDERSON`. The full report runs it at N = 5000, h = 0.12 µm, sextic
 //! patches and the centred stencils ([`Stencil::Centred`], a force smooth in the positions)
 //! at four of the Mills forces, next to the Jülicher curve of the same N, with the final
 //! residual of each equilibrium (criterion: inside the Mills bars; the difference from
