@@ -965,6 +965,17 @@ fn resolve(
                 .into(),
         );
     }
+    if coupling.kernel == cellflow_core::coupling::Kernel::Cosine4
+        && cells.iter().any(|c| c.rigid.is_some())
+    {
+        warnings.push(
+            "rigid cells with coupling.kernel = \"cosine4\": the cosine kernel lacks the \
+             first-moment condition and gives a rigid body a spurious torque (off-axis spin and \
+             rate fluctuations several times those of peskin4, \
+             crates/cellflow-core/tests/coupling_rigid.rs); use kernel = \"peskin4\""
+                .into(),
+        );
+    }
     if !cells.is_empty() && grid.topology().contains(&Topology::Flat) {
         return Err(cerr(file, "cells", "cells need a 3D domain (no flat axis)"));
     }

@@ -231,6 +231,21 @@ fn rigid_cells_resolve_free_and_prescribed_motion() {
     // The solver builds, with the rigid cell.
     let solver = cellflow_io::solver::build_coupled_solver(&rc).unwrap();
     assert!(solver.cells()[0].rigid().is_some());
+    // The paper's kernel on a rigid cell is warned about.
+    assert!(!rc.warnings.iter().any(|w| w.contains("cosine4")));
+    let rc = parse_case(
+        &text,
+        "case.toml",
+        &["coupling.kernel=\"cosine4\"".to_string()],
+    )
+    .unwrap();
+    assert!(
+        rc.warnings
+            .iter()
+            .any(|w| w.contains("rigid cells") && w.contains("peskin4")),
+        "{:?}",
+        rc.warnings
+    );
 }
 
 /// What a rigid cell cannot have is refused naming the key: elastic moduli, a prescribed
