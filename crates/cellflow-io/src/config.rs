@@ -1214,6 +1214,60 @@ fn core_reference() -> Vec<(&'static str, &'static str, &'static str, &'static s
             "largest vertex displacement per step (grid spacings); beyond it the run stops",
         ),
         (
+            "coupling.rigid_tolerance",
+            "number in (0, 1)",
+            "1e-8",
+            "relative GMRES tolerance of the rigid-body constraint (rigid cells)",
+        ),
+        (
+            "coupling.max_rigid_iterations",
+            "int",
+            "300",
+            "GMRES iterations allowed per step for the rigid-body constraint",
+        ),
+        (
+            "coupling.rigid_spacing",
+            "number ≥ 0",
+            "1.3",
+            "smallest distance between a rigid cell's constraint points on its surface, in grid spacings (placed independently of the mesh's vertices; 0 = at the vertices); denser points hold thin bodies better but need more GMRES iterations, and below about 0.9 the constraint becomes singular (docs/guide.md §5)",
+        ),
+        (
+            "cells[].model",
+            "membrane | rigid",
+            "membrane",
+            "a deformable membrane ([cells.membrane]), or a rigid body moved by the implicit rigid-body constraint (no [cells.membrane], no propulsion; use coupling.kernel = \"peskin4\")",
+        ),
+        (
+            "cells[].motion.kind",
+            "free | prescribed",
+            "free",
+            "rigid cells: moved by the fluid, or with prescribed velocity and angular velocity",
+        ),
+        (
+            "cells[].motion.force",
+            "[force; 3]",
+            "[0, 0, 0]",
+            "free rigid cell: external force on the body",
+        ),
+        (
+            "cells[].motion.torque",
+            "[energy; 3]",
+            "[0, 0, 0]",
+            "free rigid cell: external torque about the centroid",
+        ),
+        (
+            "cells[].motion.velocity",
+            "[velocity; 3]",
+            "required if prescribed",
+            "prescribed centroid velocity (all three components: a component left out would be a free axis)",
+        ),
+        (
+            "cells[].motion.angular_velocity",
+            "[1/time; 3]",
+            "required if prescribed",
+            "prescribed angular velocity",
+        ),
+        (
             "cells[].shape",
             "rbc | sphere | ellipsoid | oblate-spheroid | mesh",
             "required",
@@ -1439,6 +1493,12 @@ fn core_reference() -> Vec<(&'static str, &'static str, &'static str, &'static s
             "as cells[].membrane",
             "as cells[].membrane",
             "membrane parameters of every packed cell",
+        ),
+        (
+            "packing.model",
+            "membrane | rigid",
+            "membrane",
+            "the model of every packed cell (rigid: free, force- and torque-free)",
         ),
     ]
 }

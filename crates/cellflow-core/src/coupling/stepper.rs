@@ -141,7 +141,7 @@ pub struct CouplingParams {
     /// GMRES options of the rigid-body constraint (rigid cells only).
     pub rigid: GmresOptions,
     /// Smallest distance between the constraint points of a rigid cell, in grid spacings
-    /// (a subset of its vertices; 0: every vertex).
+    /// (points on its surface, [`super::rigid::RigidBody::surface_points`]; 0: its vertices).
     pub rigid_spacing: Real,
 }
 
