@@ -316,3 +316,70 @@ fn bad_rigid_cells_are_refused_naming_the_key() {
         "{e}"
     );
 }
+
+/// `[packing] model = "rigid"`: the packed cells are rigid, free bodies, and a few coupled
+/// steps of them with contact run (the constraint of several bodies at once, contact loads
+/// on rigid cells); a `[packing.membrane]` beside it is refused naming the packing.
+#[test]
+fn packed_rigid_cells_resolve_and_step_with_contact() {
+    use cellflow_core::coupling::RigidMotion;
+    let text = r#"
+[case]
+name = "rigid-pack"
+[domain]
+cells = [24, 24, 24]
+length = ["12 um", "12 um", "12 um"]
+origin = ["-6 um", "-6 um", "-6 um"]
+topology = ["periodic", "bounded", "periodic"]
+[fluid]
+density = "1000 kg/m^3"
+viscosity = "1.2e-3 Pa*s"
+[walls]
+y_low = ["-600 um/s", "0 um/s", "0 um/s"]
+y_high = ["600 um/s", "0 um/s", "0 um/s"]
+[initial]
+velocity = "steady"
+[time]
+dt = "2e-4 s"
+steps = 3
+[coupling]
+scheme = "ib"
+kernel = "peskin4"
+[contact]
+strength = "1e-18 J"
+cutoff = "0.5 um"
+[packing]
+count = 3
+model = "rigid"
+shape = "sphere"
+diameter = "2 um"
+vertices = 200
+seed = 3
+"#;
+    let rc = parse_case(text, "case.toml", &[]).unwrap();
+    assert_eq!(rc.cells.len(), 3);
+    assert!(rc.cells.iter().all(|c| c.rigid == Some(RigidMotion::FREE)));
+    let mut solver = cellflow_io::solver::build_coupled_solver(&rc).unwrap();
+    let mut state = cellflow_io::solver::initial_coupled_state(&rc, &solver).unwrap();
+    for _ in 0..3 {
+        let st = solver.step(&mut state, rc.dt).unwrap();
+        assert!(
+            st.rigid_iterations > 0 && st.rigid_residual <= 1e-8,
+            "{st:?}"
+        );
+    }
+    for c in 0..3 {
+        let b = solver.cells()[c].rigid().unwrap();
+        assert!(b.rigidity_error(&state.cells[c].x) < 1e-12);
+    }
+    let e = err(
+        text,
+        &["packing.membrane.shear_modulus=\"5 uN/m\""
+            .to_string()
+            .as_str()],
+    );
+    assert!(
+        e.contains("packing") && e.contains("no elastic moduli"),
+        "{e}"
+    );
+}

@@ -632,7 +632,7 @@ mod tests {
         let s = 4.0 * std::f64::consts::PI;
         assert!((Body::Oblate(0.999).area() - s).abs() < 1e-2);
         assert!((Body::Prolate(1.0, 0.999).area() - s).abs() < 2e-2);
-        // Prolate 2:1 (a = 1, b = 0.5): 5.3713.
-        assert!((Body::Prolate(1.0, 0.5).area() - 5.3713).abs() < 1e-3);
+        // Prolate 2:1 (a = 1, b = 0.5): 2πb²(1 + a asin(e)/(b e)) = 5.3696, e = √3/2.
+        assert!((Body::Prolate(1.0, 0.5).area() - 5.3696).abs() < 1e-3);
     }
 }
