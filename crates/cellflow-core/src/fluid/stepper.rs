@@ -371,63 +371,29 @@ impl FluidSolver {
         add_wall_lift(grid, &self.bc, 2, alpha, &mut self.rhs.z);
 
         // Helmholtz solves: (I − αL) u# = rhs.
-        let mut hit = 0;
-        hit += solve_into(
-            &mut *self.helmholtz[0],
-            &self.specs[0],
-            1.0,
-            -alpha,
-            &self.rhs.x,
-            &mut state.u.x,
-            &mut self.buf_r,
-            &mut self.buf_x,
-        )?;
-        hit += solve_into(
-            &mut *self.helmholtz[1],
-            &self.specs[1],
-            1.0,
-            -alpha,
-            &self.rhs.y,
-            &mut state.u.y,
-            &mut self.buf_r,
-            &mut self.buf_x,
-        )?;
-        hit += solve_into(
-            &mut *self.helmholtz[2],
-            &self.specs[2],
-            1.0,
-            -alpha,
-            &self.rhs.z,
-            &mut state.u.z,
+        let hit = solve_helmholtz(
+            &mut self.helmholtz,
+            &self.specs,
+            alpha,
+            &self.rhs,
+            &mut state.u,
             &mut self.buf_r,
             &mut self.buf_x,
         )?;
         fill_ghosts_velocity(grid, &self.bc, &mut state.u);
 
         // Pressure increment: L φ = D u# / Δt.
-        divergence(grid, &state.u, &mut self.div);
-        let inv_dt = 1.0 / dt;
-        let n = self.pspec.len();
-        self.div
-            .gather_box([0; 3], self.pspec.dims(), &mut self.buf_r[..n]);
-        self.buf_r[..n].par_iter_mut().for_each(|v| *v *= inv_dt);
-        let pstats = if self.poisson.prefers_in_place() {
-            let st = self
-                .poisson
-                .solve_in_place(0.0, 1.0, &mut self.buf_r[..n])?;
-            self.phi
-                .scatter_box([0; 3], self.pspec.dims(), &self.buf_r[..n]);
-            st
-        } else {
-            self.buf_x[..n].iter_mut().for_each(|v| *v = 0.0);
-            let st = self
-                .poisson
-                .solve(0.0, 1.0, &self.buf_r[..n], &mut self.buf_x[..n])?;
-            self.phi
-                .scatter_box([0; 3], self.pspec.dims(), &self.buf_x[..n]);
-            st
-        };
-        fill_ghosts_center(grid, &mut self.phi);
+        let pstats = pressure_increment(
+            grid,
+            &mut *self.poisson,
+            &self.pspec,
+            &state.u,
+            dt,
+            &mut self.div,
+            &mut self.phi,
+            &mut self.buf_r,
+            &mut self.buf_x,
+        )?;
 
         // Correction and pressure update.
         add_gradient(grid, &self.phi, -dt, &mut state.u);
@@ -511,56 +477,27 @@ impl FluidSolver {
                 .for_each(|(r, s)| *r = dt * s);
         }
         du.clear();
-        solve_into(
-            &mut *self.helmholtz[0],
-            &self.specs[0],
-            1.0,
-            -alpha,
-            &self.rhs.x,
-            &mut du.x,
-            &mut self.buf_r,
-            &mut self.buf_x,
-        )?;
-        solve_into(
-            &mut *self.helmholtz[1],
-            &self.specs[1],
-            1.0,
-            -alpha,
-            &self.rhs.y,
-            &mut du.y,
-            &mut self.buf_r,
-            &mut self.buf_x,
-        )?;
-        solve_into(
-            &mut *self.helmholtz[2],
-            &self.specs[2],
-            1.0,
-            -alpha,
-            &self.rhs.z,
-            &mut du.z,
+        solve_helmholtz(
+            &mut self.helmholtz,
+            &self.specs,
+            alpha,
+            &self.rhs,
+            du,
             &mut self.buf_r,
             &mut self.buf_x,
         )?;
         fill_ghosts_velocity(grid, &self.bc_rest, du);
-        divergence(grid, du, &mut self.div);
-        let inv_dt = 1.0 / dt;
-        let n = self.pspec.len();
-        self.div
-            .gather_box([0; 3], self.pspec.dims(), &mut self.buf_r[..n]);
-        self.buf_r[..n].par_iter_mut().for_each(|v| *v *= inv_dt);
-        if self.poisson.prefers_in_place() {
-            self.poisson
-                .solve_in_place(0.0, 1.0, &mut self.buf_r[..n])?;
-            self.phi
-                .scatter_box([0; 3], self.pspec.dims(), &self.buf_r[..n]);
-        } else {
-            self.buf_x[..n].iter_mut().for_each(|v| *v = 0.0);
-            self.poisson
-                .solve(0.0, 1.0, &self.buf_r[..n], &mut self.buf_x[..n])?;
-            self.phi
-                .scatter_box([0; 3], self.pspec.dims(), &self.buf_x[..n]);
-        }
-        fill_ghosts_center(grid, &mut self.phi);
+        pressure_increment(
+            grid,
+            &mut *self.poisson,
+            &self.pspec,
+            du,
+            dt,
+            &mut self.div,
+            &mut self.phi,
+            &mut self.buf_r,
+            &mut self.buf_x,
+        )?;
         add_gradient(grid, &self.phi, -dt, du);
         let rot = if self.params.pressure == PressureUpdate::Rotational {
             -alpha / dt
@@ -667,6 +604,60 @@ fn add_wall_lift<L: Location>(
             }
         }
     }
+}
+
+/// `(I − αL) u_c = rhs_c` for the three components into `u` (interior unknowns; ghosts
+/// untouched). Returns the solvers' iteration count.
+fn solve_helmholtz(
+    helmholtz: &mut [Box<dyn EllipticSolver>; 3],
+    specs: &[OperatorSpec; 3],
+    alpha: Real,
+    rhs: &MacVector,
+    u: &mut MacVector,
+    buf_r: &mut [Real],
+    buf_x: &mut [Real],
+) -> Result<usize, SolveError> {
+    let [hx, hy, hz] = helmholtz;
+    Ok(solve_into(
+        &mut **hx, &specs[0], 1.0, -alpha, &rhs.x, &mut u.x, buf_r, buf_x,
+    )? + solve_into(
+        &mut **hy, &specs[1], 1.0, -alpha, &rhs.y, &mut u.y, buf_r, buf_x,
+    )? + solve_into(
+        &mut **hz, &specs[2], 1.0, -alpha, &rhs.z, &mut u.z, buf_r, buf_x,
+    )?)
+}
+
+/// The pressure increment `L φ = D u / Δt` (Neumann, zero-mean gauge): `div` ← `D u`,
+/// `phi` ← φ with its ghosts filled. `u` needs its ghosts.
+#[allow(clippy::too_many_arguments)]
+fn pressure_increment(
+    grid: &Grid,
+    poisson: &mut dyn EllipticSolver,
+    pspec: &OperatorSpec,
+    u: &MacVector,
+    dt: Real,
+    div: &mut Field<Center>,
+    phi: &mut Field<Center>,
+    buf_r: &mut [Real],
+    buf_x: &mut [Real],
+) -> Result<crate::poisson::SolveStats, SolveError> {
+    divergence(grid, u, div);
+    let inv_dt = 1.0 / dt;
+    let n = pspec.len();
+    div.gather_box([0; 3], pspec.dims(), &mut buf_r[..n]);
+    buf_r[..n].par_iter_mut().for_each(|v| *v *= inv_dt);
+    let st = if poisson.prefers_in_place() {
+        let st = poisson.solve_in_place(0.0, 1.0, &mut buf_r[..n])?;
+        phi.scatter_box([0; 3], pspec.dims(), &buf_r[..n]);
+        st
+    } else {
+        buf_x[..n].iter_mut().for_each(|v| *v = 0.0);
+        let st = poisson.solve(0.0, 1.0, &buf_r[..n], &mut buf_x[..n])?;
+        phi.scatter_box([0; 3], pspec.dims(), &buf_x[..n]);
+        st
+    };
+    fill_ghosts_center(grid, phi);
+    Ok(st)
 }
 
 #[allow(clippy::too_many_arguments)]
