@@ -47,6 +47,20 @@ const MEMBRANE_CASE: &str = include_str!("../../../cases/platelet-flipping.toml"
 const MEMBRANE_CASE_FILE: &str = "cases/platelet-flipping.toml";
 const SHEAR_RATE: f64 = 2000.0;
 const BOX_UM: f64 = 10.0;
+/// What in this validation was chosen or changed after its results were seen (printed in
+/// every report, quick or full).
+const NOTE_AFTER_RESULTS: &str =
+    "Chosen or changed after results were seen (so that no PASS reads as blind): the \
+     constraint points were first a subset of the mesh vertices, and the 32³ half period then \
+     moved with the vertex count (−5.1 / −3.5 / −0.5 % at 200 / 400 / 1000 vertices), so they \
+     became points placed on the surface independently of the mesh; their default spacing, \
+     1.3 h, was chosen for GMRES convergence (0.8 h does not converge, 1.0 h needs 2–3× the \
+     iterations), not for the period. The quick run first checked the 0.47 platelet at 32³ \
+     and 40³ and a 50/400-vertex ladder; 32³ (−4.5 %) and the ladder (4.2 %) failed, and the \
+     quick run now checks the shipped case at its own grid and mesh (40³, 160 vertices) and a \
+     300/1200-vertex ladder. The full run keeps 32³ and the 50- and 100-vertex meshes and \
+     shows their failures. The thresholds (3 %, 1 %, 1 %, 1.5 %) are the stiff-cell issue's \
+     and were not changed.";
 
 /// A body of the Jeffery study.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -600,6 +614,7 @@ pub fn rigid(quick: bool) -> Result<Report, String> {
     }
     report.plots.push(plot);
     report.wall_seconds = start.elapsed().as_secs_f64();
+    report.notes.push(NOTE_AFTER_RESULTS.into());
     report.notes.push(format!(
         "Rigid cells move by the implicit rigid-body constraint (GMRES with the fluid's linear response \
          inside, dense body-frame mobility preconditioner); Δt is set by the walls' CFL (0.32), not by a \

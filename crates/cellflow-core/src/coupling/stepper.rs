@@ -439,6 +439,21 @@ pub struct CoupledSolver {
     no_stencils: Stencils,
 }
 
+impl Work {
+    /// Sizes the per-vertex buffers every solid rule writes (`x_new`, `lambda_new`, `ju`,
+    /// `force`) for `n` vertices (no allocation once sized).
+    fn size_step_buffers(&mut self, n: usize) {
+        for v in [
+            &mut self.x_new,
+            &mut self.lambda_new,
+            &mut self.ju,
+            &mut self.force,
+        ] {
+            v.resize(n, Vec3::ZERO);
+        }
+    }
+}
+
 fn max_disp(a: &[Vec3], b: &[Vec3], h: Real) -> (usize, Real) {
     let mut best = (0, 0.0);
     for (k, (p, q)) in a.iter().zip(b).enumerate() {

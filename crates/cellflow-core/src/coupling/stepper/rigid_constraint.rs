@@ -1,16 +1,17 @@
 //! Stage 2b of the coupled step: the rigid-body constraint of every rigid cell, solved
 //! together (their hydrodynamic interaction is inside the fluid response).
 //!
-//! Unknowns, stacked per rigid cell `b`: the multiplier `ΔΛ_b` at its constraint points (3
-//! per point; stage 1 spreads nothing for a rigid cell, `Λ* = 0`, so `ΔΛ` is the whole
-//! multiplier and the state needs no history of it) and `Y_b = (U_b, ω_b)`. With `N = I(Xⁿ) A S(Xⁿ)` (interpolated linear fluid response to
-//! spread nodal forces, [`crate::fluid::FluidSolver::linear_response`]), `K` the rigid
-//! velocity map, `D = diag(M_ex, J_ex)/Δt` (see [`crate::coupling::rigid`]):
+//! Unknowns, stacked per rigid cell `b`: the multiplier `Λ_b` at its constraint points `P`
+//! (3 per point; stage 1 spreads nothing for a rigid cell, so `Λ` is found whole each step
+//! and the state needs no history of it) and `Y_b = (U_b, ω_b)`. With `N = I(Pⁿ) A S(Pⁿ)`
+//! (interpolated linear fluid response to spread point forces,
+//! [`crate::fluid::FluidSolver::linear_response`]), `K` the rigid velocity map,
+//! `D = diag(M_ex, J_ex)/Δt` (see [`crate::coupling::rigid`]):
 //!
 //! ```text
-//! [  N   −K ] [ΔΛ]   [ −I u*                          ]
-//! [ −Kᵀ  −D ] [ Y ] = [ KᵀΛ* − (F_ext, T_ext) − D Yⁿ   ]     (free body)
-//!              Y    =   Y_prescribed                         (prescribed body)
+//! [  N   −K ] [Λ]   [ −I u*                     ]
+//! [ −Kᵀ  −D ] [Y] = [ −(F_ext, T_ext) − D Yⁿ    ]     (free body)
+//!              Y    =   Y_prescribed                   (prescribed body)
 //! ```
 //!
 //! The force and torque rows are scaled by `n₀` and `n₀/r_b` (`n₀` the mean self-mobility of
@@ -52,8 +53,7 @@ use crate::real::{Real, Vec3};
 struct Entry {
     cell: usize,
     offset: usize,
-    /// The constraint points in the body frame ([`RigidBody::surface_points`]), their count.
-    points: Vec<Vec3>,
+    /// The number of constraint points (body frame: the shape's `reference`).
     n: usize,
     /// Their positions and kernel weights at Xⁿ.
     xm: Vec<Vec3>,
@@ -129,11 +129,6 @@ fn body(cells: &[Box<dyn CellMechanics>], c: usize) -> &RigidBody {
         .expect("rigid constraint entries are rigid cells")
 }
 
-/// The body-frame constraint points of shape `s`.
-fn reference_points(shapes: &[Shape], s: usize) -> Vec<Vec3> {
-    shapes[s].reference.clone()
-}
-
 /// `K Y` at vertex arm `r`.
 #[inline]
 fn rigid_velocity(y: &[Real], r: Vec3) -> Vec3 {
@@ -183,7 +178,6 @@ impl RigidConstraint {
             entries.push(Entry {
                 cell: c,
                 offset,
-                points: reference_points(&shapes, shape),
                 n,
                 xm: vec![Vec3::ZERO; n],
                 st: Stencils::new(),
@@ -265,6 +259,8 @@ impl RigidConstraint {
             transfer.spread(&self.probe, &[e], &mut self.force);
             fluid.linear_response(&self.force, dt, gd, &mut self.dp)?;
         }
+        // The constraint's spreadings start from a zero field.
+        self.force.clear();
         let clamp = |mut p: Vec3| {
             for a in 0..3 {
                 if topo[a] == Topology::Bounded {
@@ -400,7 +396,7 @@ impl RigidConstraint {
             let prev = b.pose(&cs.x_prev);
             e.y_prev = b.velocity_between(&prev, &e.pose, state.dt_prev);
             for k in 0..e.n {
-                e.arm[k] = e.pose.rotation * e.points[k];
+                e.arm[k] = e.pose.rotation * shape.reference[k];
                 e.xm[k] = e.pose.centre + e.arm[k];
             }
             transfer
@@ -443,13 +439,10 @@ impl RigidConstraint {
             let q = o + 3 * e.n;
             match e.motion {
                 RigidMotion::Free { .. } => {
-                    // Λ* = 0 at the constraint points (stage 1 spreads nothing for a rigid
-                    // cell), so ΔΛ is the whole multiplier.
-                    let (fl, tl) = (Vec3::ZERO, Vec3::ZERO);
                     let du = shape.m_ex / dt * y0.0;
                     let dw = e.j_lab * y0.1;
-                    let bf = (fl - e.ext.0 - shape.m_ex / dt * e.y_prev.0) * s_f;
-                    let bt = (tl - e.ext.1 - e.j_lab * e.y_prev.1) * s_t;
+                    let bf = (-e.ext.0 - shape.m_ex / dt * e.y_prev.0) * s_f;
+                    let bt = (-e.ext.1 - e.j_lab * e.y_prev.1) * s_t;
                     for a in 0..3 {
                         self.b[q + a] = bf[a];
                         self.b[q + 3 + a] = bt[a];
@@ -508,7 +501,9 @@ impl RigidConstraint {
         }
         // uⁿ⁺¹ = u* + A S ΔΛ, pⁿ⁺¹ = p* + δp.
         spread_increment(entries, scratch, transfer, force, z);
-        fluid.linear_response(force, dt, du, dp)?;
+        let solved = fluid.linear_response(force, dt, du, dp);
+        clear_increment(entries, transfer, force);
+        solved?;
         for (a, d) in [
             (state.fluid.u.x.data_mut(), du.x.data()),
             (state.fluid.u.y.data_mut(), du.y.data()),
@@ -534,10 +529,7 @@ impl RigidConstraint {
             let w = &mut work[e.cell];
             let nv = state.cells[e.cell].x.len();
             let n = e.n;
-            w.x_new.resize(nv, Vec3::ZERO);
-            w.lambda_new.resize(nv, Vec3::ZERO);
-            w.ju.resize(nv, Vec3::ZERO);
-            w.force.resize(nv, Vec3::ZERO);
+            w.size_step_buffers(nv);
             // The cell's vertices carry no multiplier: it lives on the constraint points.
             w.lambda_new.iter_mut().for_each(|v| *v = Vec3::ZERO);
             let y = &z[o + 3 * n..o + 3 * n + 6];
@@ -550,7 +542,7 @@ impl RigidConstraint {
     }
 }
 
-/// `force = Σ_b S_b ΔΛ_b` (cleared first), the increments read from `v`.
+/// `force += Σ_b S_b Λ_b` (`force` zero on entry), the multipliers read from `v`.
 fn spread_increment(
     entries: &[Entry],
     scratch: &mut [Scratch],
@@ -564,13 +556,18 @@ fn spread_increment(
             *d = Vec3::new(v[o + 3 * k], v[o + 3 * k + 1], v[o + 3 * k + 2]);
         }
     }
-    force.clear();
     let scratch: &[Scratch] = scratch;
     transfer.spread_sets(
         entries.len(),
         |i| (&entries[i].st, scratch[i].dl.as_slice()),
         force,
     );
+}
+
+/// Zeroes the faces of `force` that [`spread_increment`] wrote (it must be zero before the
+/// next spreading; clearing the touched faces only keeps an iteration off O(grid) writes).
+fn clear_increment(entries: &[Entry], transfer: &Transfer, force: &mut MacVector) {
+    transfer.clear_touched_sets(entries.len(), |i| &entries[i].st, force);
 }
 
 /// `out = A v` of the stacked system (module docs).
@@ -589,7 +586,9 @@ fn apply(
     out: &mut [Real],
 ) -> Result<(), SolveError> {
     spread_increment(entries, scratch, transfer, force, v);
-    fluid.linear_response(force, dt, du, dp)?;
+    let solved = fluid.linear_response(force, dt, du, dp);
+    clear_increment(entries, transfer, force);
+    solved?;
     for (e, sc) in entries.iter().zip(scratch.iter_mut()) {
         let o = e.offset;
         let n = e.n;

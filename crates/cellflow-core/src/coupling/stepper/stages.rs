@@ -326,10 +326,7 @@ impl CoupledSolver {
             .filter(|(w, _)| !w.rigid)
             .for_each(|(w, cs)| {
                 let n = cs.x.len();
-                w.x_new.resize(n, Vec3::ZERO);
-                w.lambda_new.resize(n, Vec3::ZERO);
-                w.ju.resize(n, Vec3::ZERO);
-                w.force.resize(n, Vec3::ZERO);
+                w.size_step_buffers(n);
                 transfer.interpolate(&w.st_old, u, &mut w.ju);
                 for k in 0..n {
                     w.x_new[k] = cs.x[k] + dt * w.ju[k];
@@ -355,10 +352,7 @@ impl CoupledSolver {
             let cs = &state.cells[c];
             let w = &mut self.work[c];
             let n = cs.x.len();
-            w.x_new.resize(n, Vec3::ZERO);
-            w.lambda_new.resize(n, Vec3::ZERO);
-            w.ju.resize(n, Vec3::ZERO);
-            w.force.resize(n, Vec3::ZERO);
+            w.size_step_buffers(n);
             w.trial_x.resize(n, Vec3::ZERO);
             let u = &state.fluid.u;
             let dv = &self.dv[c];
