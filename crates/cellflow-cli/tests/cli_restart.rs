@@ -432,6 +432,44 @@ fn rigid_cell_restart_is_bit_identical() {
     let _ = std::fs::remove_dir_all(&d);
 }
 
+/// The monolithic solid solve (dlm, full fluid response) restarts bit for bit: its state is
+/// the positions and multipliers alone (the self-mobility is rebuilt from the grid and Δt).
+#[test]
+fn full_fluid_response_restart_is_bit_identical() {
+    let d = tmp("full-response");
+    let case = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../cases/platelet-flipping.toml");
+    let common = [
+        "domain.cells=[24, 24, 24]",
+        "coupling.scheme=\"dlm\"",
+        "coupling.fluid_response=\"full\"",
+        "time.dt=\"1e-5 s\"",
+        "output.diagnostics_every=1",
+        "output.checkpoint_every=4",
+    ];
+    let with = |end: &str| -> Vec<String> {
+        let mut v: Vec<String> = common.iter().map(|x| x.to_string()).collect();
+        v.push(format!("time.end=\"{end}\""));
+        v
+    };
+    let full = with("8e-5 s");
+    let full: Vec<&str> = full.iter().map(String::as_str).collect();
+    let half = with("4e-5 s");
+    let half: Vec<&str> = half.iter().map(String::as_str).collect();
+    let (a, b) = (d.join("a"), d.join("b"));
+    run_case(&case, &a, &full);
+    run_case(&case, &b, &half);
+    restart(&case, &b, &full);
+    assert_same_state(&a, &b, 8);
+    same_csv(&a, &b, "cells.csv", &[]);
+    same_csv(
+        &a,
+        &b,
+        "coupling.csv",
+        &["fluid_s", "solid_s", "transfer_s", "rigid_s"],
+    );
+    let _ = std::fs::remove_dir_all(&d);
+}
+
 /// Sends `signal` to `pid` with the `kill` command.
 #[cfg(unix)]
 fn kill(pid: u32, signal: &str) {

@@ -34,8 +34,8 @@
 use std::path::Path;
 
 use cellflow_core::coupling::{
-    ActiveForcing, Contact, ContactParams, CouplingParams, CouplingScheme, Kernel, Propulsion,
-    PropulsionParams, RigidMotion, Transfer,
+    ActiveForcing, Contact, ContactParams, CouplingParams, CouplingScheme, FluidResponse, Kernel,
+    Propulsion, PropulsionParams, RigidMotion, Transfer,
 };
 use cellflow_core::grid::{Grid, Topology};
 use cellflow_core::membrane::generate::{self, EvansFung};
@@ -89,6 +89,19 @@ pub struct CouplingSection {
     /// (default 1.3; 0 = every vertex).
     #[serde(default)]
     pub rigid_spacing: Option<f64>,
+    /// The fluid's response inside the dlm solid solve: `mass` (default) or `full`.
+    #[serde(default)]
+    pub fluid_response: Option<ResponseName>,
+}
+
+/// Names of the fluid's response inside the dlm solid solve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ResponseName {
+    /// The fictitious-domain mass (partitioned DLM-IE).
+    Mass,
+    /// The fluid's full linear response (monolithic).
+    Full,
 }
 
 /// Coupling scheme names.
@@ -590,6 +603,22 @@ pub fn resolve_coupling(c: &CouplingSection, file: &str) -> Result<CouplingParam
             ));
         }
         p.rigid_spacing = v;
+    }
+    if let Some(r) = c.fluid_response {
+        p.fluid_response = match r {
+            ResponseName::Mass => FluidResponse::Mass,
+            ResponseName::Full => FluidResponse::Full,
+        };
+        if p.fluid_response == FluidResponse::Full && p.scheme != CouplingScheme::DlmIe {
+            return Err(cerr(
+                file,
+                "coupling.fluid_response",
+                format!(
+                    "\"full\" is a solid solve of scheme = \"dlm\"; scheme \"{}\" has none (ib moves with the fluid, dlm-paper lags the multiplier)",
+                    p.scheme.name()
+                ),
+            ));
+        }
     }
     Ok(p)
 }

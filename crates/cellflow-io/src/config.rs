@@ -1232,6 +1232,12 @@ fn core_reference() -> Vec<(&'static str, &'static str, &'static str, &'static s
             "smallest distance between a rigid cell's constraint points on its surface, in grid spacings (placed independently of the mesh's vertices; 0 = at the vertices); denser points hold thin bodies better but need more GMRES iterations, and below about 0.9 the constraint becomes singular (docs/guide.md §5)",
         ),
         (
+            "coupling.fluid_response",
+            "mass | full",
+            "mass",
+            "how the fluid answers the multiplier inside the dlm solid solve: its fictitious mass alone (partitioned, one fluid solve per step), or its full linear response (monolithic: one linear fluid solve per Newton–Krylov residual; converges in the Stokes regime and at stiff membranes, docs/guide.md §5)",
+        ),
+        (
             "cells[].model",
             "membrane | rigid",
             "membrane",

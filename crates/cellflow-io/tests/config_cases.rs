@@ -317,6 +317,39 @@ fn bad_rigid_cells_are_refused_naming_the_key() {
     );
 }
 
+/// `coupling.fluid_response`: "full" resolves on dlm; with ib or dlm-paper, or an unknown
+/// name, it is refused naming the key.
+#[test]
+fn full_fluid_response_resolves_on_dlm_and_is_refused_elsewhere() {
+    use cellflow_core::coupling::FluidResponse;
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../cases/platelet-flipping.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let sets: Vec<String> = [
+        "coupling.scheme=\"dlm\"",
+        "coupling.fluid_response=\"full\"",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let rc = parse_case(&text, "case.toml", &sets).unwrap();
+    assert_eq!(rc.coupling.fluid_response, FluidResponse::Full);
+    for sets in [
+        vec!["coupling.fluid_response=\"full\""],
+        vec![
+            "coupling.scheme=\"dlm-paper\"",
+            "coupling.fluid_response=\"full\"",
+        ],
+    ] {
+        let e = err(&text, &sets);
+        assert!(
+            e.contains("coupling.fluid_response") && e.contains("dlm"),
+            "{sets:?}: {e}"
+        );
+    }
+    let e = err(&text, &["coupling.fluid_response=\"exact\""]);
+    assert!(e.contains("fluid_response"), "{e}");
+}
+
 /// `[packing] model = "rigid"`: the packed cells are rigid, free bodies, and a few coupled
 /// steps of them with contact run (the constraint of several bodies at once, contact loads
 /// on rigid cells); a `[packing.membrane]` beside it is refused naming the packing.

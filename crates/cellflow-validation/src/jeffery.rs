@@ -89,6 +89,8 @@ pub struct JefferyRun {
     pub kernel: Option<Kernel>,
     /// Factor on the case file's shear and local-area moduli (1: the case's).
     pub stiffness: f64,
+    /// Further case-file overrides, after the run's own (e.g. the coupling scheme).
+    pub extra: &'static [&'static str],
 }
 
 /// The studies of the full run a [`JefferyRun`] belongs to.
@@ -159,6 +161,7 @@ pub fn run_platelet(j: JefferyRun) -> Result<JefferyResult, String> {
     if j.stiffness != 1.0 {
         overrides.extend(stiffness_overrides(j.stiffness)?);
     }
+    overrides.extend(j.extra.iter().map(|s| s.to_string()));
     let every = ((t_j / 400.0 / j.dt).round() as u64).max(1);
     let run = run_shear_case(
         CASE,
@@ -268,6 +271,7 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
         study: Study::Resolution,
         kernel: None,
         stiffness: 1.0,
+        extra: &[],
     };
     // One flip on the coarse 100-vertex membrane at h = 0.3125 µm (S2/h = 1.5), in boxes of
     // 10, 15 and 20 µm: the confinement study.

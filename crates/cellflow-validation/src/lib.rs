@@ -21,6 +21,7 @@ pub mod keller_skalak;
 pub mod report;
 pub mod rigid;
 pub mod shear_cell;
+pub mod stokes_coupling;
 pub mod stretching;
 pub mod swimming;
 pub mod tank_treading;
@@ -87,6 +88,11 @@ pub fn registry() -> Vec<Validation> {
             rigid::rigid,
         ),
         (
+            "stokes-coupling",
+            "monolithic dlm (fluid response inside the solid solve) vs explicit ib on the tank-treading and platelet cases: observables, time-step ladders, cost",
+            stokes_coupling::stokes_coupling,
+        ),
+        (
             "swimming",
             "bacterial swimming: force- and torque-free swimmer, speed vs Stokes drag, helical path (§4.6)",
             swimming::swimming,
@@ -144,6 +150,15 @@ mod tests {
     #[test]
     fn rigid_quick_passes() {
         let r = crate::rigid::rigid(true).unwrap();
+        assert!(r.passed(), "{}", r.markdown());
+    }
+
+    /// The quick monolithic-coupling run (tank-treading at 32³ and the platelet at 40³,
+    /// `dlm` with the full fluid response at 10× the shipped Δt against `ib`): no solver
+    /// failure, observables within the resolution error, shapes held: the report's verdict.
+    #[test]
+    fn stokes_coupling_quick_passes() {
+        let r = crate::stokes_coupling::stokes_coupling(true).unwrap();
         assert!(r.passed(), "{}", r.markdown());
     }
 

@@ -53,6 +53,9 @@ pub struct ShearTrace {
     pub markers: Vec<Vec<f64>>,
     /// Largest slip of the run.
     pub max_slip: f64,
+    /// Smallest triangle area over its initial area, over the samples (the mesh quality
+    /// that `cellflow run`'s health check holds above 0.05).
+    pub min_triangle_ratio: f64,
     /// Steps taken.
     pub steps: u64,
     /// Wall time (s).
@@ -109,6 +112,7 @@ fn pick_markers(x: &[Vec3], count: usize) -> Vec<usize> {
 
 struct Sampler {
     tris: Vec<[u32; 3]>,
+    tri0: Vec<f64>,
     v0: f64,
     a0: f64,
     markers: Vec<usize>,
@@ -138,6 +142,10 @@ impl Sampler {
         tr.theta.push(theta);
         tr.dv.push(s.volume / self.v0 - 1.0);
         tr.da.push(area(&self.tris, x) / self.a0 - 1.0);
+        for (t, a0) in self.tris.iter().zip(&self.tri0) {
+            let r = area(std::slice::from_ref(t), x) / a0;
+            tr.min_triangle_ratio = tr.min_triangle_ratio.min(r);
+        }
         for (m, &k) in self.markers.iter().enumerate() {
             let d = x[k] - s.centroid;
             let raw = d.y.atan2(d.x);
@@ -178,6 +186,10 @@ pub fn run_shear_case(
     let x0 = &state.cells[0].x;
     let markers = pick_markers(x0, 8);
     let sampler = Sampler {
+        tri0: tris
+            .iter()
+            .map(|t| area(std::slice::from_ref(t), x0))
+            .collect(),
         v0: shape_descriptors(&tris, x0).volume,
         a0: area(&tris, x0),
         tris,
@@ -187,6 +199,7 @@ pub fn run_shear_case(
     let ts = rc.derived.time_scale;
     let mut tr = ShearTrace {
         markers: vec![Vec::new(); sampler.markers.len()],
+        min_triangle_ratio: f64::INFINITY,
         ..Default::default()
     };
     sampler.sample(&state, 0.0, &mut tr);

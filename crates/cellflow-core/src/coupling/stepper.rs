@@ -67,9 +67,12 @@
 //! **Slip monitor** (every scheme): `‖Uⁿ⁺¹ − I(Xⁿ⁺¹)uⁿ⁺¹‖ / ‖Uⁿ⁺¹‖` (RMS over the vertices
 //! of all cells), `U = (Xⁿ⁺¹ − Xⁿ)/Δt`; choose Δt so it stays ≤ 1 %.
 
+mod mobility;
+mod monolithic;
 mod rigid_constraint;
 mod stages;
 
+use monolithic::Monolithic;
 use rigid_constraint::RigidConstraint;
 
 use super::cell::CellMechanics;
@@ -119,6 +122,34 @@ impl CouplingScheme {
     }
 }
 
+/// How the fluid answers a change of the multiplier inside the DLM solid solve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum FluidResponse {
+    /// Its fictitious-domain mass alone, `Δu = Δt S ΔΛ` (partitioned DLM-IE; stage 4
+    /// corrects the velocity by it).
+    #[default]
+    Mass,
+    /// Its full linear response (viscous diffusion and pressure) inside the residual: one
+    /// linear fluid solve per residual evaluation (monolithic, `stepper/monolithic.rs`).
+    Full,
+}
+
+impl FluidResponse {
+    /// All responses.
+    pub const ALL: [FluidResponse; 2] = [FluidResponse::Mass, FluidResponse::Full];
+    /// Case-file name.
+    pub fn name(self) -> &'static str {
+        match self {
+            FluidResponse::Mass => "mass",
+            FluidResponse::Full => "full",
+        }
+    }
+    /// The response of a case-file name.
+    pub fn from_name(s: &str) -> Option<FluidResponse> {
+        FluidResponse::ALL.into_iter().find(|c| c.name() == s)
+    }
+}
+
 /// Parameters of the coupling.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CouplingParams {
@@ -143,6 +174,9 @@ pub struct CouplingParams {
     /// Smallest distance between the constraint points of a rigid cell, in grid spacings
     /// (points on its surface, [`super::rigid::RigidBody::surface_points`]; 0: its vertices).
     pub rigid_spacing: Real,
+    /// The fluid's response inside the solid solve of [`CouplingScheme::DlmIe`]
+    /// ([`FluidResponse::Full`] is refused with the other schemes).
+    pub fluid_response: FluidResponse,
 }
 
 impl Default for CouplingParams {
@@ -169,6 +203,7 @@ impl CouplingParams {
                 max_iterations: 300,
             },
             rigid_spacing: 1.3,
+            fluid_response: FluidResponse::Mass,
         }
     }
     /// The paper's literal scheme (`c = 1`, `Λ* = Λⁿ`, `ρ_r = 1.18`).
@@ -202,6 +237,15 @@ impl CouplingParams {
                 "coupling.density_ratio",
                 "the literal scheme (dlm-paper) is singular at density ratio 1 (no mass, rigid \
                  motions in the null space of F); use a ratio > 1 or coupling = \"dlm\"",
+            ));
+        }
+        if self.fluid_response == FluidResponse::Full && self.scheme != CouplingScheme::DlmIe {
+            return Err(BuildError::invalid(
+                "coupling.fluid_response",
+                format!(
+                    "\"full\" is a solid solve of the \"dlm\" scheme, not of \"{}\"",
+                    self.scheme.name()
+                ),
             ));
         }
         if !(self.volume_factor.is_finite() && self.volume_factor > 0.0) {
@@ -389,6 +433,8 @@ struct Work {
     st_trial: Stencils,
     trial_x: Vec<Vec3>,
     ju: Vec<Vec3>,
+    /// `I(Xⁿ)u*` (monolithic solid solve).
+    ju_star: Vec<Vec3>,
     force: Vec<Vec3>,
     lambda_star: Vec<Vec3>,
     lambda_new: Vec<Vec3>,
@@ -437,6 +483,8 @@ pub struct CoupledSolver {
     rigid: Option<RigidConstraint>,
     /// An empty stencil set (the rigid cells' share of the DLM correction).
     no_stencils: Stencils,
+    /// The monolithic solid solve's workspace (`fluid_response = Full` only).
+    monolithic: Option<Monolithic>,
 }
 
 impl Work {
@@ -494,7 +542,7 @@ impl CoupledSolver {
                     .collect()
             })
             .collect();
-        let work = cells
+        let work: Vec<Work> = cells
             .iter()
             .map(|c| Work {
                 precond: c
@@ -512,7 +560,10 @@ impl CoupledSolver {
             params.rigid,
             params.rigid_spacing,
         );
+        let monolithic = (params.fluid_response == FluidResponse::Full)
+            .then(|| Monolithic::new(&grid, &work, &cells));
         Ok(CoupledSolver {
+            monolithic,
             forcings: cells.iter().map(|_| None).collect(),
             transfer: Transfer::new(&grid, params.kernel),
             forcing: MacVector::zeros(&grid),

@@ -37,6 +37,7 @@ use faer::{Mat, MatMut, Side};
 use glam::DMat3;
 use rayon::prelude::*;
 
+use super::mobility::GridResponse;
 use super::{CoupledState, CoupledStepStats, CouplingError, Work};
 use crate::coupling::cell::CellMechanics;
 use crate::coupling::gmres::{Gmres, GmresOptions};
@@ -45,7 +46,7 @@ use crate::coupling::transfer::{Stencils, Transfer};
 use crate::error::SolveError;
 use crate::field::{Field, MacVector};
 use crate::fluid::stepper::FluidSolver;
-use crate::grid::{Center, Topology};
+use crate::grid::Center;
 use crate::real::{Real, Vec3};
 
 /// One rigid cell in the stacked system.
@@ -120,7 +121,7 @@ pub(super) struct RigidConstraint {
     z: Vec<Real>,
     b: Vec<Real>,
     r0: Vec<Real>,
-    probe: Stencils,
+    response: GridResponse,
 }
 
 fn body(cells: &[Box<dyn CellMechanics>], c: usize) -> &RigidBody {
@@ -216,7 +217,7 @@ impl RigidConstraint {
             z: vec![0.0; offset],
             b: vec![0.0; offset],
             r0: vec![0.0; offset],
-            probe: Stencils::new(),
+            response: GridResponse::new(grid),
         })
     }
 
@@ -239,68 +240,15 @@ impl RigidConstraint {
         if self.shapes.iter().all(|s| s.dt_bits == Some(dt.to_bits())) {
             return Ok(());
         }
-        let grid = transfer.grid().clone();
-        let (o, l, topo) = (grid.origin(), grid.lengths(), grid.topology());
-        let clear = transfer.wall_clearance();
-        let site = Vec3::new(o[0] + 0.5 * l[0], o[1] + 0.5 * l[1], o[2] + 0.5 * l[2]);
-        // The grid's response to a unit point force at the site, per direction.
-        let mut g = [
-            MacVector::zeros(&grid),
-            MacVector::zeros(&grid),
-            MacVector::zeros(&grid),
-        ];
-        transfer
-            .locate(&[site], &mut self.probe)
-            .map_err(|error| CouplingError::Placement { cell: 0, error })?;
-        for (d, gd) in g.iter_mut().enumerate() {
-            self.force.clear();
-            let mut e = Vec3::ZERO;
-            e[d] = 1.0;
-            transfer.spread(&self.probe, &[e], &mut self.force);
-            fluid.linear_response(&self.force, dt, gd, &mut self.dp)?;
-        }
-        // The constraint's spreadings start from a zero field.
-        self.force.clear();
-        let clamp = |mut p: Vec3| {
-            for a in 0..3 {
-                if topo[a] == Topology::Bounded {
-                    let eps = 1e-9 * l[a];
-                    p[a] = p[a].clamp(o[a] + clear[a] + eps, o[a] + l[a] - clear[a] - eps);
-                }
-            }
-            p
-        };
+        // The grid's response to a unit point force at the domain centre, per direction;
+        // the constraint's spreadings start from a zero field.
+        self.response
+            .build(fluid, transfer, &mut self.force, &mut self.dp, dt)?;
         for shape in &mut self.shapes {
             let n = shape.reference.len();
             let r = &shape.reference;
-            // Rows of Ñ in parallel: row block i from the responses at site + r_i − r_j.
-            let rows: Vec<Vec<[Vec3; 3]>> = (0..n)
-                .into_par_iter()
-                .map(|i| {
-                    let pts: Vec<Vec3> = r.iter().map(|rj| clamp(site + r[i] - *rj)).collect();
-                    let mut st = Stencils::new();
-                    let mut out = vec![[Vec3::ZERO; 3]; n];
-                    if transfer.locate(&pts, &mut st).is_ok() {
-                        let mut v = vec![Vec3::ZERO; n];
-                        for (d, gd) in g.iter().enumerate() {
-                            transfer.interpolate(&st, gd, &mut v);
-                            for j in 0..n {
-                                out[j][d] = v[j];
-                            }
-                        }
-                    }
-                    out
-                })
-                .collect();
             let m = 3 * n;
-            let mut nm = Mat::<Real>::from_fn(m, m, |p, q| rows[p / 3][q / 3][q % 3][p % 3]);
-            for p in 0..m {
-                for q in 0..p {
-                    let s = 0.5 * (nm[(p, q)] + nm[(q, p)]);
-                    nm[(p, q)] = s;
-                    nm[(q, p)] = s;
-                }
-            }
+            let nm = self.response.dense(transfer, r);
             let n0 = (0..m).map(|p| nm[(p, p)]).sum::<Real>() / m as Real;
             if !(n0 > 0.0 && n0.is_finite()) {
                 return Err(CouplingError::State(format!(

@@ -20,7 +20,7 @@ use rayon::prelude::*;
 
 use super::{max_disp, CoupledSolver, CoupledState, CoupledStepStats, CouplingError, Work};
 use crate::coupling::newton::{Identity, Preconditioner};
-use crate::coupling::CouplingScheme;
+use crate::coupling::{CouplingScheme, FluidResponse};
 use crate::real::{Real, Vec3};
 
 /// How stage 1 forms the nodal force spread at `Xⁿ`.
@@ -43,6 +43,30 @@ impl Predictor {
             CouplingScheme::Ib => Predictor::ElasticForce,
             _ if extrapolate => Predictor::Extrapolated,
             _ => Predictor::Lagged,
+        }
+    }
+}
+
+/// How stage 3 finds `Xⁿ⁺¹` of the deformable cells (and stage 4 corrects the fluid).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum SolidRule {
+    /// Explicit IB: move with `I(Xⁿ)u*`; no correction.
+    MoveWithFluid,
+    /// DLM with the fictitious-mass response (`lagged`: the literal scheme's multiplier);
+    /// stage 4 spreads the correction `Δt S(Xⁿ⁺¹)(Λⁿ⁺¹ − Λ*)`.
+    Dlm { lagged: bool },
+    /// DLM with the fluid's full linear response inside the solve (`monolithic.rs`), which
+    /// writes `uⁿ⁺¹` itself.
+    Monolithic,
+}
+
+impl SolidRule {
+    fn of(params: &crate::coupling::CouplingParams) -> SolidRule {
+        match (params.scheme, params.fluid_response) {
+            (CouplingScheme::Ib, _) => SolidRule::MoveWithFluid,
+            (CouplingScheme::DlmIe, FluidResponse::Full) => SolidRule::Monolithic,
+            (CouplingScheme::DlmIe, FluidResponse::Mass) => SolidRule::Dlm { lagged: false },
+            (CouplingScheme::DlmPaper, _) => SolidRule::Dlm { lagged: true },
         }
     }
 }
@@ -302,17 +326,36 @@ impl CoupledSolver {
     /// Stage 3: the new positions `Xⁿ⁺¹` and multipliers `Λⁿ⁺¹` of every deformable cell.
     fn solve_solid(
         &mut self,
-        state: &CoupledState,
+        state: &mut CoupledState,
         dt: Real,
         stats: &mut CoupledStepStats,
     ) -> Result<(), CouplingError> {
-        match self.params.scheme {
-            CouplingScheme::Ib => {
+        match SolidRule::of(&self.params) {
+            SolidRule::MoveWithFluid => {
                 self.move_with_fluid(state, dt);
                 Ok(())
             }
-            CouplingScheme::DlmIe => self.solve_dlm(state, dt, false, stats),
-            CouplingScheme::DlmPaper => self.solve_dlm(state, dt, true, stats),
+            SolidRule::Dlm { lagged } => self.solve_dlm(state, dt, lagged, stats),
+            SolidRule::Monolithic => {
+                let Some(mono) = self.monolithic.as_mut() else {
+                    return Err(CouplingError::State(
+                        "monolithic solid solve without its workspace".into(),
+                    ));
+                };
+                mono.solve(
+                    &self.cells,
+                    &self.dv,
+                    &mut self.fluid,
+                    &self.transfer,
+                    &mut self.newton,
+                    &mut self.work,
+                    state,
+                    dt,
+                    self.h,
+                    self.params.density_ratio - 1.0,
+                    stats,
+                )
+            }
         }
     }
 
@@ -499,9 +542,10 @@ impl CoupledSolver {
             }
             stats.max_displacement = stats.max_displacement.max(d);
         }
-        match self.params.scheme {
-            CouplingScheme::Ib => {}
-            CouplingScheme::DlmIe | CouplingScheme::DlmPaper => {
+        match SolidRule::of(&self.params) {
+            // IB moved with uⁿ⁺¹ = u*; the monolithic solve wrote uⁿ⁺¹ itself.
+            SolidRule::MoveWithFluid | SolidRule::Monolithic => {}
+            SolidRule::Dlm { .. } => {
                 // st_trial holds the stencils at Xⁿ⁺¹ (located after the solve); all cells
                 // in one slab-coloured pass.
                 self.work.par_iter_mut().filter(|w| !w.rigid).for_each(|w| {
@@ -537,8 +581,9 @@ impl CoupledSolver {
         dt: Real,
         stats: &mut CoupledStepStats,
     ) -> Result<(), CouplingError> {
-        // DLM located Xⁿ⁺¹ after its solve; IB and the rigid constraint have not yet.
-        let locate_new = self.params.scheme == CouplingScheme::Ib;
+        // DLM located Xⁿ⁺¹ after its solve; IB, the monolithic solve and the rigid
+        // constraint have not yet.
+        let locate_new = !matches!(SolidRule::of(&self.params), SolidRule::Dlm { .. });
         {
             let transfer = &self.transfer;
             let u = &state.fluid.u;

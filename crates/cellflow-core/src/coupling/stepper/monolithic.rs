@@ -1,0 +1,405 @@
+//! Stage 3, monolithic rule (`coupling.fluid_response = "full"`): the solid solve of every
+//! deformable cell with the fluid's own response to the multiplier inside its residual.
+//!
+//! **Why.** The partitioned DLM-IE rule ([`super::stages`], stage 3) lets the fluid answer a
+//! change of multiplier `ΔΛ` with its fictitious mass alone, `Δu = Δt S ΔΛ` (`I S ≈ 1/ΔV`):
+//! no viscous diffusion, no pressure. In the Stokes regime (`νΔt/h² ≫ 1`) the fluid resists
+//! a nodal force far more than that mass does, so the solid solve looks for an elastic
+//! equilibrium with only a tiny inertial penalty: its Jacobian is indefinite where springs
+//! are compressed and Newton stalls (the flow cases at Re = 0.01). Here the response is the
+//! fluid step's exact linear dependence on its force, [`FluidSolver::linear_response`]
+//! (`A`: one Helmholtz solve per component and one Poisson solve, walls at rest).
+//!
+//! **Equations** (solver units, ρ_f = 1; per vertex `k` of the deformable cells; `u*`,
+//! `pⁿ⁺¹` the fluid step of stage 2 with the predictor force `S(Xⁿ)Λ*`; `S`, `I` at `Xⁿ`):
+//!
+//! ```text
+//! Λ(X)   = F(X) + F^a + F^c − m (X − 2Xⁿ + Xⁿ⁻¹)/Δt²          (force on the fluid)
+//! u(X)   = u* + A S(Xⁿ) (Λ(X) − Λ*)                            (D u = 0 exactly)
+//! G(y)   = y − (Δt/h) I(Xⁿ) u(Xⁿ + h y) = 0,    y = (X − Xⁿ)/h
+//! ```
+//!
+//! `m = (ρ_r − 1)ΔV` is the excess mass (zero at density ratio 1: then this is the
+//! backward-Euler implicit immersed-boundary step of Newren, Fogelson, Guy & Kirby, J.
+//! Comput. Phys. 222 (2007), with the kernel weights held at `Xⁿ` as there). The fluid
+//! step is then the one of explicit IB with the *new* force: `uⁿ⁺¹ = u(Xⁿ⁺¹)`,
+//! `pⁿ⁺¹ += δp`, `Xⁿ⁺¹ = Xⁿ + Δt I(Xⁿ) uⁿ⁺¹`, `Λⁿ⁺¹ = Λ(Xⁿ⁺¹)`. All deformable cells are one
+//! system (they interact through `A`). Rigid cells were moved in stage 2b with `u*`.
+//!
+//! **Solve.** Jacobian-free Newton–Krylov ([`crate::coupling::newton`]) from the
+//! fluid-following guess `y = Δt I(Xⁿ)u*/h` (the explicit IB step; from `y = 0` when the
+//! membrane force is not defined there, e.g. a spring stretched past its limit), tolerance `max|G| ≤ newton_tolerance` (grid
+//! spacings). One residual is one membrane-force evaluation per cell, one spreading, one
+//! linear fluid solve and one interpolation. The Jacobian is
+//!
+//! ```text
+//! J = I + Δt N (K + m/Δt²),      N = I(Xⁿ) A S(Xⁿ) (the grid mobility),  K = −∂F/∂X.
+//! ```
+//!
+//! **Preconditioner:** `N ≈ n₀ I`, `n₀` the self-mobility of one vertex (the grid's
+//! response at a point to a unit force spread there, `e_d · I A S e_d` averaged over `d`, at
+//! the domain centre; three linear solves per time step size), so
+//! `P = n₀Δt (D + K)`, `D = 1/(n₀Δt) + m/Δt²` per vertex, applied per cell by the
+//! membrane-stiffness solve of [`crate::coupling::precond`] (`K` at `Xⁿ`, compressed springs
+//! clamped to zero stiffness: a positive definite, Gauss–Newton-like `P` while the exact
+//! Jacobian is used in the Krylov products). The smooth, collective modes of `N` (larger than
+//! `n₀` by up to the cell radius over `h`) and the global area and volume terms are left to
+//! GMRES. After convergence one more response at `Xⁿ⁺¹` gives `(δu, δp)` exactly.
+
+use rayon::prelude::*;
+
+use super::mobility::GridResponse;
+use super::{CoupledState, CoupledStepStats, CouplingError, Work};
+use crate::coupling::cell::CellMechanics;
+use crate::coupling::newton::{NewtonFailure, NewtonKrylov, Preconditioner};
+use crate::coupling::precond::StiffnessPreconditioner;
+use crate::coupling::transfer::Transfer;
+use crate::field::{Field, MacVector};
+use crate::fluid::stepper::FluidSolver;
+use crate::grid::{Center, Grid};
+use crate::real::{Real, Vec3};
+
+/// The workspace of the monolithic solid solve.
+#[derive(Debug)]
+pub(super) struct Monolithic {
+    force: MacVector,
+    du: MacVector,
+    dp: Field<Center>,
+    y: Vec<Real>,
+    g: Vec<Real>,
+    /// `(cell, offset in y)` of the deformable cells.
+    blocks: Vec<(usize, usize)>,
+    /// The grid's point-force response of the current time step size.
+    response: GridResponse,
+    /// Self-mobility `n₀` of a vertex.
+    n0: Real,
+}
+
+/// Block-diagonal preconditioner: one membrane-stiffness solve per deformable cell.
+struct BlockPc<'a> {
+    blocks: &'a [(usize, usize)],
+    local: &'a mut [Option<StiffnessPreconditioner>],
+}
+
+impl Preconditioner for BlockPc<'_> {
+    fn apply(&mut self, v: &[Real], z: &mut [Real]) {
+        for (b, &(_, o)) in self.blocks.iter().enumerate() {
+            let end = self.blocks.get(b + 1).map(|&(_, o2)| o2).unwrap_or(v.len());
+            match self.local[b].as_mut() {
+                Some(pc) => pc.apply(&v[o..end], &mut z[o..end]),
+                None => z[o..end].copy_from_slice(&v[o..end]),
+            }
+        }
+    }
+}
+
+impl Monolithic {
+    /// The workspace on `grid` for the deformable cells of `work`.
+    pub(super) fn new(grid: &Grid, work: &[Work], cells: &[Box<dyn CellMechanics>]) -> Self {
+        let mut blocks = Vec::new();
+        let mut offset = 0;
+        for (c, w) in work.iter().enumerate() {
+            if !w.rigid {
+                blocks.push((c, offset));
+                offset += 3 * cells[c].vertex_count();
+            }
+        }
+        Monolithic {
+            force: MacVector::zeros(grid),
+            du: MacVector::zeros(grid),
+            dp: Field::zeros(grid),
+            y: vec![0.0; offset],
+            g: vec![0.0; offset],
+            blocks,
+            response: GridResponse::new(grid),
+            n0: 0.0,
+        }
+    }
+
+    /// The self-mobility `n₀` of a vertex for `dt` (three linear solves per time step
+    /// size).
+    fn self_mobility(
+        &mut self,
+        fluid: &mut FluidSolver,
+        transfer: &Transfer,
+        dt: Real,
+    ) -> Result<Real, CouplingError> {
+        if !self.response.is_for(dt) {
+            self.response
+                .build(fluid, transfer, &mut self.force, &mut self.dp, dt)?;
+            self.n0 = self.response.self_mobility(transfer);
+            if !(self.n0 > 0.0 && self.n0.is_finite()) {
+                return Err(CouplingError::State(format!(
+                    "monolithic solid solve: vertex self-mobility {:.3e} is not positive",
+                    self.n0
+                )));
+            }
+        }
+        Ok(self.n0)
+    }
+
+    /// Stage 3 for the deformable cells: `Xⁿ⁺¹`, `Λⁿ⁺¹` into `x_new`, `lambda_new`, and
+    /// `uⁿ⁺¹`, `pⁿ⁺¹` into the state (module docs).
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn solve(
+        &mut self,
+        cells: &[Box<dyn CellMechanics>],
+        dv: &[Vec<Real>],
+        fluid: &mut FluidSolver,
+        transfer: &Transfer,
+        newton: &mut NewtonKrylov,
+        work: &mut [Work],
+        state: &mut CoupledState,
+        dt: Real,
+        h: Real,
+        rho_excess: Real,
+        stats: &mut CoupledStepStats,
+    ) -> Result<(), CouplingError> {
+        if self.blocks.is_empty() {
+            return Ok(());
+        }
+        let n0 = self.self_mobility(fluid, transfer, dt)?;
+        // Initial guess, I(Xⁿ)u* (kept) and the preconditioner per cell.
+        for &(c, o) in &self.blocks {
+            let cs = &state.cells[c];
+            let w = &mut work[c];
+            let n = cs.x.len();
+            w.size_step_buffers(n);
+            w.trial_x.resize(n, Vec3::ZERO);
+            w.ju_star.resize(n, Vec3::ZERO);
+            transfer.interpolate(&w.st_old, &state.fluid.u, &mut w.ju_star);
+            for k in 0..n {
+                let g = dt * w.ju_star[k] / h;
+                self.y[o + 3 * k] = g.x;
+                self.y[o + 3 * k + 1] = g.y;
+                self.y[o + 3 * k + 2] = g.z;
+            }
+            if let Some(pc) = w.precond.as_mut() {
+                pc.stiffness.clear();
+                cells[c].add_stiffness(&cs.x, &mut pc.stiffness);
+                for k in 0..n {
+                    pc.mass[k] = 1.0 / (n0 * dt) + rho_excess * dv[c][k] / (dt * dt);
+                }
+                pc.factor();
+            }
+        }
+        let mut pcs: Vec<Option<StiffnessPreconditioner>> = self
+            .blocks
+            .iter()
+            .map(|&(c, _)| work[c].precond.take())
+            .collect();
+        let mut y = std::mem::take(&mut self.y);
+        let blocks = &self.blocks;
+        let (force, du, dp) = (&mut self.force, &mut self.du, &mut self.dp);
+        let cstate: &CoupledState = state;
+        let mut eval = |yv: &[Real], g: &mut [Real], work: &mut [Work]| -> Result<(), String> {
+            residual(
+                cells, dv, fluid, transfer, work, blocks, cstate, force, du, dp, dt, h, rho_excess,
+                yv, g,
+            )
+        };
+        let solved = {
+            let mut pc = BlockPc {
+                blocks,
+                local: &mut pcs,
+            };
+            match newton.solve(|yv, g| eval(yv, g, work), &mut pc, &mut y) {
+                // The fluid-following guess (the explicit IB step) can overshoot so far
+                // that the membrane force is not defined there (a spring past its maximal
+                // extension): start again from Xⁿ, where it is.
+                Err(NewtonFailure::InitialResidual(_)) => {
+                    y.iter_mut().for_each(|v| *v = 0.0);
+                    newton.solve(|yv, g| eval(yv, g, work), &mut pc, &mut y)
+                }
+                other => other,
+            }
+        };
+        for (&(c, _), pc) in blocks.iter().zip(pcs) {
+            work[c].precond = pc;
+        }
+        let ns = match solved {
+            Ok(ns) => ns,
+            Err(failure) => {
+                self.y = y;
+                // The cell and vertex with the largest residual at the last iterate.
+                let g = newton.last_residual();
+                let (mut cell, mut vertex, mut res) = (blocks[0].0, 0, 0.0);
+                for (b, &(c, o)) in blocks.iter().enumerate() {
+                    let end = blocks.get(b + 1).map(|&(_, e)| e).unwrap_or(g.len());
+                    for (k, r) in g[o..end].chunks(3).enumerate() {
+                        let m = r.iter().fold(0.0, |a: Real, b| a.max(b.abs()));
+                        if m > res || !m.is_finite() {
+                            (cell, vertex, res) = (c, k, m);
+                        }
+                    }
+                }
+                return Err(CouplingError::Newton {
+                    cell,
+                    failure,
+                    vertex,
+                    residual: res,
+                });
+            }
+        };
+        // The response at the solution: uⁿ⁺¹ = u* + δu, pⁿ⁺¹ += δp, Λⁿ⁺¹ = Λ(Xⁿ⁺¹).
+        let last = residual(
+            cells,
+            dv,
+            fluid,
+            transfer,
+            work,
+            blocks,
+            state,
+            &mut self.force,
+            &mut self.du,
+            &mut self.dp,
+            dt,
+            h,
+            rho_excess,
+            &y,
+            &mut self.g,
+        );
+        self.y = y;
+        last.map_err(|e| CouplingError::State(format!("monolithic solid step: {e}")))?;
+        add_into(&mut state.fluid.u, &self.du);
+        add_data(state.fluid.p.data_mut(), self.dp.data());
+        fluid.prepare(&mut state.fluid);
+        for &(c, o) in &self.blocks {
+            let cs = &state.cells[c];
+            let w = &mut work[c];
+            for k in 0..cs.x.len() {
+                w.x_new[k] = cs.x[k]
+                    + h * Vec3::new(
+                        self.y[o + 3 * k],
+                        self.y[o + 3 * k + 1],
+                        self.y[o + 3 * k + 2],
+                    );
+            }
+        }
+        stats.newton_iterations = ns.newton_iterations;
+        stats.newton_history = ns.history;
+        stats.krylov_iterations += ns.krylov_iterations;
+        stats.residual_evaluations += ns.residual_evaluations + 1;
+        Ok(())
+    }
+}
+
+/// `u += δu` over the stored faces (ghosts included: both have theirs filled).
+fn add_into(u: &mut MacVector, du: &MacVector) {
+    add_data(u.x.data_mut(), du.x.data());
+    add_data(u.y.data_mut(), du.y.data());
+    add_data(u.z.data_mut(), du.z.data());
+}
+
+/// `a += b` element-wise (same layout), in parallel chunks.
+fn add_data(a: &mut [Real], b: &[Real]) {
+    a.par_chunks_mut(1 << 14)
+        .zip(b.par_chunks(1 << 14))
+        .for_each(|(p, q)| p.iter_mut().zip(q).for_each(|(x, y)| *x += *y));
+}
+
+/// `G(y)` of the module docs into `g`; leaves `Λ(X)` in `lambda_new`, `δu`, `δp` of this
+/// `y` in `du`, `dp`.
+#[allow(clippy::too_many_arguments)]
+fn residual(
+    cells: &[Box<dyn CellMechanics>],
+    dv: &[Vec<Real>],
+    fluid: &mut FluidSolver,
+    transfer: &Transfer,
+    work: &mut [Work],
+    blocks: &[(usize, usize)],
+    state: &CoupledState,
+    force: &mut MacVector,
+    du: &mut MacVector,
+    dp: &mut Field<Center>,
+    dt: Real,
+    h: Real,
+    rho_excess: Real,
+    y: &[Real],
+    g: &mut [Real],
+) -> Result<(), String> {
+    // Per cell in parallel: X = Xⁿ + h y, the midpoint X̃ = Xⁿ + h y/2 (in `x_new`) and its
+    // kernel weights (in `st_trial`), Λ(X) (in `lambda_new`) and −Λ* (in `force`).
+    let bad: Option<(usize, String)> = work
+        .par_iter_mut()
+        .enumerate()
+        .filter(|(_, w)| !w.rigid)
+        .filter_map(|(c, w)| {
+            let o = blocks
+                .iter()
+                .find(|&&(b, _)| b == c)
+                .map(|&(_, o)| o)
+                .unwrap_or(0);
+            let cs = &state.cells[c];
+            let n = cs.x.len();
+            for k in 0..n {
+                let d = h * Vec3::new(y[o + 3 * k], y[o + 3 * k + 1], y[o + 3 * k + 2]);
+                w.trial_x[k] = cs.x[k] + d;
+                w.x_new[k] = cs.x[k] + 0.5 * d;
+            }
+            if let Err(e) = transfer.locate(&w.x_new, &mut w.st_trial) {
+                return Some((c, format!("midpoint: {e}")));
+            }
+            w.lambda_new.copy_from_slice(&w.active);
+            cells[c].add_forces(&w.trial_x, &mut w.lambda_new);
+            for k in 0..n {
+                let m = rho_excess * dv[c][k];
+                let inertia = m * (w.trial_x[k] - 2.0 * cs.x[k] + cs.x_prev[k]) / (dt * dt);
+                w.lambda_new[k] -= inertia;
+                w.force[k] = -w.lambda_star[k];
+            }
+            w.lambda_new
+                .iter()
+                .position(|v| !v.is_finite())
+                .map(|k| (c, format!("non-finite membrane force at vertex {k}")))
+        })
+        .min_by_key(|(c, _)| *c);
+    if let Some((c, why)) = bad {
+        return Err(format!("cell {c}: {why}"));
+    }
+    // The force of the step is S(X̃)Λ(X); the fluid step already carried S(Xⁿ)Λ*.
+    {
+        let work: &[Work] = work;
+        transfer.spread_sets(
+            2 * blocks.len(),
+            |i| {
+                let w = &work[blocks[i / 2].0];
+                if i % 2 == 0 {
+                    (&w.st_trial, w.lambda_new.as_slice())
+                } else {
+                    (&w.st_old, w.force.as_slice())
+                }
+            },
+            force,
+        );
+    }
+    let solved = fluid.linear_response(force, dt, du, dp);
+    {
+        let work: &[Work] = work;
+        transfer.clear_touched_sets(
+            2 * blocks.len(),
+            |i| {
+                let w = &work[blocks[i / 2].0];
+                if i % 2 == 0 {
+                    &w.st_trial
+                } else {
+                    &w.st_old
+                }
+            },
+            force,
+        );
+    }
+    solved.map_err(|e| format!("linear fluid response: {e}"))?;
+    for &(c, o) in blocks {
+        let w = &mut work[c];
+        transfer.interpolate(&w.st_trial, &state.fluid.u, &mut w.ju_star);
+        transfer.interpolate(&w.st_trial, du, &mut w.ju);
+        for k in 0..w.ju.len() {
+            let r = (dt / h) * (w.ju_star[k] + w.ju[k]);
+            g[o + 3 * k] = y[o + 3 * k] - r.x;
+            g[o + 3 * k + 1] = y[o + 3 * k + 1] - r.y;
+            g[o + 3 * k + 2] = y[o + 3 * k + 2] - r.z;
+        }
+    }
+    Ok(())
+}
