@@ -21,6 +21,7 @@ pub mod keller_skalak;
 pub mod report;
 pub mod rigid;
 pub mod shear_cell;
+pub mod stiff_capsule;
 pub mod stokes_coupling;
 pub mod stretching;
 pub mod swimming;
@@ -86,6 +87,11 @@ pub fn registry() -> Vec<Validation> {
             "rigid",
             "rigid cells: Jeffery orbits of two oblate and one prolate spheroid on five grids, membrane ladder, shear-rate scaling, deformable twin, sphere in shear",
             rigid::rigid,
+        ),
+        (
+            "stiff-capsule",
+            "the rigid limit of a capsule in shear, Ca = 1e-1 … 1e-6 (monolithic dlm) vs the rigid sphere on the same grid, Stokes linearity",
+            stiff_capsule::stiff_capsule,
         ),
         (
             "stokes-coupling",
@@ -159,6 +165,15 @@ mod tests {
     #[test]
     fn stokes_coupling_quick_passes() {
         let r = crate::stokes_coupling::stokes_coupling(true).unwrap();
+        assert!(r.passed(), "{}", r.markdown());
+    }
+
+    /// The quick stiff-capsule run (Ca = 1e-3 at 32³, monolithic dlm): no solver failure,
+    /// ω/(γ̇/2) within 1 % of the rigid sphere on the same grid, ω/γ̇ the same at half the
+    /// shear rate within 0.5 %: the report's verdict.
+    #[test]
+    fn stiff_capsule_quick_passes() {
+        let r = crate::stiff_capsule::stiff_capsule(true).unwrap();
         assert!(r.passed(), "{}", r.markdown());
     }
 
