@@ -11,29 +11,38 @@
 //! (`A`: one Helmholtz solve per component and one Poisson solve, walls at rest).
 //!
 //! **Equations** (solver units, ρ_f = 1; per vertex `k` of the deformable cells; `u*`,
-//! `pⁿ⁺¹` the fluid step of stage 2 with the predictor force `S(Xⁿ)Λ*`; `S`, `I` at `Xⁿ`):
+//! `pⁿ⁺¹` the fluid step of stage 2 with the predictor force `S(Xⁿ)Λ*`):
 //!
 //! ```text
-//! Λ(X)   = F(X) + F^a + F^c − m (X − 2Xⁿ + Xⁿ⁻¹)/Δt²          (force on the fluid)
-//! u(X)   = u* + A S(Xⁿ) (Λ(X) − Λ*)                            (D u = 0 exactly)
-//! G(y)   = y − (Δt/h) I(Xⁿ) u(Xⁿ + h y) = 0,    y = (X − Xⁿ)/h
+//! Λ(X)   = F(X) + F^a + F^c − m (X − 2Xⁿ + Xⁿ⁻¹)/Δt²            (force on the fluid)
+//! X̃      = (Xⁿ + X)/2                                            (where it acts)
+//! u(X)   = u* + A [S(X̃) Λ(X) − S(Xⁿ) Λ*]                         (D u = 0 exactly)
+//! G(y)   = y − (Δt/h) I(X̃) u(Xⁿ + h y) = 0,    y = (X − Xⁿ)/h
 //! ```
 //!
-//! `m = (ρ_r − 1)ΔV` is the excess mass (zero at density ratio 1: then this is the
-//! backward-Euler implicit immersed-boundary step of Newren, Fogelson, Guy & Kirby, J.
-//! Comput. Phys. 222 (2007), with the kernel weights held at `Xⁿ` as there). The fluid
-//! step is then the one of explicit IB with the *new* force: `uⁿ⁺¹ = u(Xⁿ⁺¹)`,
-//! `pⁿ⁺¹ += δp`, `Xⁿ⁺¹ = Xⁿ + Δt I(Xⁿ) uⁿ⁺¹`, `Λⁿ⁺¹ = Λ(Xⁿ⁺¹)`. All deformable cells are one
-//! system (they interact through `A`). Rigid cells were moved in stage 2b with `u*`.
+//! `m = (ρ_r − 1)ΔV` is the excess mass (zero at density ratio 1: then this is a
+//! backward-Euler implicit immersed-boundary step in the force, cf. Newren, Fogelson, Guy &
+//! Kirby, J. Comput. Phys. 222 (2007), with the kernel at the midpoint of the step). The
+//! step's fluid force is `S(X̃)Λ(X)` alone: the predictor's `S(Xⁿ)Λ*` only makes `u*` a good
+//! starting point and is taken back by the linear response. `uⁿ⁺¹ = u(Xⁿ⁺¹)`, `pⁿ⁺¹ += δp`,
+//! `Λⁿ⁺¹ = Λ(Xⁿ⁺¹)`. Why the midpoint: with the kernel held at `Xⁿ`, a tank-treading
+//! membrane (vertices moving 0.3 h per step at 10× the shipped Δt of
+//! `cases/tank-treading.toml`) gets its force spread 0.3 h behind where it acts; measured at
+//! 32³, 300 vertices, γ̇ = 45 1/s, Δt = 1e-3 s: θ̄ = 21.8° against explicit IB's 17.2° at
+//! 1e-4 s and a triangle degenerating (area 5 % of its rest value at step 491); at the
+//! midpoint θ̄ = 18.8° (IB 18.4° in the same 1.5 s window) and the mesh holds. Momentum:
+//! the fluid receives `Δt ΣΛ(Xⁿ⁺¹)` (`ΣF = 0`). All deformable cells are one system (they
+//! interact through `A`). Rigid cells were moved in stage 2b with `u*`.
 //!
 //! **Solve.** Jacobian-free Newton–Krylov ([`crate::coupling::newton`]) from the
 //! fluid-following guess `y = Δt I(Xⁿ)u*/h` (the explicit IB step; from `y = 0` when the
 //! membrane force is not defined there, e.g. a spring stretched past its limit), tolerance `max|G| ≤ newton_tolerance` (grid
-//! spacings). One residual is one membrane-force evaluation per cell, one spreading, one
-//! linear fluid solve and one interpolation. The Jacobian is
+//! spacings). One residual is one membrane-force evaluation and one kernel location (at
+//! `X̃`) per cell, two spreadings, one linear fluid solve and two interpolations. Neglecting
+//! the kernel's motion, the Jacobian is
 //!
 //! ```text
-//! J = I + Δt N (K + m/Δt²),      N = I(Xⁿ) A S(Xⁿ) (the grid mobility),  K = −∂F/∂X.
+//! J = I + Δt N (K + m/Δt²),      N = I(X̃) A S(X̃) (the grid mobility),  K = −∂F/∂X.
 //! ```
 //!
 //! **Preconditioner:** `N ≈ n₀ I`, `n₀` the self-mobility of one vertex (the grid's
@@ -44,7 +53,9 @@
 //! clamped to zero stiffness: a positive definite, Gauss–Newton-like `P` while the exact
 //! Jacobian is used in the Krylov products). The smooth, collective modes of `N` (larger than
 //! `n₀` by up to the cell radius over `h`) and the global area and volume terms are left to
-//! GMRES. After convergence one more response at `Xⁿ⁺¹` gives `(δu, δp)` exactly.
+//! GMRES; the preconditioner loses its grip as `Δt n₀ K` grows (measured in
+//! docs/validation/stiff-capsule.md: Krylov iterations per step against Ca). After
+//! convergence one more residual at `Xⁿ⁺¹` gives `(δu, δp)` exactly.
 
 use rayon::prelude::*;
 
@@ -73,6 +84,8 @@ pub(super) struct Monolithic {
     response: GridResponse,
     /// Self-mobility `n₀` of a vertex.
     n0: Real,
+    /// The cells' preconditioners while the solve holds them (empty otherwise).
+    pcs: Vec<Option<StiffnessPreconditioner>>,
 }
 
 /// Block-diagonal preconditioner: one membrane-stiffness solve per deformable cell.
@@ -113,6 +126,7 @@ impl Monolithic {
             blocks,
             response: GridResponse::new(grid),
             n0: 0.0,
+            pcs: Vec::new(),
         }
     }
 
@@ -183,11 +197,9 @@ impl Monolithic {
                 pc.factor();
             }
         }
-        let mut pcs: Vec<Option<StiffnessPreconditioner>> = self
-            .blocks
-            .iter()
-            .map(|&(c, _)| work[c].precond.take())
-            .collect();
+        let mut pcs = std::mem::take(&mut self.pcs);
+        pcs.clear();
+        pcs.extend(self.blocks.iter().map(|&(c, _)| work[c].precond.take()));
         let mut y = std::mem::take(&mut self.y);
         let blocks = &self.blocks;
         let (force, du, dp) = (&mut self.force, &mut self.du, &mut self.dp);
@@ -214,9 +226,10 @@ impl Monolithic {
                 other => other,
             }
         };
-        for (&(c, _), pc) in blocks.iter().zip(pcs) {
-            work[c].precond = pc;
+        for (&(c, _), pc) in blocks.iter().zip(pcs.iter_mut()) {
+            work[c].precond = pc.take();
         }
+        self.pcs = pcs;
         let ns = match solved {
             Ok(ns) => ns,
             Err(failure) => {
