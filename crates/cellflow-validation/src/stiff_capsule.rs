@@ -51,6 +51,8 @@ const VOLUME: f64 = 200.0;
 /// (the flow between the walls settles on that scale).
 const DT: f64 = 0.01;
 const STEPS: usize = 300;
+/// Steps of the quick run (t = 2).
+const QUICK_STEPS: usize = 200;
 /// The time step of the capsule runs (`cases/capsule-shear.toml` at Re = 0.1): the
 /// stiffest capsules also run 40 steps of it (failure and cost only).
 const CASE_DT: f64 = 0.0025;
@@ -192,7 +194,13 @@ pub fn stiff_capsule(quick: bool) -> Result<Report, String> {
     let mut at_lin = None;
     for &ca in &cas {
         let ks = MU * 1.0 * RADIUS / ca;
-        let steps = if ca < 1e-5 { 40 } else { STEPS };
+        let steps = if ca < 1e-5 {
+            40
+        } else if quick {
+            QUICK_STEPS
+        } else {
+            STEPS
+        };
         let r = capsule_spin(n, ks, 1.0, dt, steps);
         if ca == ca_lin {
             at_lin = r.clone().ok();
@@ -262,7 +270,7 @@ pub fn stiff_capsule(quick: bool) -> Result<Report, String> {
     let ks = MU * RADIUS / ca_lin;
     let lin = [
         at_lin.ok_or_else(|| "no run at the linearity point".to_string()),
-        capsule_spin(n, ks, 0.5, dt, STEPS),
+        capsule_spin(n, ks, 0.5, dt, if quick { QUICK_STEPS } else { STEPS }),
     ];
     if let [Ok(a), Ok(b)] = &lin {
         report.check_rel(

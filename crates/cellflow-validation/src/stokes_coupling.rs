@@ -6,7 +6,8 @@
 //! Runs (the shipped case files, their grids and membranes):
 //!
 //! * `cases/tank-treading.toml` (40³, 500 vertices, γ̇ = 30 1/s, Re = 0.01): `ib` at the
-//!   shipped Δt = 1e-4 s and `dlm` at 10× that, each over the validation's whole run
+//!   shipped Δt = 1e-4 s and `dlm` at 10× that (full run: also at 4×, the time-step error),
+//!   each over the validation's whole run
 //!   ([`crate::tank_treading::run_rate`]: 2.5 membrane revolutions); tank-treading frequency
 //!   f, mean inclination θ̄, thickness a2, volume and area drift.
 //! * `cases/platelet-flipping.toml` (40³, 160 vertices, γ̇ = 2000 1/s): `ib` at the shipped
@@ -180,7 +181,8 @@ pub fn stokes_coupling(quick: bool) -> Result<Report, String> {
         quick,
     );
     // --- Tank-treading: the whole run per scheme. ---
-    // Quick: the tank-treading quick run's set-up (32³, 300 vertices, γ̇ = 45 1/s).
+    // Quick: the tank-treading quick run's set-up (32³, 300 vertices, γ̇ = 45 1/s; with
+    // 1.2 revolutions no marker completes one after the transient).
     let (tt_res, gd, revolutions, t_max) = if quick {
         (
             Resolution {
@@ -195,9 +197,13 @@ pub fn stokes_coupling(quick: bool) -> Result<Report, String> {
     } else {
         (tt_resolution(), 30.0, 2.5, 5.0)
     };
-    let tt_dt = [(IB, tt_res.dt), (DLM_FULL, 10.0 * tt_res.dt)];
+    // ib at the shipped Δt; dlm at 10× (and, in the full run, at 4×: the time-step error).
+    let mut tt_dt = vec![(IB, tt_res.dt), (DLM_FULL, 10.0 * tt_res.dt)];
+    if !quick {
+        tt_dt.push((DLM_FULL, 4.0 * tt_res.dt));
+    }
     let mut tt: Vec<(&'static str, f64, Result<RateResult, String>)> = Vec::new();
-    for (scheme, dt) in tt_dt {
+    for &(scheme, dt) in &tt_dt {
         let res = Resolution { dt, ..tt_res };
         tt.push((
             name_of(scheme),
@@ -319,24 +325,27 @@ pub fn stokes_coupling(quick: bool) -> Result<Report, String> {
             ]),
         }
     }
-    if let [(_, _, Ok(ib)), (_, _, Ok(dlm))] = &tt[..] {
-        report.check_rel(
-            "tank-treading: dlm f vs ib f (within the 40³ resolution error of f)",
-            dlm.frequency,
-            ib.frequency,
-            TT_F_RESOLUTION,
-        );
-        report.check_abs(
-            "tank-treading: dlm θ̄ vs ib θ̄, deg (within the 40³ resolution error of θ̄)",
-            dlm.theta_mean,
-            ib.theta_mean,
-            TT_THETA_RESOLUTION,
-        );
-        report.metric(
-            "tank-treading: dlm/ib − 1 of f",
-            dlm.frequency / ib.frequency - 1.0,
-            "",
-        );
+    if let Some((_, _, Ok(ib))) = tt.first() {
+        for (_, dt, r) in &tt[1..] {
+            let Ok(dlm) = r else { continue };
+            report.check_rel(
+                format!("tank-treading: dlm (Δt = {dt:.0e} s) f vs ib f (within the 40³ resolution error of f)"),
+                dlm.frequency,
+                ib.frequency,
+                TT_F_RESOLUTION,
+            );
+            report.check_abs(
+                format!("tank-treading: dlm (Δt = {dt:.0e} s) θ̄ vs ib θ̄, deg (within the 40³ resolution error of θ̄)"),
+                dlm.theta_mean,
+                ib.theta_mean,
+                TT_THETA_RESOLUTION,
+            );
+            report.metric(
+                format!("tank-treading: dlm (Δt = {dt:.0e} s)/ib − 1 of f"),
+                dlm.frequency / ib.frequency - 1.0,
+                "",
+            );
+        }
     }
     report.tables.push(Table {
         title: format!(
