@@ -8,8 +8,8 @@
 //! vertices, edge ≈ 0.8 h at 32³) with shear modulus k_s, bending 0.02 k_s, the global area
 //! and volume moduli of `cases/capsule-shear.toml` (20, 200), massless; Δt = 0.01, 300 steps
 //! (t = 3: the flow between the walls settles over L²/ν ≈ 1.6; Ca = 1e-6: 40 steps, cost
-//! and failure only), and for Ca ≤ 1e-5 also 40 steps at the Δt = 0.0025. Capillary
-//! number `Ca = µγ̇a/k_s`. Measured: the rotation rate ω of the capsule's best-fit rigid
+//! and failure only), and for Ca ≤ 1e-5 also 40 steps at the Δt = 0.0025; the quick
+//! run: Ca = 1e-3 only, 200 steps. Capillary number `Ca = µγ̇a/k_s`. Measured: the rotation rate ω of the capsule's best-fit rigid
 //! motion between steps ([`cellflow_core::coupling::RigidBody::pose`]), averaged over the
 //! last third of the run, as ω/(γ̇/2); its largest deviation from a sphere
 //! (max |r − 1|); the Krylov iterations and wall seconds per step.
