@@ -393,34 +393,12 @@ fn coupled_restart_is_bit_identical_dlm_and_ib() {
 /// GMRES counts included.
 #[test]
 fn rigid_cell_restart_is_bit_identical() {
-    let d = tmp("rigid");
-    let case = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../cases/platelet-rigid.toml");
-    let common = [
-        "domain.cells=[24, 24, 24]",
-        "time.dt=\"1e-5 s\"",
-        "output.diagnostics_every=1",
-        "output.checkpoint_every=4",
-    ];
-    let with = |end: &str| -> Vec<String> {
-        let mut v: Vec<String> = common.iter().map(|x| x.to_string()).collect();
-        v.push(format!("time.end=\"{end}\""));
-        v
-    };
-    let full = with("8e-5 s");
-    let full: Vec<&str> = full.iter().map(String::as_str).collect();
-    let half = with("4e-5 s");
-    let half: Vec<&str> = half.iter().map(String::as_str).collect();
-    let (a, b) = (d.join("a"), d.join("b"));
-    run_case(&case, &a, &full);
-    run_case(&case, &b, &half);
-    restart(&case, &b, &full);
-    assert_same_state(&a, &b, 8);
-    same_csv(&a, &b, "cells.csv", &[]);
-    same_csv(
-        &a,
-        &b,
-        "coupling.csv",
-        &["fluid_s", "solid_s", "transfer_s", "rigid_s"],
+    let a = restart_round_trip(
+        "rigid",
+        "platelet-rigid.toml",
+        &["domain.cells=[24, 24, 24]", "time.dt=\"1e-5 s\""],
+        "4e-5 s",
+        "8e-5 s",
     );
     let rows = std::fs::read_to_string(a.join("coupling.csv")).unwrap();
     let last = rows.lines().last().unwrap();
@@ -429,36 +407,62 @@ fn rigid_cell_restart_is_bit_identical() {
         (1..=60).contains(&gmres),
         "GMRES iterations {gmres}: {last}"
     );
-    let _ = std::fs::remove_dir_all(&d);
+    let _ = std::fs::remove_dir_all(a.parent().unwrap());
 }
 
 /// The monolithic solid solve (dlm, full fluid response) restarts bit for bit: its state is
 /// the positions and multipliers alone (the self-mobility is rebuilt from the grid and Δt).
 #[test]
 fn full_fluid_response_restart_is_bit_identical() {
-    let d = tmp("full-response");
-    let case = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../cases/platelet-flipping.toml");
-    let common = [
-        "domain.cells=[24, 24, 24]",
-        "coupling.scheme=\"dlm\"",
-        "coupling.fluid_response=\"full\"",
-        "time.dt=\"1e-5 s\"",
-        "output.diagnostics_every=1",
-        "output.checkpoint_every=4",
-    ];
+    let a = restart_round_trip(
+        "full-response",
+        "platelet-flipping.toml",
+        &[
+            "domain.cells=[24, 24, 24]",
+            "coupling.scheme=\"dlm\"",
+            "coupling.fluid_response=\"full\"",
+            "time.dt=\"1e-5 s\"",
+        ],
+        "4e-5 s",
+        "8e-5 s",
+    );
+    let rows = std::fs::read_to_string(a.join("coupling.csv")).unwrap();
+    let newton: usize = rows
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .nth(4)
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(newton >= 1, "the monolithic solve did not iterate: {rows}");
+    let _ = std::fs::remove_dir_all(a.parent().unwrap());
+}
+
+/// Runs shipped case `case` with `sets` (plus diagnostics every step, checkpoints every 4)
+/// to `full` in one go and to `half` then restarted to `full`; asserts the same state and
+/// the same cells.csv and coupling.csv (timings aside). Returns the one-go run directory.
+fn restart_round_trip(tag: &str, case: &str, sets: &[&str], half: &str, full: &str) -> PathBuf {
+    let d = tmp(tag);
+    let case = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../cases")
+        .join(case);
     let with = |end: &str| -> Vec<String> {
-        let mut v: Vec<String> = common.iter().map(|x| x.to_string()).collect();
+        let mut v: Vec<String> = sets.iter().map(|x| x.to_string()).collect();
+        v.push("output.diagnostics_every=1".into());
+        v.push("output.checkpoint_every=4".into());
         v.push(format!("time.end=\"{end}\""));
         v
     };
-    let full = with("8e-5 s");
-    let full: Vec<&str> = full.iter().map(String::as_str).collect();
-    let half = with("4e-5 s");
-    let half: Vec<&str> = half.iter().map(String::as_str).collect();
+    let full_sets = with(full);
+    let full_sets: Vec<&str> = full_sets.iter().map(String::as_str).collect();
+    let half_sets = with(half);
+    let half_sets: Vec<&str> = half_sets.iter().map(String::as_str).collect();
     let (a, b) = (d.join("a"), d.join("b"));
-    run_case(&case, &a, &full);
-    run_case(&case, &b, &half);
-    restart(&case, &b, &full);
+    run_case(&case, &a, &full_sets);
+    run_case(&case, &b, &half_sets);
+    restart(&case, &b, &full_sets);
     assert_same_state(&a, &b, 8);
     same_csv(&a, &b, "cells.csv", &[]);
     same_csv(
@@ -467,7 +471,7 @@ fn full_fluid_response_restart_is_bit_identical() {
         "coupling.csv",
         &["fluid_s", "solid_s", "transfer_s", "rigid_s"],
     );
-    let _ = std::fs::remove_dir_all(&d);
+    a
 }
 
 /// Sends `signal` to `pid` with the `kill` command.

@@ -247,17 +247,21 @@ pub fn power_extrapolation(h: &[f64], y: &[f64]) -> Option<[f64; 6]> {
     Some([y0, p, se, worst, fit((p - 0.5).max(0.1)).0, fit(p + 0.5).0])
 }
 
-/// The settled ω/(γ̇/2) of a free rigid sphere in shear on `n`³ (module docs).
-pub fn sphere_spin(n: usize) -> Result<f64, String> {
-    use cellflow_core::coupling::{
-        CellMechanics, CoupledSolver, CouplingParams, Kernel, RigidBody, RigidMotion,
-    };
+/// The sphere-in-shear box on `n`³ (module docs): walls at y = ±4 moving at ±4γ̇, periodic
+/// in x and z, Re = 0.1, Stokes advection, backward Euler.
+pub fn sphere_shear_box(
+    n: usize,
+    gd: f64,
+) -> Result<
+    (
+        cellflow_core::grid::Grid,
+        cellflow_core::fluid::stepper::FluidSolver,
+    ),
+    String,
+> {
     use cellflow_core::fluid::bc::FluidBoundaries;
-    use cellflow_core::fluid::stepper::{
-        AdvectionScheme, FluidParams, FluidSolver, FluidState, ViscousScheme,
-    };
+    use cellflow_core::fluid::stepper::{AdvectionScheme, FluidParams, FluidSolver, ViscousScheme};
     use cellflow_core::grid::{Axis, Grid, Side, Topology};
-    use cellflow_core::membrane::generate;
     use cellflow_core::Vec3;
     let e = |e: &dyn std::fmt::Display| e.to_string();
     let grid = Grid::new(
@@ -268,9 +272,9 @@ pub fn sphere_spin(n: usize) -> Result<f64, String> {
     )
     .map_err(|x| e(&x))?;
     let mut bc = FluidBoundaries::no_slip(&grid);
-    bc.set_wall_velocity(Axis::Y, Side::Low, Vec3::new(-4.0, 0.0, 0.0))
+    bc.set_wall_velocity(Axis::Y, Side::Low, Vec3::new(-4.0 * gd, 0.0, 0.0))
         .map_err(|x| e(&x))?;
-    bc.set_wall_velocity(Axis::Y, Side::High, Vec3::new(4.0, 0.0, 0.0))
+    bc.set_wall_velocity(Axis::Y, Side::High, Vec3::new(4.0 * gd, 0.0, 0.0))
         .map_err(|x| e(&x))?;
     let fluid = FluidSolver::new(
         grid.clone(),
@@ -283,6 +287,18 @@ pub fn sphere_spin(n: usize) -> Result<f64, String> {
         },
     )
     .map_err(|x| e(&x))?;
+    Ok((grid, fluid))
+}
+
+/// The settled ω/(γ̇/2) of a free rigid sphere in shear on `n`³ (module docs).
+pub fn sphere_spin(n: usize) -> Result<f64, String> {
+    use cellflow_core::coupling::{
+        CellMechanics, CoupledSolver, CouplingParams, Kernel, RigidBody, RigidMotion,
+    };
+    use cellflow_core::fluid::stepper::FluidState;
+    use cellflow_core::membrane::generate;
+    let e = |e: &dyn std::fmt::Display| e.to_string();
+    let (grid, fluid) = sphere_shear_box(n, 1.0)?;
     let h = 8.0 / n as f64;
     let vertices = (1.15 * 4.0 * std::f64::consts::PI / (0.7 * h).powi(2)).ceil() as usize;
     let mesh = generate::sphere(vertices, 1.0).map_err(|x| e(&x))?;

@@ -28,11 +28,7 @@ use cellflow_core::coupling::{
     CellMechanics, CoupledSolver, CouplingParams, FluidResponse, Kernel, RigidBody, RigidMotion,
     ScaledMembrane,
 };
-use cellflow_core::fluid::bc::FluidBoundaries;
-use cellflow_core::fluid::stepper::{
-    AdvectionScheme, FluidParams, FluidSolver, FluidState, ViscousScheme,
-};
-use cellflow_core::grid::{Axis, Grid, Side, Topology};
+use cellflow_core::fluid::stepper::FluidState;
 use cellflow_core::membrane::{generate, MembraneModel, MembraneParameters};
 use cellflow_core::Vec3;
 use serde_json::json;
@@ -57,6 +53,9 @@ const QUICK_STEPS: usize = 200;
 /// stiffest capsules also run 40 steps of it (failure and cost only).
 const CASE_DT: f64 = 0.0025;
 
+/// What was chosen after results were seen (in the report's notes).
+const NOTE_AFTER_RESULTS: &str = "Chosen after results were seen (quick runs of this validation): Δt = 0.02 with the global area and volume moduli scaled with k_s failed at Ca = 1e-4 (Newton from step 2), so the moduli are the case file's and Δt = 0.01; 200 steps of 0.0025 (t = 0.5) gave ω/(γ̇/2) = 1.008 and 1.039 at the two shear rates (unsettled), so the run is t = 3 averaged over its last third; the quick run was then cut to 200 steps (t = 2: 0.9879 against 0.9903 at t = 3). No tolerance was changed.";
+
 /// One capsule run's result.
 #[derive(Debug, Clone)]
 pub struct CapsuleSpin {
@@ -79,30 +78,8 @@ pub fn capsule_spin(
     steps: usize,
 ) -> Result<CapsuleSpin, String> {
     let e = |e: &dyn std::fmt::Display| e.to_string();
-    let grid = Grid::new(
-        [n; 3],
-        [8.0; 3],
-        [-4.0; 3],
-        [Topology::Periodic, Topology::Bounded, Topology::Periodic],
-    )
-    .map_err(|x| e(&x))?;
-    let mut bc = FluidBoundaries::no_slip(&grid);
-    let uw = 4.0 * gd;
-    bc.set_wall_velocity(Axis::Y, Side::Low, Vec3::new(-uw, 0.0, 0.0))
-        .map_err(|x| e(&x))?;
-    bc.set_wall_velocity(Axis::Y, Side::High, Vec3::new(uw, 0.0, 0.0))
-        .map_err(|x| e(&x))?;
-    let fluid = FluidSolver::new(
-        grid.clone(),
-        bc,
-        FluidParams {
-            reynolds: 1.0 / MU,
-            advection: AdvectionScheme::Stokes,
-            viscous: ViscousScheme::BackwardEuler,
-            ..Default::default()
-        },
-    )
-    .map_err(|x| e(&x))?;
+    // The box of the rigid sphere it is compared with (µ = 1/Re = MU).
+    let (grid, fluid) = crate::rigid::sphere_shear_box(n, gd)?;
     let mesh = generate::sphere(VERTICES, RADIUS).map_err(|x| e(&x))?;
     let p = MembraneParameters {
         shear_modulus: ks,
@@ -327,6 +304,7 @@ pub fn stiff_capsule(quick: bool) -> Result<Report, String> {
          surface. Δt is the issue's (0.0025); the global area and volume moduli are the case file's."
             .into(),
     );
+    report.notes.push(NOTE_AFTER_RESULTS.into());
     report.wall_seconds = start.elapsed().as_secs_f64();
     Ok(report)
 }

@@ -38,6 +38,9 @@ use crate::jeffery::{run_platelet, JefferyResult, JefferyRun, Study, SECOND_ASPE
 use crate::report::{Plot, Report, Series, Table};
 use crate::tank_treading::{run_rate, RateResult, Resolution};
 
+/// What was chosen after results were seen (in the report's notes).
+const NOTE_AFTER_RESULTS: &str = "Chosen after results were seen: the whole-run dlm at 4x the shipped step (4e-4 s) was added to the tank-treading section after the 10x run failed the θ̄ criterion, to measure the time-step error; the 10x criteria were kept. The quick run's 1.6 revolutions were kept after 1.2 left no marker a full revolution (f NaN).";
+
 /// The monolithic coupling with a massless membrane.
 pub const DLM_FULL: &[&str] = &[
     "coupling.scheme=\"dlm\"",
@@ -569,6 +572,7 @@ pub fn stokes_coupling(quick: bool) -> Result<Report, String> {
         TT_THETA_RESOLUTION,
         100.0 * PL_RESOLUTION
     ));
+    report.notes.push(NOTE_AFTER_RESULTS.into());
     report.wall_seconds = start.elapsed().as_secs_f64();
     Ok(report)
 }

@@ -80,6 +80,9 @@ pub(super) struct Monolithic {
     g: Vec<Real>,
     /// `(cell, offset in y)` of the deformable cells.
     blocks: Vec<(usize, usize)>,
+    /// The offset in `y` of every cell (rigid cells: unused), so a residual finds a cell's
+    /// block without a search.
+    offset_of: Vec<usize>,
     /// The grid's point-force response of the current time step size.
     response: GridResponse,
     /// Self-mobility `n₀` of a vertex.
@@ -110,9 +113,11 @@ impl Monolithic {
     /// The workspace on `grid` for the deformable cells of `work`.
     pub(super) fn new(grid: &Grid, work: &[Work], cells: &[Box<dyn CellMechanics>]) -> Self {
         let mut blocks = Vec::new();
+        let mut offset_of = vec![0; work.len()];
         let mut offset = 0;
         for (c, w) in work.iter().enumerate() {
             if !w.rigid {
+                offset_of[c] = offset;
                 blocks.push((c, offset));
                 offset += 3 * cells[c].vertex_count();
             }
@@ -124,6 +129,7 @@ impl Monolithic {
             y: vec![0.0; offset],
             g: vec![0.0; offset],
             blocks,
+            offset_of,
             response: GridResponse::new(grid),
             n0: 0.0,
             pcs: Vec::new(),
@@ -202,12 +208,13 @@ impl Monolithic {
         pcs.extend(self.blocks.iter().map(|&(c, _)| work[c].precond.take()));
         let mut y = std::mem::take(&mut self.y);
         let blocks = &self.blocks;
+        let offset_of = &self.offset_of;
         let (force, du, dp) = (&mut self.force, &mut self.du, &mut self.dp);
         let cstate: &CoupledState = state;
         let mut eval = |yv: &[Real], g: &mut [Real], work: &mut [Work]| -> Result<(), String> {
             residual(
-                cells, dv, fluid, transfer, work, blocks, cstate, force, du, dp, dt, h, rho_excess,
-                yv, g,
+                cells, dv, fluid, transfer, work, blocks, offset_of, cstate, force, du, dp, dt, h,
+                rho_excess, yv, g,
             )
         };
         let solved = {
@@ -262,6 +269,7 @@ impl Monolithic {
             transfer,
             work,
             blocks,
+            offset_of,
             state,
             &mut self.force,
             &mut self.du,
@@ -321,6 +329,7 @@ fn residual(
     transfer: &Transfer,
     work: &mut [Work],
     blocks: &[(usize, usize)],
+    offset_of: &[usize],
     state: &CoupledState,
     force: &mut MacVector,
     du: &mut MacVector,
@@ -338,11 +347,7 @@ fn residual(
         .enumerate()
         .filter(|(_, w)| !w.rigid)
         .filter_map(|(c, w)| {
-            let o = blocks
-                .iter()
-                .find(|&&(b, _)| b == c)
-                .map(|&(_, o)| o)
-                .unwrap_or(0);
+            let o = offset_of[c];
             let cs = &state.cells[c];
             let n = cs.x.len();
             for k in 0..n {
