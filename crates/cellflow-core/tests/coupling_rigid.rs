@@ -31,6 +31,8 @@ struct Setup {
     tolerance: Option<Real>,
     /// The fluid's elliptic solver.
     solver: SolverKind,
+    /// Constraint points inside the body as well.
+    interior: bool,
 }
 
 impl Setup {
@@ -45,6 +47,7 @@ impl Setup {
             motion: RigidMotion::FREE,
             tolerance: None,
             solver: SolverKind::Direct,
+            interior: false,
         }
     }
 }
@@ -62,6 +65,7 @@ fn shear(setup: Setup) -> Shear {
         motion,
         tolerance,
         solver,
+        interior,
     } = setup;
     let grid = Grid::new(
         [n; 3],
@@ -93,6 +97,7 @@ fn shear(setup: Setup) -> Shear {
     let mut params = CouplingParams {
         kernel,
         density_ratio: 1.0,
+        rigid_interior: interior,
         ..CouplingParams::dlm()
     };
     if let Some(t) = tolerance {
@@ -445,5 +450,35 @@ fn rigid_constraint_with_the_multigrid_solver_matches_the_direct_one() {
     assert!(
         (multigrid / direct - 1.0).abs() <= 1e-6,
         "multigrid {multigrid:.9} vs direct {direct:.9}"
+    );
+}
+
+/// The volume constraint (`rigid_interior`) adds points inside the body; a sphere's spin in
+/// shear does not depend on them (its interior moves rigidly either way, the fluid outside
+/// sees the same surface): within 0.3 % of the surface-only spin at 32³ (a/h = 4), with the
+/// multiplier still force- and torque-free.
+#[test]
+fn interior_constraint_points_leave_a_sphere_spin_unchanged() {
+    let spin = |interior: bool| {
+        let mut s = shear(Setup {
+            interior,
+            ..Setup::base()
+        });
+        let r = run(&mut s, 1.0, 0.2, 25);
+        (mean_tail(&r.spin, 5), r)
+    };
+    let (surface, _) = spin(false);
+    let (volume, r) = spin(true);
+    let rel = (volume / surface - 1.0).abs();
+    eprintln!("sphere spin: surface {surface:.6}, with interior {volume:.6} ({rel:.2e})");
+    assert!(
+        rel <= 3e-3,
+        "spin {volume:.6} with interior points against {surface:.6}"
+    );
+    assert!(
+        r.force <= 1e-10 && r.torque <= 1e-10,
+        "force {:.1e} torque {:.1e}",
+        r.force,
+        r.torque
     );
 }

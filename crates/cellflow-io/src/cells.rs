@@ -89,6 +89,9 @@ pub struct CouplingSection {
     /// (default 1.3; 0 = every vertex).
     #[serde(default)]
     pub rigid_spacing: Option<f64>,
+    /// Constrain rigid cells over their volume too (default false: the surface only).
+    #[serde(default)]
+    pub rigid_interior: Option<bool>,
     /// The fluid's response inside the dlm solid solve: `mass` (default) or `full`.
     #[serde(default)]
     pub fluid_response: Option<ResponseName>,
@@ -603,6 +606,9 @@ pub fn resolve_coupling(c: &CouplingSection, file: &str) -> Result<CouplingParam
             ));
         }
         p.rigid_spacing = v;
+    }
+    if let Some(v) = c.rigid_interior {
+        p.rigid_interior = v;
     }
     if let Some(r) = c.fluid_response {
         p.fluid_response = match r {

@@ -1306,6 +1306,12 @@ fn core_reference() -> Vec<(&'static str, &'static str, &'static str, &'static s
             "smallest distance between a rigid cell's constraint points on its surface, in grid spacings (placed independently of the mesh's vertices; 0 = at the vertices); denser points hold thin bodies better but need more GMRES iterations, and below about 0.9 the constraint becomes singular (docs/guide.md §5)",
         ),
         (
+            "coupling.rigid_interior",
+            "bool",
+            "false",
+            "rigid cells: constrain a lattice of points inside the body as well as its surface (at coupling.rigid_spacing), so the enclosed fluid moves rigidly by construction; it changes a thin body's flipping period by a few per cent at S/h ≈ 4, in the opposite sense to the surface-only constraint (docs/validation/rigid.md, \"Mechanisms\")",
+        ),
+        (
             "coupling.fluid_response",
             "mass | full",
             "mass",

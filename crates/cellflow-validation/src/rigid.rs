@@ -15,7 +15,20 @@
 //! error of `T₀` from the linear fit at that `p`, and `T₀`'s change for `p ± 0.5`.
 //! Criteria (the stiff-cell issue's targets): every single-grid half period within 3 % of
 //! Jeffery's; the extrapolated one within 1 %. Jeffery's reference uses the nominal aspect
-//! ratio (the mesh's equivalent ellipsoid is reported beside it).
+//! ratio (the mesh's equivalent ellipsoid is reported beside it). Also on every grid: the
+//! rates `−dθ/dt = ω_f sin²θ + ω_s cos²θ` fitted to the samples
+//! ([`crate::keller_skalak::fit_jeffery_rates`]) turn the body with `ω_s + ω_f = γ̇` within
+//! 1 % (Bretherton, J. Fluid Mech. 14, 1962: true for any rigid body of revolution in
+//! Stokes shear, whatever its shape — so a wrong period with a right turning shear is a
+//! wrong *effective shape*, not a wrong flow).
+//!
+//! **Mechanisms** (full run, informative): the prolate body at 40³ with one change at a
+//! time — Δt halved, 15 and 20 µm boxes at the same h (confinement, fitted as
+//! `e∞ + C/L³`), constraint spacing 1.0 / 1.6 / 2.0 h, the interior constrained too
+//! (`coupling.rigid_interior`) — the same body at 80³ and 96³ beyond the ladder, and the
+//! prolate spheroid `(a_h, b_h)` whose axial and transverse drags equal the body's
+//! ([`prolate_drag`]: periodic box, Hasimoto's leading image correction) with Jeffery's half
+//! period for it: what the translational "hydrodynamic thickening" alone would predict.
 //!
 //! **Other points, none tuned on:** the 0.47 platelet at a fixed 32³ grid with 50 … 400
 //! vertices (the period may change by < 1 %: the constraint points, not the mesh, carry the
@@ -37,7 +50,7 @@
 
 use serde_json::json;
 
-use crate::keller_skalak::jeffery_period;
+use crate::keller_skalak::{fit_jeffery_rates, jeffery_period};
 use crate::report::{Plot, Report, Series, Table};
 use crate::shear_cell::{crossing_times, run_shear_case, StopRule};
 
@@ -60,7 +73,9 @@ const NOTE_AFTER_RESULTS: &str =
      quick run now checks the shipped case at its own grid and mesh (40³, 160 vertices) and a \
      300/1200-vertex ladder. The full run keeps 32³ and the 50- and 100-vertex meshes and \
      shows their failures. The thresholds (3 %, 1 %, 1 %, 1.5 %) are the stiff-cell issue's \
-     and were not changed.";
+     and were not changed. Added after the 32³–64³ ladder had been seen: the mechanism table \
+     (its variants were first run with a scratch driver, with the same numbers), and the \
+     turning-shear criterion, whose 1 % was set after fits at 40³ had given 0.997–0.999.";
 
 /// A body of the Jeffery study.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -139,6 +154,13 @@ pub struct Flip {
     pub jeffery: f64,
     /// Aspect ratio of the mesh's equivalent ellipsoid.
     pub mesh_aspect: f64,
+    /// Jeffery's rates fitted to θ(t) ([`fit_jeffery_rates`]): the turning shear
+    /// `(ω_s + ω_f)/γ̇` and the aspect ratio (symmetry axis over equatorial) of the spheroid
+    /// the flow sees, `(ω_s/ω_f)^{±½}` (Jeffery: `ω_s/ω_f = r²` for `r < 1`, `1/r²` for
+    /// `r > 1`), NaN without a fit.
+    pub turning_shear: f64,
+    /// See [`Flip::turning_shear`].
+    pub hydrodynamic_aspect: f64,
     /// Steps and wall seconds.
     pub steps: u64,
     /// Wall seconds.
@@ -153,26 +175,75 @@ pub fn flip(
     shear_rate: f64,
     membrane: bool,
 ) -> Result<Flip, String> {
+    flip_with(
+        body,
+        cells,
+        vertices,
+        shear_rate,
+        membrane,
+        &Variant::default(),
+    )
+}
+
+/// A change to the set-up of [`flip`] (the mechanism study).
+#[derive(Debug, Clone)]
+pub struct Variant {
+    /// Box side (µm), at the same h: `cells` is the count of the 10 µm box times side/10.
+    pub box_um: f64,
+    /// Factor on the time step.
+    pub dt_factor: f64,
+    /// Further case overrides (`key=value`).
+    pub overrides: Vec<String>,
+}
+
+impl Default for Variant {
+    fn default() -> Self {
+        Variant {
+            box_um: BOX_UM,
+            dt_factor: 1.0,
+            overrides: vec![],
+        }
+    }
+}
+
+/// [`flip`] with a [`Variant`].
+pub fn flip_with(
+    body: Body,
+    cells: usize,
+    vertices: usize,
+    shear_rate: f64,
+    membrane: bool,
+    variant: &Variant,
+) -> Result<Flip, String> {
     let r = body.aspect();
     let t_half = 0.5 * jeffery_period(r, shear_rate);
     let t_max = 1.5 * t_half;
-    let u = 0.5 * shear_rate * BOX_UM;
     let h = BOX_UM / cells as f64;
-    // CFL 0.32 at the walls (the rigid step has no other limit); the membrane case's own
-    // explicit step.
-    let dt = if membrane {
-        1e-6
-    } else {
-        0.32 * h * 1e-6 / (u * 1e-6)
-    };
-    let overrides = vec![
-        format!("domain.cells=[{0}, {0}, {0}]", cells),
+    // CFL 0.32 at the walls of the 10 µm box (the rigid step has no other limit); the
+    // membrane case's own explicit step.
+    let dt = variant.dt_factor
+        * if membrane {
+            1e-6
+        } else {
+            0.32 * h / (0.5 * shear_rate * BOX_UM)
+        };
+    let side = variant.box_um;
+    let n = (side / h).round() as usize;
+    let u = 0.5 * shear_rate * side;
+    let mut overrides = vec![
+        format!("domain.cells=[{0}, {0}, {0}]", n),
+        format!("domain.length=[\"{side} um\", \"{side} um\", \"{side} um\"]"),
+        format!(
+            "domain.origin=[\"{0} um\", \"{0} um\", \"{0} um\"]",
+            -0.5 * side
+        ),
         format!("walls.y_low=[\"{} um/s\", \"0 um/s\", \"0 um/s\"]", -u),
         format!("walls.y_high=[\"{u} um/s\", \"0 um/s\", \"0 um/s\"]"),
         format!("cells.0.vertices={vertices}"),
         format!("time.dt=\"{dt} s\""),
         format!("time.end=\"{t_max} s\""),
     ];
+    overrides.extend(variant.overrides.iter().cloned());
     let (text, file) = if membrane {
         (MEMBRANE_CASE.to_string(), MEMBRANE_CASE_FILE)
     } else {
@@ -195,6 +266,7 @@ pub fn flip(
         Body::Oblate(_) => lo / hi,
         Body::Prolate(..) => hi / lo,
     };
+    let rates = fit_jeffery_rates(&tr.t, &tr.theta);
     Ok(Flip {
         body,
         cells,
@@ -203,6 +275,11 @@ pub fn flip(
         half_period: c.get(1).map_or(f64::NAN, |t| t - c[0]),
         jeffery: t_half,
         mesh_aspect,
+        turning_shear: rates.map_or(f64::NAN, |f| f.shear_rate() / shear_rate),
+        hydrodynamic_aspect: rates.map_or(f64::NAN, |f| match body {
+            Body::Oblate(_) => f.aspect(),
+            Body::Prolate(..) => 1.0 / f.aspect(),
+        }),
         steps: tr.steps,
         wall: tr.wall,
     })
@@ -334,6 +411,293 @@ pub fn sphere_spin(n: usize) -> Result<f64, String> {
     Ok(tail.iter().sum::<f64>() / tail.len() as f64)
 }
 
+/// Axial and transverse Stokes drag coefficients (force / speed) of a prolate spheroid
+/// with semi-axes `a ≥ b` in a fluid of viscosity `mu` (Oberbeck; Happel & Brenner, 1965,
+/// §4.30): with `e = √(1 − b²/a²)`, `L = ln((1 + e)/(1 − e))`,
+/// `ξ_∥ = 16πµa e³ / ((1 + e²) L − 2e)`, `ξ_⊥ = 32πµa e³ / ((3e² − 1) L + 2e)`.
+pub fn prolate_drags(a: f64, b: f64, mu: f64) -> (f64, f64) {
+    let pi = std::f64::consts::PI;
+    let e = (1.0 - b * b / (a * a)).max(1e-12).sqrt();
+    let l = ((1.0 + e) / (1.0 - e)).ln();
+    (
+        16.0 * pi * mu * a * e.powi(3) / ((1.0 + e * e) * l - 2.0 * e),
+        32.0 * pi * mu * a * e.powi(3) / ((3.0 * e * e - 1.0) * l + 2.0 * e),
+    )
+}
+
+/// The prolate spheroid `(a_h, b_h)` whose axial and transverse drags (unit viscosity) are
+/// `(xa, xt)`: Newton's method from `start` with a finite-difference Jacobian.
+pub fn spheroid_of_drags(xa: f64, xt: f64, start: (f64, f64)) -> Option<(f64, f64)> {
+    let (mut a, mut b) = start;
+    for _ in 0..60 {
+        let (fa, ft) = prolate_drags(a, b, 1.0);
+        let (ra, rt) = (fa - xa, ft - xt);
+        if ra.abs() <= 1e-13 * xa && rt.abs() <= 1e-13 * xt {
+            return Some((a, b));
+        }
+        let e = 1e-7 * a;
+        let (aa, at) = prolate_drags(a + e, b, 1.0);
+        let (ba, bt) = prolate_drags(a, b + e, 1.0);
+        let j = [
+            [(aa - fa) / e, (ba - fa) / e],
+            [(at - ft) / e, (bt - ft) / e],
+        ];
+        let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
+        if det == 0.0 || !det.is_finite() {
+            return None;
+        }
+        a -= (j[1][1] * ra - j[0][1] * rt) / det;
+        b -= (-j[1][0] * ra + j[0][0] * rt) / det;
+        if !(a > b && b > 0.0) {
+            return None;
+        }
+    }
+    None
+}
+
+/// The translational drag (force / speed, over the unit-viscosity `prolate_drags`) of the
+/// rigid prolate spheroid (1, 0.5, 0.5) pulled along `dir` by a constant force in a fully
+/// periodic box of side 8 on `cells`³ (solver units: Re = 0.1, Stokes, backward Euler,
+/// Peskin's kernel, the default constraint points, the box's net force cancelled by a
+/// uniform body force as in [`crate::sedimentation`]), after 30 steps of Δt = 0.5 (steady),
+/// corrected for the periodic images by the shape-independent leading term of Hasimoto's
+/// series, `1/ξ = U/F + 2.8373/(6πµL)` (its next term, O(V/L³), is 0.2 % here).
+pub fn prolate_drag(cells: usize, dir: cellflow_core::Vec3) -> Result<f64, String> {
+    use cellflow_core::coupling::{
+        CellMechanics, CoupledSolver, CouplingParams, Kernel, RigidBody, RigidMotion,
+    };
+    use cellflow_core::fluid::bc::FluidBoundaries;
+    use cellflow_core::fluid::stepper::{
+        AdvectionScheme, FluidParams, FluidSolver, FluidState, ViscousScheme,
+    };
+    use cellflow_core::grid::{Grid, Topology};
+    use cellflow_core::membrane::generate;
+    use cellflow_core::Vec3;
+    let e = |e: &dyn std::fmt::Display| e.to_string();
+    let (side, re, dt) = (8.0, 0.1, 0.5);
+    let grid = Grid::new(
+        [cells; 3],
+        [side; 3],
+        [-0.5 * side; 3],
+        [Topology::Periodic; 3],
+    )
+    .map_err(|x| e(&x))?;
+    let fluid = FluidSolver::new(
+        grid.clone(),
+        FluidBoundaries::no_slip(&grid),
+        FluidParams {
+            reynolds: re,
+            advection: AdvectionScheme::Stokes,
+            viscous: ViscousScheme::BackwardEuler,
+            body_force: -dir / side.powi(3),
+            ..Default::default()
+        },
+    )
+    .map_err(|x| e(&x))?;
+    let body_shape = Body::Prolate(1.0, 0.5);
+    let h = side / cells as f64;
+    let vertices = (1.15 * body_shape.area() / (0.7 * h).powi(2)).ceil() as usize;
+    let mesh = generate::ellipsoid(vertices, 1.0, 0.5, 0.5).map_err(|x| e(&x))?;
+    let body = RigidBody::new(
+        mesh.vertices(),
+        mesh.triangles().to_vec(),
+        RigidMotion::Free {
+            force: dir,
+            torque: Vec3::ZERO,
+        },
+    )
+    .map_err(|x| e(&x))?;
+    let cell_list: Vec<Box<dyn CellMechanics>> = vec![Box::new(body.clone())];
+    let params = CouplingParams {
+        kernel: Kernel::Peskin4,
+        density_ratio: 1.0,
+        ..CouplingParams::dlm()
+    };
+    let mut solver = CoupledSolver::new(fluid, cell_list, params).map_err(|x| e(&x))?;
+    let mut fs = FluidState::at_rest(&grid);
+    solver.fluid().prepare(&mut fs);
+    let mut state = solver
+        .initial_state(fs, vec![mesh.vertices().to_vec()])
+        .map_err(|x| e(&x))?;
+    let mut relative = 0.0;
+    for step in 0..30 {
+        solver
+            .step(&mut state, dt)
+            .map_err(|x| format!("drag {cells}³, step {}: {x}", step + 1))?;
+        let c = &state.cells[0];
+        let (p, q) = (body.pose(&c.x_prev), body.pose(&c.x));
+        let (u, _) = body.velocity_between(&p, &q, dt);
+        let mut m = [0.0; 3];
+        state.fluid.u.x.for_each_interior(|_, _, _, v| m[0] += v);
+        state.fluid.u.y.for_each_interior(|_, _, _, v| m[1] += v);
+        state.fluid.u.z.for_each_interior(|_, _, _, v| m[2] += v);
+        let mean = Vec3::new(m[0], m[1], m[2]) / (cells * cells * cells) as f64;
+        relative = (u - mean).dot(dir);
+    }
+    let mu = 1.0 / re;
+    let mobility = relative + 2.8373 / (6.0 * std::f64::consts::PI * mu * side);
+    Ok(1.0 / (mobility * mu))
+}
+
+/// The mechanism study of the full run (module docs): the prolate body at 40³ with one
+/// thing changed at a time, the same body beyond the ladder (80³, 96³), and the spheroid
+/// its translational drags describe. Every row informs; none is a criterion.
+fn mechanisms(report: &mut Report, plot: &mut Plot) -> Result<(), String> {
+    let body = Body::Prolate(1.0, 0.5);
+    let n = 40;
+    let nv = vertices_for(body, n);
+    let spacing = |s: f64| Variant {
+        overrides: vec![format!("coupling.rigid_spacing={s}")],
+        ..Variant::default()
+    };
+    let variants: Vec<(String, Variant)> = vec![
+        (
+            "as the ladder (spacing 1.3 h, surface only, 10 µm box)".into(),
+            Variant::default(),
+        ),
+        (
+            "Δt halved".into(),
+            Variant {
+                dt_factor: 0.5,
+                ..Variant::default()
+            },
+        ),
+        (
+            "15 µm box (same h)".into(),
+            Variant {
+                box_um: 15.0,
+                ..Variant::default()
+            },
+        ),
+        (
+            "20 µm box (same h)".into(),
+            Variant {
+                box_um: 20.0,
+                ..Variant::default()
+            },
+        ),
+        ("constraint spacing 1.0 h".into(), spacing(1.0)),
+        ("constraint spacing 1.6 h".into(), spacing(1.6)),
+        ("constraint spacing 2.0 h".into(), spacing(2.0)),
+        (
+            "interior constrained too (coupling.rigid_interior)".into(),
+            Variant {
+                overrides: vec!["coupling.rigid_interior=true".into()],
+                ..Variant::default()
+            },
+        ),
+    ];
+    let mut table = Table {
+        title: "Mechanisms: the prolate body at h = 0.25 µm (40³ in the 10 µm box), one change at a time"
+            .into(),
+        header: [
+            "variant",
+            "T/2 vs Jeffery",
+            "turning shear / γ̇",
+            "hydrodynamic aspect",
+            "steps",
+            "wall (s)",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows: vec![],
+    };
+    let row = |table: &mut Table, name: &str, f: &Flip| {
+        table.rows.push(vec![
+            name.to_string(),
+            format!("{:+.2} %", 100.0 * (f.half_period / f.jeffery - 1.0)),
+            format!("{:.4}", f.turning_shear),
+            format!("{:.3}", f.hydrodynamic_aspect),
+            f.steps.to_string(),
+            format!("{:.1}", f.wall),
+        ]);
+    };
+    let mut boxes = Vec::new();
+    for (name, v) in &variants {
+        let f = flip_with(body, n, nv, SHEAR_RATE, false, v)?;
+        report.metric(
+            format!("mechanisms, prolate 40³, {name}: half period vs Jeffery"),
+            f.half_period / f.jeffery - 1.0,
+            "-",
+        );
+        if v.overrides.is_empty() && v.dt_factor == 1.0 {
+            boxes.push((v.box_um, f.half_period / f.jeffery - 1.0));
+        }
+        row(&mut table, name, &f);
+    }
+    // Confinement: e(L) = e∞ + C/L³ through the 15 and 20 µm boxes.
+    if let [_, (l1, e1), (l2, e2)] = boxes[..] {
+        let c = (e1 - e2) / (l1.powi(-3) - l2.powi(-3));
+        let e_inf = e2 - c * l2.powi(-3);
+        report.metric(
+            "mechanisms: confinement of the 10 µm box (e(L) = e∞ + C/L³ through 15, 20 µm)",
+            c * BOX_UM.powi(-3),
+            "of Jeffery",
+        );
+        report.metric(
+            "mechanisms: prolate 40³ half period vs Jeffery, unconfined (e∞)",
+            e_inf,
+            "-",
+        );
+    }
+    let (mut hs, mut ts) = (Vec::new(), Vec::new());
+    for cells in [80, 96] {
+        let f = flip(body, cells, vertices_for(body, cells), SHEAR_RATE, false)?;
+        report.metric(
+            format!("prolate 1:0.5, {cells}³ (beyond the ladder): half period vs Jeffery"),
+            f.half_period / f.jeffery - 1.0,
+            "-",
+        );
+        row(
+            &mut table,
+            &format!(
+                "beyond the ladder: {cells}³ (h = {:.4} µm)",
+                BOX_UM / cells as f64
+            ),
+            &f,
+        );
+        hs.push(BOX_UM / cells as f64);
+        ts.push(f.half_period / f.jeffery);
+    }
+    plot.series
+        .push(Series::points("prolate 1:0.5, 80³ and 96³", hs, ts));
+    // The spheroid of the translational drags, at the same h (8 µm periodic box, 32³).
+    let (xa, xt) = (
+        prolate_drag(32, cellflow_core::Vec3::X)?,
+        prolate_drag(32, cellflow_core::Vec3::Y)?,
+    );
+    let (x0a, x0t) = prolate_drags(1.0, 0.5, 1.0);
+    report.metric("drag at h = 0.25: axial ξ / ξ(1, 0.5)", xa / x0a, "-");
+    report.metric("drag at h = 0.25: transverse ξ / ξ(1, 0.5)", xt / x0t, "-");
+    if let Some((ah, bh)) = spheroid_of_drags(xa, xt, (1.0, 0.5)) {
+        let r = ah / bh;
+        let predicted = (r + 1.0 / r) / 2.5 - 1.0;
+        report.metric("drag at h = 0.25: hydrodynamic semi-axis a_h", ah, "µm");
+        report.metric("drag at h = 0.25: hydrodynamic semi-axis b_h", bh, "µm");
+        report.metric(
+            "drag at h = 0.25: Jeffery half period of the spheroid (a_h, b_h) vs nominal",
+            predicted,
+            "-",
+        );
+        table.rows.push(vec![
+            format!(
+                "the spheroid of its translational drags (ξ∥, ξ⊥ = {:.3}, {:.3} × nominal): a_h = {ah:.3}, b_h = {bh:.3} µm ((a_h − a)/h = {:.2}, (b_h − b)/h = {:.2})",
+                xa / x0a,
+                xt / x0t,
+                (ah - 1.0) / 0.25,
+                (bh - 0.5) / 0.25
+            ),
+            format!("{:+.2} % (Jeffery's for it)", 100.0 * predicted),
+            "—".into(),
+            format!("{r:.3}"),
+            "—".into(),
+            "—".into(),
+        ]);
+    }
+    report.tables.push(table);
+    Ok(())
+}
+
 /// `cellflow validate rigid`.
 pub fn rigid(quick: bool) -> Result<Report, String> {
     let start = std::time::Instant::now();
@@ -421,6 +785,15 @@ pub fn rigid(quick: bool) -> Result<Report, String> {
                 f.jeffery,
                 0.03,
             );
+            report.check_abs(
+                format!(
+                    "{}, {n}³: turning shear (ω_s + ω_f)/γ̇ of the rate fit (Bretherton: 1)",
+                    body.label()
+                ),
+                f.turning_shear,
+                1.0,
+                0.01,
+            );
             hs.push(h);
             ts.push(f.half_period);
             t_j = f.jeffery;
@@ -504,6 +877,12 @@ pub fn rigid(quick: bool) -> Result<Report, String> {
             f.half_period,
             f.jeffery,
             0.03,
+        );
+        report.check_abs(
+            "shipped case (40³, 160 vertices): turning shear (ω_s + ω_f)/γ̇ of the rate fit (Bretherton: 1)",
+            f.turning_shear,
+            1.0,
+            0.01,
         );
     }
     report.tables.push(table);
@@ -627,6 +1006,9 @@ pub fn rigid(quick: bool) -> Result<Report, String> {
                 0.015,
             );
         }
+    }
+    if !quick {
+        mechanisms(&mut report, &mut plot)?;
     }
     report.plots.push(plot);
     report.wall_seconds = start.elapsed().as_secs_f64();

@@ -327,6 +327,71 @@ impl RigidBody {
         out
     }
 
+    /// Points inside the body (body frame) for a constraint over its volume: the cubic
+    /// lattice `spacing · (i, j, k)` about the centroid, kept where the closed surface's
+    /// winding number exceeds ½ and no point of `surface` is closer than `spacing`. Winding
+    /// number `w(p) = Σ_t Ω_t(p) / 4π` with the solid angle of triangle `(a, b, c)` seen
+    /// from `p` (Van Oosterom & Strackee, IEEE Trans. Biomed. Eng. 30, 1983):
+    /// `tan(Ω/2) = a·(b × c) / (|a||b||c| + (a·b)|c| + (b·c)|a| + (c·a)|b|)`, with `a, b, c`
+    /// relative to `p` (1 inside a closed outward surface, 0 outside, for any shape). Cost
+    /// O(lattice × triangles), once per shape; the distance test uses a cell list.
+    pub fn interior_points(&self, spacing: Real, surface: &[Vec3]) -> Vec<Vec3> {
+        use std::collections::HashMap;
+        if !(spacing > 0.0) {
+            return Vec::new();
+        }
+        let r = &self.reference;
+        let lo = r.iter().fold(Vec3::splat(Real::INFINITY), |m, p| m.min(*p));
+        let hi = r
+            .iter()
+            .fold(Vec3::splat(Real::NEG_INFINITY), |m, p| m.max(*p));
+        let key = |p: Vec3| {
+            let q = (p / spacing).floor();
+            (q.x as i64, q.y as i64, q.z as i64)
+        };
+        let mut cells: HashMap<(i64, i64, i64), Vec<Vec3>> = HashMap::new();
+        for q in surface {
+            cells.entry(key(*q)).or_default().push(*q);
+        }
+        let near_surface = |p: Vec3| {
+            let (x, y, z) = key(p);
+            (-1..=1).any(|dx| {
+                (-1..=1).any(|dy| {
+                    (-1..=1).any(|dz| {
+                        cells.get(&(x + dx, y + dy, z + dz)).is_some_and(|v| {
+                            v.iter()
+                                .any(|q| (*q - p).length_squared() < spacing * spacing)
+                        })
+                    })
+                })
+            })
+        };
+        let winding = |p: Vec3| {
+            let mut w = 0.0;
+            for t in &self.triangles {
+                let [a, b, c] = t.map(|v| r[v as usize] - p);
+                let (la, lb, lc) = (a.length(), b.length(), c.length());
+                let num = a.dot(b.cross(c));
+                let den = la * lb * lc + a.dot(b) * lc + b.dot(c) * la + c.dot(a) * lb;
+                w += 2.0 * num.atan2(den);
+            }
+            w / (4.0 * std::f64::consts::PI)
+        };
+        let range = |l: Real, h: Real| (l / spacing).ceil() as i64..=(h / spacing).floor() as i64;
+        let mut out = Vec::new();
+        for k in range(lo.z, hi.z) {
+            for j in range(lo.y, hi.y) {
+                for i in range(lo.x, hi.x) {
+                    let p = spacing * Vec3::new(i as Real, j as Real, k as Real);
+                    if !near_surface(p) && winding(p) > 0.5 {
+                        out.push(p);
+                    }
+                }
+            }
+        }
+        out
+    }
+
     /// The largest distance of a position from the rigid image of the reference at the
     /// pose of `x` (zero for a rigid motion of the reference).
     pub fn rigidity_error(&self, x: &[Vec3]) -> Real {
@@ -443,6 +508,34 @@ mod tests {
     /// Surface points: none closer than the spacing, none farther than a spacing from the
     /// surface's vertices (coverage), their count near 0.70 area/spacing², and the same for
     /// a mesh of the same surface with four times the vertices.
+    /// The interior lattice is exactly the lattice points inside the sphere (an independent
+    /// inside test, |p| < 1) that lie at least one spacing from every surface point; a
+    /// shape with no room inside gets none.
+    #[test]
+    fn interior_points_are_the_lattice_inside_the_body_clear_of_the_surface() {
+        let m = generate::sphere(800, 1.0).unwrap();
+        let b = RigidBody::new(m.vertices(), m.triangles().to_vec(), RigidMotion::FREE).unwrap();
+        let s = 0.3;
+        let surface = b.surface_points(s);
+        let inside = b.interior_points(s, &surface);
+        let mut expect = Vec::new();
+        for k in -4i32..=4 {
+            for j in -4i32..=4 {
+                for i in -4i32..=4 {
+                    let p = s * Vec3::new(i as Real, j as Real, k as Real);
+                    let clear = surface.iter().all(|q| (*q - p).length() >= s);
+                    if p.length() < 1.0 && clear {
+                        expect.push(p);
+                    }
+                }
+            }
+        }
+        assert!(!expect.is_empty());
+        assert_eq!(inside, expect);
+        // No room: spacing larger than the body.
+        assert!(b.interior_points(2.5, &b.surface_points(2.5)).is_empty());
+    }
+
     #[test]
     fn surface_points_cover_the_surface_uniformly_whatever_the_mesh() {
         let area = 4.0 * std::f64::consts::PI;

@@ -174,6 +174,11 @@ pub struct CouplingParams {
     /// Smallest distance between the constraint points of a rigid cell, in grid spacings
     /// (points on its surface, [`super::rigid::RigidBody::surface_points`]; 0: its vertices).
     pub rigid_spacing: Real,
+    /// Constrain the rigid cells' interior too: a lattice of points at the same spacing
+    /// inside each body ([`super::rigid::RigidBody::interior_points`]), so that the fluid
+    /// the surface encloses moves rigidly by construction (Glowinski's DLM over the body's
+    /// volume) rather than only through the surface constraint's kernel.
+    pub rigid_interior: bool,
     /// The fluid's response inside the solid solve of [`CouplingScheme::DlmIe`]
     /// ([`FluidResponse::Full`] is refused with the other schemes).
     pub fluid_response: FluidResponse,
@@ -207,6 +212,7 @@ impl CouplingParams {
                 verify: true,
             },
             rigid_spacing: 1.3,
+            rigid_interior: false,
             fluid_response: FluidResponse::Mass,
         }
     }
@@ -574,6 +580,7 @@ impl CoupledSolver {
             params.density_ratio,
             params.rigid,
             params.rigid_spacing,
+            params.rigid_interior,
         );
         let monolithic = (params.fluid_response == FluidResponse::Full)
             .then(|| Monolithic::new(&grid, &work, &cells));

@@ -91,6 +91,9 @@ struct Entry {
 
 /// The dense preconditioner of one shape.
 struct Shape {
+    /// The surface points (what identifies a shape), then all constraint points (the
+    /// surface's, then the interior's when the volume is constrained).
+    surface: Vec<Vec3>,
     reference: Vec<Vec3>,
     radius: Real,
     m_ex: Real,
@@ -168,6 +171,7 @@ impl RigidConstraint {
         density_ratio: Real,
         options: GmresOptions,
         spacing: Real,
+        interior: bool,
     ) -> Option<RigidConstraint> {
         let h = grid.h().iter().copied().fold(Real::INFINITY, Real::min);
         let mut entries = Vec::new();
@@ -175,16 +179,22 @@ impl RigidConstraint {
         let mut offset = 0;
         for (c, cell) in cells.iter().enumerate() {
             let Some(b) = cell.rigid() else { continue };
-            let reference = if spacing > 0.0 {
+            let surface = if spacing > 0.0 {
                 b.surface_points(spacing * h)
             } else {
                 b.reference().to_vec()
             };
-            let n = reference.len();
-            let shape = match shapes.iter().position(|s| s.reference == reference) {
+            let shape = match shapes.iter().position(|s| s.surface == surface) {
                 Some(s) => s,
                 None => {
+                    let mut reference = surface.clone();
+                    if interior {
+                        // At the vertices' spacing when the surface points are the vertices.
+                        let s = if spacing > 0.0 { spacing * h } else { h };
+                        reference.extend(b.interior_points(s, &surface));
+                    }
                     shapes.push(Shape {
+                        surface,
                         reference,
                         radius: b.radius(),
                         m_ex: (density_ratio - 1.0) * b.volume(),
@@ -198,6 +208,7 @@ impl RigidConstraint {
                     shapes.len() - 1
                 }
             };
+            let n = shapes[shape].reference.len();
             entries.push(Entry {
                 cell: c,
                 offset,
