@@ -1,9 +1,10 @@
 //! RBC optical-tweezers stretching (paper §4.3, SPEC §2) against Mills et al. 2004, Fig. 8.
 //!
 //! Protocol: an Evans–Fung biconcave cell (D₀ = 7.82 µm, axis z) meshed with N vertices,
-//! stress-free in its own shape (rest lengths, areas, volume from the initial mesh). A total
-//! force `F` is applied as `+F/n` in +x on each of the `n = round(0.05 N)` vertices with the
-//! largest reference x and `−F/n` on the `n` with the smallest x. The equilibrium under these
+//! stress-free in its own shape (rest lengths, areas, volume from the initial mesh) or in a
+//! given rest shape (below). A total force `F` is applied as `+F/n` in +x on each of the
+//! `n = round(0.05 N)` vertices with the largest reference x and `−F/n` on the `n` with the
+//! smallest x. The equilibrium under these
 //! dead loads is the minimum of `E(x) − Σ Fᵉˣᵗ·x`, found by L-BFGS
 //! ([`cellflow_core::membrane::equilibrium::minimise`]; the same state as the paper's damped
 //! dynamics, shown by `tests/membrane_equilibrium.rs` in the core), continuing from the
@@ -43,9 +44,24 @@
 //! relaxation grow back (0.025 pN), a Jülicher surrogate of twice the modulus (0.010 pN).
 //!
 //! Reference: `validation/data/mills2004_fig8_korali_digitised.csv` (13 forces, 0–192.7 pN,
-//! means and error-bar ends). Acceptance: for N ≥ 500 every simulated diameter within the
-//! experimental error bars, with one physical parameter set for all N (N = 100 is reported,
-//! informational).
+//! means and error-bar ends).
+//!
+//! **Parameter sets** (all Jülicher bending):
+//! 1. *literature* ([`literature_parameters`]: Fedosov et al. 2010's µ₀ and k_c), the cell
+//!    its own stress-free shape — reported unchanged, informational;
+//! 2. *calibrated*: the same moduli with the springs' and local areas' rest shape an oblate
+//!    spheroid ([`RestShape::Oblate`], [`oblate_reference`]) whose aspect is the one
+//!    calibrated number, fixed by a datum that is not Mills': the unloaded equilibrium's
+//!    axial diameter equals the Evans–Fung D₀ ([`calibrate_rest_aspect`]). Acceptance: for
+//!    N ≥ 500 every Mills diameter (13 forces × axial, transverse) inside the error bars —
+//!    a prediction;
+//! 3. *fitted* ([`stretching_parameters`], the earlier manual fit to these data; also the
+//!    membrane of the shipped flow cases) — informational, as is the level-set run made
+//!    with it.
+//!
+//! The full run adds a sensitivity table at N = 1000 (loading patch [`StretchLoad`], local
+//! area modulus, rest aspect): what moves the transverse diameter. N = 100 is reported,
+//! informational.
 
 use std::time::Instant;
 
@@ -157,6 +173,141 @@ pub fn stretching_parameters() -> MembraneParameters {
     }
 }
 
+/// The literature parameter set, unchanged: Fedosov, Caswell & Karniadakis (Biophys. J. 98,
+/// 2010) µ₀ = 6.3 µN/m and k_c = 2.4e-19 J with their x₀ = 1/2.2 and m = 2; the area and
+/// volume moduli as in [`stretching_parameters`] (the paper's, held in physical units; a
+/// weak local area term, Fedosov's k_d ≪ k_a).
+pub fn literature_parameters() -> MembraneParameters {
+    MembraneParameters {
+        shear_modulus: 6.3,
+        bending_modulus: 2.4e-19 * JOULE,
+        ..stretching_parameters()
+    }
+}
+
+/// The stress-free (reference) shape of the membrane's springs and local areas.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RestShape {
+    /// The biconcave cell itself (stress-free as meshed).
+    Own,
+    /// An oblate spheroid `(A, A, c·A)` of the cell's area, each vertex moved along its ray
+    /// from the centre onto it ([`oblate_reference`]); the volume and total-area targets
+    /// stay the cell's, and the stretching starts from the spheroid.
+    Oblate(Real),
+}
+
+/// The positions of `mesh`'s vertices on the oblate spheroid `(A, A, aspect·A)` whose area
+/// equals the mesh's: each vertex `X` (about the origin, the cell's centre) is scaled to
+/// `X / ((X² + Y²)/A² + Z²/C²)^½` (the Evans–Fung cell is star-shaped about its centre, so
+/// the map is one to one), `A` from the area of an oblate spheroid of eccentricity
+/// `e = √(1 − c²)`, `2πA²(1 + c² atanh(e)/e)`, then the whole rescaled so that the
+/// polyhedron's area is the mesh's exactly.
+pub fn oblate_reference(mesh: &cellflow_core::membrane::TriMesh, aspect: Real) -> Vec<Vec3> {
+    let area = |a: Real| {
+        let e = (1.0 - aspect * aspect).max(1e-12).sqrt();
+        2.0 * std::f64::consts::PI * a * a * (1.0 + aspect * aspect * e.atanh() / e)
+    };
+    let own = cellflow_core::membrane::ReferenceState::from_mesh(mesh).area;
+    let a = (own / area(1.0)).sqrt();
+    let c = aspect * a;
+    let mapped: Vec<Vec3> = mesh
+        .vertices()
+        .iter()
+        .map(|q| *q / ((q.x * q.x + q.y * q.y) / (a * a) + q.z * q.z / (c * c)).sqrt())
+        .collect();
+    // The polyhedron inscribed in the spheroid has a little less area: rescale it to the
+    // cell's polyhedral area, so that the rest areas sum to the global area target.
+    let poly: Real = mesh
+        .triangles()
+        .iter()
+        .map(|t| {
+            let [p0, p1, p2] = t.map(|v| mapped[v as usize]);
+            0.5 * (p1 - p0).cross(p2 - p0).length()
+        })
+        .sum();
+    let k = (own / poly).sqrt();
+    mapped.into_iter().map(|p| k * p).collect()
+}
+
+/// The membrane model of `mesh` with the rest shape `rest`, and the positions to start from.
+fn model_with_rest(
+    mesh: &cellflow_core::membrane::TriMesh,
+    parameters: &MembraneParameters,
+    rest: RestShape,
+) -> Result<(MembraneModel, Vec<Vec3>), String> {
+    match rest {
+        RestShape::Own => Ok((
+            MembraneModel::from_mesh(mesh, parameters).map_err(|e| e.to_string())?,
+            mesh.vertices().to_vec(),
+        )),
+        RestShape::Oblate(aspect) => {
+            let own = cellflow_core::membrane::ReferenceState::from_mesh(mesh);
+            let pos = oblate_reference(mesh, aspect);
+            let mut r = cellflow_core::membrane::ReferenceState::from_positions(mesh, &pos)
+                .map_err(|e| e.to_string())?;
+            r.volume = own.volume;
+            let model = MembraneModel::new(mesh, r, parameters).map_err(|e| e.to_string())?;
+            Ok((model, pos))
+        }
+    }
+}
+
+/// The oblate rest shape's aspect for which the unloaded equilibrium's axial diameter is
+/// `diameter` (µm) on the N-vertex cell: regula falsi (Illinois) on [0.45, 0.75] (the
+/// unloaded diameter falls as the aspect grows; flatter or rounder references relax slowly
+/// and lie far from D₀), to 1e-3 µm in the diameter. Returns the aspect and the diameter.
+pub fn calibrate_rest_aspect(
+    n: usize,
+    parameters: &MembraneParameters,
+    diameter: Real,
+) -> Result<(Real, Real), String> {
+    let unloaded = |aspect: Real| -> Result<Real, String> {
+        let (pts, _, _) = stretch_curve_with(
+            n,
+            parameters,
+            &[0.0],
+            StretchBending::Julicher,
+            RestShape::Oblate(aspect),
+        )?;
+        Ok(pts[0].axial - diameter)
+    };
+    let (mut a, mut b) = (0.45, 0.75);
+    let (mut fa, mut fb) = (unloaded(a)?, unloaded(b)?);
+    if !(fa >= 0.0 && fb <= 0.0) {
+        return Err(format!(
+            "unloaded diameter {:.3}…{:.3} µm over aspect {a}…{b} does not bracket {diameter} µm",
+            fa + diameter,
+            fb + diameter
+        ));
+    }
+    let mut side = 0;
+    for _ in 0..40 {
+        let c = (a * fb - b * fa) / (fb - fa);
+        let fc = unloaded(c)?;
+        if fc.abs() <= 1e-3 || (b - a).abs() <= 1e-6 {
+            return Ok((c, fc + diameter));
+        }
+        if fc > 0.0 {
+            a = c;
+            fa = fc;
+            if side == 1 {
+                fb *= 0.5;
+            }
+            side = 1;
+        } else {
+            b = c;
+            fb = fc;
+            if side == -1 {
+                fa *= 0.5;
+            }
+            side = -1;
+        }
+    }
+    Err(format!(
+        "rest-shape calibration did not reach {diameter} µm in 40 steps"
+    ))
+}
+
 /// Result of one force on one mesh.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StretchPoint {
@@ -241,23 +392,83 @@ pub fn stretch_curve(
     parameters: &MembraneParameters,
     forces: &[Real],
 ) -> Result<(Vec<StretchPoint>, serde_json::Value, Real), String> {
-    stretch_curve_with(n, parameters, forces, StretchBending::Julicher)
+    stretch_curve_with(
+        n,
+        parameters,
+        forces,
+        StretchBending::Julicher,
+        RestShape::Own,
+    )
 }
 
-/// [`stretch_curve`] with the chosen bending force.
+/// Which vertices carry the load (each end the same way, the force split equally).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StretchLoad {
+    /// This fraction of the vertices with the largest (smallest) reference x (the paper's
+    /// protocol with 0.05).
+    Fraction(Real),
+    /// The vertices within this distance (µm) of the end point `(±x_max, 0, 0)`, as the
+    /// contact patch of a bead (Mills: 4.12 µm beads, about 2 µm of contact).
+    Cap(Real),
+}
+
+/// [`stretch_curve`] with the chosen bending force and rest shape.
 pub fn stretch_curve_with(
     n: usize,
     parameters: &MembraneParameters,
     forces: &[Real],
     bending: StretchBending,
+    rest: RestShape,
+) -> Result<(Vec<StretchPoint>, serde_json::Value, Real), String> {
+    stretch_curve_loaded(
+        n,
+        parameters,
+        forces,
+        bending,
+        rest,
+        StretchLoad::Fraction(0.05),
+    )
+}
+
+/// [`stretch_curve_with`] with the chosen loaded vertices.
+pub fn stretch_curve_loaded(
+    n: usize,
+    parameters: &MembraneParameters,
+    forces: &[Real],
+    bending: StretchBending,
+    rest: RestShape,
+    loading: StretchLoad,
 ) -> Result<(Vec<StretchPoint>, serde_json::Value, Real), String> {
     let start = Instant::now();
     let mesh = generate::evans_fung_rbc(n, EvansFung::default()).map_err(|e| e.to_string())?;
-    let model = MembraneModel::from_mesh(&mesh, parameters).map_err(|e| e.to_string())?;
+    let (model, start_positions) = model_with_rest(&mesh, parameters, rest)?;
     let sp = model.spring_parameters().clone();
+    // Loaded vertices at each end (reference positions).
+    let v = mesh.vertices();
+    let (minus, plus): (Vec<usize>, Vec<usize>) = match loading {
+        StretchLoad::Fraction(f) => {
+            let k = ((f * n as Real).round() as usize).clamp(1, n / 2);
+            let mut order: Vec<usize> = (0..n).collect();
+            order.sort_by(|&a, &b| v[a].x.total_cmp(&v[b].x));
+            (order[..k].to_vec(), order[n - k..].to_vec())
+        }
+        StretchLoad::Cap(r) => {
+            let hi = v.iter().map(|p| p.x).fold(Real::NEG_INFINITY, Real::max);
+            let lo = v.iter().map(|p| p.x).fold(Real::INFINITY, Real::min);
+            let near = |e: Vec3| {
+                (0..n)
+                    .filter(|&i| (v[i] - e).length() < r)
+                    .collect::<Vec<_>>()
+            };
+            (near(Vec3::new(lo, 0.0, 0.0)), near(Vec3::new(hi, 0.0, 0.0)))
+        }
+    };
+    if minus.is_empty() || plus.is_empty() {
+        return Err(format!("N = {n}: {loading:?} loads no vertex"));
+    }
     let summary = json!({
         "N": n,
-        "n_loaded_each_side": loaded_count(n),
+        "n_loaded_each_side": [minus.len(), plus.len()],
         "reference_area_um2": model.reference().area,
         "reference_volume_um3": model.reference().volume,
         "l0_um": sp.rest_length,
@@ -269,11 +480,7 @@ pub fn stretch_curve_with(
         "mu0_check_uN_per_m": sp.shear_modulus(),
         "summary": model.summary().to_string(),
     });
-    // Loaded vertices: the 5 % with the largest and the smallest reference x.
-    let k = loaded_count(n);
-    let mut order: Vec<usize> = (0..n).collect();
-    order.sort_by(|&a, &b| mesh.vertices()[a].x.total_cmp(&mesh.vertices()[b].x));
-    let mut x = mesh.vertices().to_vec();
+    let mut x = start_positions;
     let mut load = vec![Vec3::ZERO; n];
     let mut out = Vec::with_capacity(forces.len());
     let level_set = match bending {
@@ -308,13 +515,12 @@ pub fn stretch_curve_with(
     // Jülicher forces subtracted from the level-set force (level-set runs only).
     let mut scratch = vec![Vec3::ZERO; if level_set.is_some() { n } else { 0 }];
     for &f in forces {
-        let per = f / k as Real;
         load.iter_mut().for_each(|v| *v = Vec3::ZERO);
-        for &i in &order[..k] {
-            load[i] = Vec3::new(-per, 0.0, 0.0);
+        for &i in &minus {
+            load[i] = Vec3::new(-f / minus.len() as Real, 0.0, 0.0);
         }
-        for &i in &order[n - k..] {
-            load[i] = Vec3::new(per, 0.0, 0.0);
+        for &i in &plus {
+            load[i] = Vec3::new(f / plus.len() as Real, 0.0, 0.0);
         }
         let opts = MinimiserOptions {
             force_tolerance: 1e-4,
@@ -398,8 +604,230 @@ pub fn stretch_curve_with(
 /// 3.1e-4 pN after 300 (678 s).
 const LEVEL_SET_ANDERSON: usize = 5;
 
-fn loaded_count(n: usize) -> usize {
-    ((0.05 * n as Real).round() as usize).max(1)
+/// Evans & Fung's (1972) mean cell diameter D₀ (µm), the shape the cell is meshed in: the
+/// target of the rest-shape calibration (independent of Mills' data).
+pub const EVANS_FUNG_DIAMETER: Real = 7.82;
+
+/// Why the literature set's rows inform rather than decide.
+const LITERATURE_WHY: &str = "the literature moduli with the biconcave cell as its own \
+     stress-free shape, shown unchanged as the stretching issue asks; the verdict is the \
+     calibrated rest shape's prediction";
+/// Why the fitted set's rows inform rather than decide.
+const FITTED_WHY: &str = "the earlier parameter set was chosen by a manual scan to put N = 500 \
+     inside these bars: a fit, not a prediction";
+
+/// Runs parameter sets over meshes and reports them against the Mills points.
+struct Section<'a> {
+    points: &'a [MillsPoint],
+    forces: &'a [Real],
+    axial_plot: &'a mut Plot,
+    trans_plot: &'a mut Plot,
+}
+
+impl Section<'_> {
+    /// One parameter set's curve on each N of `ns`: a table, metrics and, for N ≥ 500, the
+    /// criteria (every diameter inside the Mills bars; every equilibrium converged),
+    /// informational with `why`. Returns (N, curve, wall seconds, model summary) per N run.
+    fn run(
+        &mut self,
+        report: &mut Report,
+        label: &str,
+        ns: &[usize],
+        params: &MembraneParameters,
+        rest: RestShape,
+        why: Option<&str>,
+    ) -> Vec<(usize, Vec<StretchPoint>, Real, serde_json::Value)> {
+        let mut out = Vec::new();
+        for &n in ns {
+            match stretch_curve_with(n, params, self.forces, StretchBending::Julicher, rest) {
+                Err(e) => {
+                    report.notes.push(format!("{label}, N = {n}: failed: {e}"));
+                    report.check_le(format!("{label}, N = {n}: run completed"), 1.0, 0.0);
+                }
+                Ok((curve, summary, wall)) => {
+                    let mut outside = 0usize;
+                    let mut worst: Real = 0.0;
+                    let mut rows = vec![];
+                    let mut all_converged = true;
+                    for (p, m) in curve.iter().zip(self.points) {
+                        let (ain, tin) = m.contains(p);
+                        outside += usize::from(!ain) + usize::from(!tin);
+                        // Deviation in units of the error-bar half width.
+                        let za = (p.axial - m.axial).abs() / (0.5 * (m.axial_hi - m.axial_lo));
+                        let zt = (p.transverse - m.transverse).abs()
+                            / (0.5 * (m.transverse_hi - m.transverse_lo));
+                        worst = worst.max(za).max(zt);
+                        all_converged &= p.converged;
+                        let [abar, tbar] = m.bars();
+                        rows.push(vec![
+                            format!("{:.1}", p.force),
+                            format!("{:.3}", p.axial),
+                            abar,
+                            format!("{:.3}", p.transverse),
+                            tbar,
+                            (if ain && tin { "yes" } else { "no" }).to_string(),
+                            format!("{}", p.iterations),
+                            format!("{:.1e}", p.residual),
+                        ]);
+                    }
+                    report.tables.push(Table {
+                        title: format!("{label}, N = {n} (wall {wall:.2} s)"),
+                        header: [
+                            "F (pN)",
+                            "axial (µm)",
+                            "Mills axial [bar]",
+                            "transverse (µm)",
+                            "Mills transverse [bar]",
+                            "inside",
+                            "L-BFGS iterations",
+                            "residual (pN)",
+                        ]
+                        .iter()
+                        .map(|s| s.to_string())
+                        .collect(),
+                        rows,
+                    });
+                    report.metric(format!("{label}, N = {n}: wall time"), wall, "s");
+                    report.metric(
+                        format!("{label}, N = {n}: largest |sim − mean| / half error bar"),
+                        worst,
+                        "-",
+                    );
+                    if n >= 500 {
+                        report.check_le(
+                            format!("{label}, N = {n}: diameters outside the Mills error bars"),
+                            outside as f64,
+                            0.0,
+                        );
+                        if let Some(w) = why {
+                            report.last_informational(w);
+                        }
+                        report.check_ge(
+                            format!("{label}, N = {n}: every equilibrium converged (1 = yes)"),
+                            f64::from(u8::from(all_converged)),
+                            1.0,
+                        );
+                    } else {
+                        report.metric(
+                            format!("{label}, N = {n}: diameters outside the Mills error bars"),
+                            outside as f64,
+                            "-",
+                        );
+                    }
+                    plot_curve(
+                        self.axial_plot,
+                        self.trans_plot,
+                        format!("{label}, N = {n}"),
+                        &curve,
+                    );
+                    out.push((n, curve, wall, summary));
+                }
+            }
+        }
+        out
+    }
+}
+
+/// What moves the transverse diameter (full run, informative): with the literature moduli at
+/// N = 1000, the local area modulus and the rest shape's aspect, one at a time: diameters
+/// outside the bars and the transverse diameter at 38.4 pN.
+fn sensitivity_table(
+    report: &mut Report,
+    literature: &MembraneParameters,
+    mills: &[MillsPoint],
+    calibrated: Real,
+) {
+    let forces: Vec<Real> = mills.iter().map(|m| m.force).collect();
+    let mut rows = Vec::new();
+    let frac = StretchLoad::Fraction(0.05);
+    let mut variants: Vec<(String, MembraneParameters, RestShape, StretchLoad)> = vec![(
+        "biconcave rest shape, k_t = 3 µN/m (the literature row)".into(),
+        literature.clone(),
+        RestShape::Own,
+        frac,
+    )];
+    for (name, load) in [
+        ("2 % of the vertices", StretchLoad::Fraction(0.02)),
+        ("10 % of the vertices", StretchLoad::Fraction(0.10)),
+        (
+            "the vertices within 1 µm of the end (2 µm bead contact)",
+            StretchLoad::Cap(1.0),
+        ),
+        (
+            "the vertices within 1.5 µm of the end",
+            StretchLoad::Cap(1.5),
+        ),
+    ] {
+        variants.push((
+            format!("biconcave rest shape, loaded on {name}"),
+            literature.clone(),
+            RestShape::Own,
+            load,
+        ));
+    }
+    for kt in [30.0, 300.0] {
+        variants.push((
+            format!("biconcave rest shape, k_t = {kt} µN/m"),
+            MembraneParameters {
+                local_area_modulus: kt,
+                ..literature.clone()
+            },
+            RestShape::Own,
+            frac,
+        ));
+    }
+    for c in [0.5, calibrated, 0.6, 0.8, 0.95] {
+        variants.push((
+            format!(
+                "oblate rest shape c/A = {c:.3}{}",
+                if c == calibrated { " (calibrated)" } else { "" }
+            ),
+            literature.clone(),
+            RestShape::Oblate(c),
+            frac,
+        ));
+    }
+    for (name, p, rest, load) in variants {
+        match stretch_curve_loaded(1000, &p, &forces, StretchBending::Julicher, rest, load) {
+            Err(e) => rows.push(vec![
+                name,
+                format!("failed: {e}"),
+                String::new(),
+                String::new(),
+            ]),
+            Ok((curve, _, _)) => {
+                let (mut a_out, mut t_out) = (0, 0);
+                for (q, m) in curve.iter().zip(mills) {
+                    let (ain, tin) = m.contains(q);
+                    a_out += usize::from(!ain);
+                    t_out += usize::from(!tin);
+                }
+                let at = |f: Real| {
+                    curve
+                        .iter()
+                        .find(|q| (q.force - f).abs() < 0.5)
+                        .map_or("—".into(), |q| {
+                            format!("{:.3} / {:.3}", q.axial, q.transverse)
+                        })
+                };
+                rows.push(vec![name, format!("{a_out} / {t_out}"), at(0.0), at(38.4)]);
+            }
+        }
+    }
+    report.tables.push(Table {
+        title:
+            "What moves the transverse diameter: literature moduli, N = 1000, one change at a time"
+                .into(),
+        header: [
+            "variant",
+            "outside the bars (axial / transverse, of 13 each)",
+            "unloaded axial / transverse (µm)",
+            "at 38.4 pN (µm)",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows,
+    });
 }
 
 /// The stretching validation. `quick`: N = 500 at 4 forces; otherwise N = 100, 500, 1000,
@@ -421,14 +849,10 @@ pub fn stretching(quick: bool) -> Report {
         mills.clone()
     };
     let forces: Vec<Real> = points.iter().map(|p| p.force).collect();
-    let ns: Vec<usize> = if quick {
-        vec![500]
-    } else {
-        vec![100, 500, 1000, 2000, 5000]
-    };
     let params = stretching_parameters();
     let kbt = BOLTZMANN * params.temperature;
     let mut per_n = vec![];
+    let mut rest_aspect: Option<Real> = None;
     // The Jülicher curve at the level-set run's N, for the comparison below.
     let mut julicher_at_ls: Option<Vec<StretchPoint>> = None;
     let mut axial_plot = Plot {
@@ -459,99 +883,88 @@ pub fn stretching(quick: bool) -> Report {
             mills.iter().map(|p| p.transverse_hi).collect(),
         )],
     };
-    for &n in &ns {
-        match stretch_curve(n, &params, &forces) {
-            Err(e) => {
-                report.notes.push(format!("N = {n}: failed: {e}"));
-                report.check_le(format!("N = {n}: run completed"), 1.0, 0.0);
-            }
-            Ok((curve, summary, wall)) => {
-                let mut outside = 0usize;
-                let mut worst: Real = 0.0;
-                let mut rows = vec![];
-                let mut all_converged = true;
-                for (p, m) in curve.iter().zip(&points) {
-                    let (ain, tin) = m.contains(p);
-                    outside += usize::from(!ain) + usize::from(!tin);
-                    // Deviation in units of the error-bar half width.
-                    let za = (p.axial - m.axial).abs() / (0.5 * (m.axial_hi - m.axial_lo));
-                    let zt = (p.transverse - m.transverse).abs()
-                        / (0.5 * (m.transverse_hi - m.transverse_lo));
-                    worst = worst.max(za).max(zt);
-                    all_converged &= p.converged;
-                    let [abar, tbar] = m.bars();
-                    rows.push(vec![
-                        format!("{:.1}", p.force),
-                        format!("{:.3}", p.axial),
-                        abar,
-                        format!("{:.3}", p.transverse),
-                        tbar,
-                        format!("{}", if ain && tin { "yes" } else { "no" }),
-                        format!("{}", p.iterations),
-                        format!("{:.1e}", p.residual),
-                    ]);
-                }
-                report.tables.push(Table {
-                    title: format!("N = {n} (wall {wall:.2} s)"),
-                    header: [
-                        "F (pN)",
-                        "axial (µm)",
-                        "Mills axial [bar]",
-                        "transverse (µm)",
-                        "Mills transverse [bar]",
-                        "inside",
-                        "L-BFGS iterations",
-                        "residual (pN)",
-                    ]
-                    .iter()
-                    .map(|s| s.to_string())
-                    .collect(),
-                    rows,
-                });
-                report.metric(format!("N = {n}: wall time"), wall, "s");
-                report.metric(
-                    format!("N = {n}: diameters outside the Mills error bars"),
-                    outside as f64,
-                    "-",
-                );
-                report.metric(
-                    format!("N = {n}: largest |sim − mean| / half error bar"),
-                    worst,
-                    "-",
-                );
-                if let Some(last) = curve.last() {
-                    report.metric(
-                        format!("N = {n}: axial at {:.1} pN", last.force),
-                        last.axial,
-                        "µm",
-                    );
-                    report.metric(
-                        format!("N = {n}: transverse at {:.1} pN", last.force),
-                        last.transverse,
-                        "µm",
-                    );
-                }
-                if n >= 500 {
+    let literature = literature_parameters();
+    // 1. The literature set, unchanged (biconcave stress-free shape): reported.
+    let lit_ns: Vec<usize> = if quick {
+        vec![500]
+    } else {
+        vec![500, 1000, 2000]
+    };
+    let mut sec = Section {
+        points: &points,
+        forces: &forces,
+        axial_plot: &mut axial_plot,
+        trans_plot: &mut trans_plot,
+    };
+    sec.run(
+        &mut report,
+        "literature set",
+        &lit_ns,
+        &literature,
+        RestShape::Own,
+        Some(LITERATURE_WHY),
+    );
+    // 2. The literature set with the rest shape calibrated on the unloaded diameter.
+    let n_cal = if quick { 500 } else { 1000 };
+    match calibrate_rest_aspect(n_cal, &literature, EVANS_FUNG_DIAMETER) {
+        Err(e) => {
+            report
+                .notes
+                .push(format!("rest-shape calibration failed: {e}"));
+            report.check_le("rest-shape calibration completed", 1.0, 0.0);
+        }
+        Ok((aspect, d0)) => {
+            report.metric(
+                format!("calibrated rest shape: oblate aspect c/A (at N = {n_cal})"),
+                aspect,
+                "-",
+            );
+            report.metric("calibrated rest shape: unloaded axial diameter", d0, "µm");
+            rest_aspect = Some(aspect);
+            let cal_ns: Vec<usize> = if quick {
+                vec![500]
+            } else {
+                vec![500, 1000, 2000, 5000]
+            };
+            let curves = sec.run(
+                &mut report,
+                "calibrated rest shape",
+                &cal_ns,
+                &literature,
+                RestShape::Oblate(aspect),
+                None,
+            );
+            for (n, _, wall, summary) in &curves {
+                if *n == 1000 && !quick {
                     report.check_le(
-                        format!("N = {n}: diameters outside the Mills error bars"),
-                        outside as f64,
-                        0.0,
-                    );
-                    report.check_ge(
-                        format!("N = {n}: every equilibrium converged (1 = yes)"),
-                        f64::from(u8::from(all_converged)),
-                        1.0,
+                        "calibrated rest shape, N = 1000: 13-force curve wall time (s)",
+                        *wall,
+                        60.0,
                     );
                 }
-                if n == 1000 && !quick {
-                    report.check_le("N = 1000: 13-force curve wall time (s)", wall, 60.0);
-                }
-                plot_curve(&mut axial_plot, &mut trans_plot, format!("N = {n}"), &curve);
-                per_n.push(summary);
-                if n == LEVEL_SET_RUN.vertices {
-                    julicher_at_ls = Some(curve);
-                }
+                per_n.push(summary.clone());
             }
+            if !quick {
+                sensitivity_table(&mut report, &literature, &mills, aspect);
+            }
+        }
+    }
+    // 3. The earlier set, fitted to these data: reported, not a prediction.
+    let fit_ns: Vec<usize> = if quick {
+        vec![500]
+    } else {
+        vec![100, 500, 1000, 2000, 5000]
+    };
+    for (n, curve, _, _) in sec.run(
+        &mut report,
+        "fitted set",
+        &fit_ns,
+        &params,
+        RestShape::Own,
+        Some(FITTED_WHY),
+    ) {
+        if n == LEVEL_SET_RUN.vertices {
+            julicher_at_ls = Some(curve);
         }
     }
     if !quick {
@@ -566,42 +979,58 @@ pub fn stretching(quick: bool) -> Report {
     }
     report.plots.push(axial_plot);
     report.plots.push(trans_plot);
+    let set = |p: &MembraneParameters| {
+        json!({
+            "shear_modulus_uN_per_m": p.shear_modulus,
+            "bending_modulus_J": p.bending_modulus * 1e-18,
+            "bending_modulus_kBT": p.bending_modulus / kbt,
+            "x0": p.x0,
+            "pow_exponent_m": p.pow_exponent,
+            "local_area_modulus_uN_per_m": p.local_area_modulus,
+            "global_area_modulus_uN_per_m": p.global_area_modulus,
+            "volume_modulus_N_per_m2": p.volume_modulus,
+        })
+    };
     report.case = json!({
-        "protocol": "Evans-Fung RBC (D0 = 7.82 µm), stress-free in its own shape; +-F/n on the n = round(0.05 N) vertices with the largest/smallest x; static equilibrium by L-BFGS (residual force <= 1e-4 pN); axial = x extent, transverse = in-plane principal extent perpendicular to x",
+        "protocol": "Evans-Fung RBC (D0 = 7.82 µm); +-F/n on the n = round(0.05 N) vertices with the largest/smallest x; static equilibrium by L-BFGS (residual force <= 1e-4 pN); axial = x extent, transverse = in-plane principal extent perpendicular to x",
         "forces_pN": forces,
-        "N": ns,
-        "physical_parameters": {
-            "temperature_K": params.temperature,
-            "kBT_pN_um": kbt,
-            "shear_modulus_uN_per_m": params.shear_modulus,
-            "bending_modulus_J": params.bending_modulus * 1e-18,
-            "bending_modulus_kBT": params.bending_modulus / kbt,
-            "x0": params.x0,
-            "pow_exponent_m": params.pow_exponent,
-            "local_area_modulus_uN_per_m": params.local_area_modulus,
-            "global_area_modulus_uN_per_m": params.global_area_modulus,
-            "volume_modulus_N_per_m2": params.volume_modulus,
-            "bending_model": "Juelicher discrete Helfrich",
+        "temperature_K": params.temperature,
+        "kBT_pN_um": kbt,
+        "bending_model": "Juelicher discrete Helfrich",
+        "literature_set": set(&literature),
+        "calibrated": {
+            "parameters": "the literature set",
+            "rest_shape": "oblate spheroid of the cell's area, aspect c/A calibrated so that the unloaded cell's axial diameter is the Evans-Fung D0",
+            "rest_aspect": rest_aspect,
+            "calibration_target_um": EVANS_FUNG_DIAMETER,
         },
+        "fitted_set": set(&params),
         "derived_per_N": per_n,
     });
-    report.notes.push(
-        "One physical parameter set for every N: mu0 = 4.5 µN/m, kc = 8e-20 J (≈ 19.6 kBT at 296 K), x0 = l0/lmax = 1/2.2 \
-         (Fedosov 2010), m = 2, local area kt = 3 µN/m, global area ks = 6000 kBT/(75 nm)² = 4359 µN/m and volume \
-         kv = 6000 kBT/(75 nm)³ = 5.81e4 N/m² (the paper's values with its l0 = 75 nm, held fixed in physical units so they \
-         do not change with N). How it was chosen (a calibration, as the paper's 'slightly adjusted' parameters): starting \
-         from the literature set (mu0 = 6.3, kc = 2.4e-19 J, kt = ks = 4359), the axial diameters were inside the bars but \
-         the transverse ones too large (5.28 µm vs the bar top 5.09 at 193 pN with kt = 4359). A strong local area \
-         constraint makes it worse; a weak one (Fedosov's kd << ka) helps; the transverse diameter at 16-20 pN was still \
-         ~1.05 half-bars high with kc = 2.4e-19 J, and lowering kc to 8e-20 J and mu0 to 4.5 µN/m brought every point \
-         inside at N = 500 on a coarse manual scan (mu0 in {4.2, 4.5, 5.0, 5.3, 6.3}, kc in {0.08, 0.15, 0.24} pN·µm, \
-         kt in {1, 3, 10, 30, 100, 4359} µN/m, x0 in {1/2.2, 1/3.17}); the same set was then run unchanged for every N. \
-         mu0 = 4.5 µN/m is below Mills' FEM range 5.3-11.3 (their model differs: no bending, different constitutive \
-         law), and the margins are thin: the largest deviation is ~0.9 of a half error bar, at the transverse diameter \
-         at 19 pN and 47 pN. Spring parameters l0, lmax, p, kp per N follow from mu0 by the Fedosov relations \
-         (case.derived_per_N)."
-            .into(),
-    );
+    report.notes.push(format!(
+        "Three parameter sets, all with Jülicher bending. (1) The literature set, unchanged \
+         (Fedosov et al. 2010: µ₀ = 6.3 µN/m, k_c = 2.4e-19 J, x₀ = 1/2.2, m = 2; the paper's \
+         global area and volume moduli; local area k_t = 3 µN/m, Fedosov's weak k_d), with the \
+         biconcave cell as its own stress-free shape: informational. (2) Calibrated: the same \
+         moduli, with the springs' and local areas' rest shape an oblate spheroid of the cell's \
+         area whose aspect c/A = {} is the one calibration, made on one number that is not \
+         Mills' data (the unloaded cell's axial diameter equals the Evans–Fung D₀ = {} µm, at \
+         N = {}); every Mills diameter (13 forces, axial and transverse, N = 500–5000) is then a \
+         prediction and counts. (3) The earlier set (µ₀ = 4.5 µN/m, k_c = 8e-20 J), chosen by a \
+         manual scan to put N = 500 inside the bars: informational. Why the literature set \
+         fails (the stretching issue's question, measured in the sensitivity table): the \
+         transverse diameter at 16–109 pN is too large by up to 0.4 µm; the loading patch \
+         (2, 5 or 10 % of the vertices, or the vertices within 1 or 1.5 µm of the end, as a 2 µm \
+         bead contact) moves it little while it moves the axial one by up to a micrometre; a stiffer local area term makes it \
+         worse (k_t = 30, 300 µN/m); the rest shape moves it most: a biconcave stress-free \
+         network resists the in-plane contraction that an oblate reference, pre-stressed into \
+         the biconcave shape, releases. The reference shape of the spectrin network is itself \
+         a modelling choice (a spheroidal one was argued by Lim, Wortis & Mukhopadhyay, PNAS \
+         99, 2002); it is calibrated here on D₀, not taken from a source.",
+        rest_aspect.map_or("(not calibrated)".into(), |a| format!("{a:.3}")),
+        EVANS_FUNG_DIAMETER,
+        if quick { 500 } else { 1000 }
+    ));
     report.notes.push(
         "N = 100 is reported but not held to the acceptance criterion (only 5 loaded vertices per side; the coarse \
          cell is not resolved enough for the local load)."
@@ -652,6 +1081,7 @@ fn level_set_section(
             surface: LevelSetSurface::SmoothSextic,
             stencil: Stencil::Centred,
         },
+        RestShape::Own,
     );
     let (curve, wall) = match r {
         Err(e) => {
@@ -733,6 +1163,10 @@ fn level_set_section(
         outside as f64,
         0.0,
     );
+    report.last_informational(
+        "run with the fitted set (the level-set run compares two bending discretisations of \
+         one energy; its parameters are the fit, so Mills' bars are no test of it)",
+    );
     if julicher.is_some() {
         // Two discretisations of one energy: reported, not held to a bound.
         report.metric(
@@ -752,8 +1186,7 @@ fn level_set_section(
          final residual is {worst_residual:.1e} pN (the relaxed Picard update left two of \
          these four at 3.9e-3 and 3.1e-4 pN after 300, see the module documentation of \
          stretching.rs). The diameters are compared with the Jülicher curve at the same N \
-         (largest relative difference {:.2} %); the criterion is the Mills bars, as for \
-         Jülicher's.",
+         (largest relative difference {:.2} %); with the fitted set, the Mills bars inform.",
         run.spacing,
         curve.len(),
         worst_vs_j * 100.0
@@ -777,6 +1210,34 @@ mod tests {
         assert!((m[12].force - 192.688).abs() < 1e-9);
     }
 
+    /// The oblate rest shape keeps the mesh's area and topology and lies on one spheroid of
+    /// the asked aspect (every vertex has `(x² + y²)/A² + z²/C² = 1` for one A, `C = c A`).
+    #[test]
+    fn oblate_reference_keeps_the_area_on_a_spheroid_of_the_aspect() {
+        let mesh = generate::evans_fung_rbc(500, EvansFung::default()).unwrap();
+        let own = cellflow_core::membrane::ReferenceState::from_mesh(&mesh);
+        let c = 0.58;
+        let pos = oblate_reference(&mesh, c);
+        let r = cellflow_core::membrane::ReferenceState::from_positions(&mesh, &pos).unwrap();
+        assert!(
+            (r.area / own.area - 1.0).abs() < 1e-12,
+            "{} vs {}",
+            r.area,
+            own.area
+        );
+        // Each vertex's equatorial radius A = ((x² + y²) + z²/c²)^½ is the same.
+        let radius: Vec<Real> = pos
+            .iter()
+            .map(|p| (p.x * p.x + p.y * p.y + p.z * p.z / (c * c)).sqrt())
+            .collect();
+        let (lo, hi) = radius
+            .iter()
+            .fold((Real::INFINITY, 0.0), |(l, h): (Real, Real), r| {
+                (l.min(*r), h.max(*r))
+            });
+        assert!(hi / lo - 1.0 < 1e-12, "equatorial radius {lo} … {hi}");
+    }
+
     #[test]
     fn quick_stretching_passes() {
         let r = stretching(true);
@@ -790,9 +1251,20 @@ mod tests {
             }
         }
         assert!(r.passed(), "failures: {:?}", r.failures());
+        // The rest-shape calibration reached the Evans–Fung diameter.
+        let d0 = r
+            .metrics
+            .iter()
+            .find(|m| m.name == "calibrated rest shape: unloaded axial diameter")
+            .map(|m| m.value);
+        assert!(
+            d0.is_some_and(|d| (d - EVANS_FUNG_DIAMETER).abs() <= 1e-3),
+            "unloaded diameter {d0:?}"
+        );
     }
 
-    /// The full run (N = 100 … 5000, 13 forces; about a minute in release). Writes the
+    /// The full run (three parameter sets, N = 100 … 5000, 13 forces; about half an hour in
+    /// release, most of it the calibrated N = 5000 cell relaxing from its spheroid). Writes the
     /// report to `$CELLFLOW_REPORT_DIR` if set:
     /// `cargo test --release -p cellflow-validation stretching_full -- --ignored --nocapture`.
     #[test]
@@ -844,6 +1316,7 @@ mod tests {
                 surface: LevelSetSurface::SmoothSextic,
                 stencil: Stencil::Adaptive,
             },
+            RestShape::Own,
         );
         match r {
             Err(e) => {
