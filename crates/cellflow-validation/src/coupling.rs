@@ -20,7 +20,8 @@
 //!    3.3e-3) in a box L³ (L = 8; `--full` also 12) with walls y = ±L/2 moving ±L/2
 //!    (γ̇ = 1); its angular velocity `Σ(r × U)_z / Σ(x² + y²)` against −γ̇/2.
 //! 5. **Soft capsule in shear**: k_s = 2 (capillary number Ca = 0.5 at Re = 1), box 8³: the Taylor deformation D = (L − B)/(L + B) and inclination reach steady
-//!    values while a material marker vertex keeps revolving (tank-treading).
+//!    values while a material marker vertex keeps revolving (tank-treading; informational: a
+//!    sign test, no rate is predicted for this law at Re = 1).
 //! 6. **The literal scheme** (lagged multiplier, c = 1): blows up at ρ_r = 1.18, stable at
 //!    ρ_r = 1.5 (the added-mass threshold of `reference/coupling.md` §3 lies at ≈ 1.35).
 //! 7. **Stability table** (`--full`; quick: one row): on a √2 ladder from 0.064, the
@@ -881,6 +882,12 @@ fn shear_studies(report: &mut Report, quick: bool) -> Result<(), String> {
         "soft capsule in shear: marker revolves with the vorticity (tank-treading), its angular velocity over the last quarter (γ̇)",
         omega_tt,
         -0.05,
+    );
+    report.last_informational(
+        "a sign test (the marker turns with the vorticity): no rate for this membrane law at \
+         Re = 1 in a confined box is predicted here, so it shows tank-treading, it does not \
+         validate its frequency (the tank-treading report does, against Keller–Skalak and \
+         Tran-Son-Tay)",
     );
     report.metric("soft capsule: steady Taylor deformation D", d_mean, "");
     report.metric("soft capsule: steady inclination θ", th_mean, "deg");

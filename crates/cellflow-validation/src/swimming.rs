@@ -12,7 +12,9 @@
 //!    (`bacteria_swimming_reference.json`, "derived_thrust_estimate"), and against that
 //!    prediction less the bundle's backflow at the body centre: each station carries
 //!    `−(r/N) d` at distance `s_j` behind the centre, an axial Stokeslet whose flow at the
-//!    centre is `−(r/N) d/(4πη s_j)`, so `U_b = r/ξ − Σ_j r/(4πηN s_j)`;
+//!    centre is `−(r/N) d/(4πη s_j)`, so `U_b = r/ξ − Σ_j r/(4πηN s_j)`. Both are reported;
+//!    the window `0.3 ≤ U/(r/ξ) ≤ 1.1` is informational (the periodic images and the
+//!    boundary's thickening are not computed, so neither value is a 10 % prediction);
 //! 2. **the shipped case** (torque dipole + tilt) over 0.5 s: the centroid trajectory is
 //!    fitted by a helix. Its axis ê is the direction of the least-squares line through the
 //!    centroids; the centroids projected on the plane normal to ê are fitted by a circle
@@ -493,7 +495,13 @@ pub fn swimming(quick: bool) -> Result<Report, String> {
             speed / u_pred,
             0.3,
         );
+        report.last_informational(
+            "a window, not a prediction: the free-space r/ξ omits the bundle's backflow, the \
+             periodic images and the immersed boundary's thickening, none of which is computed \
+             here to the 10 % a prediction needs (the backflow-corrected r/ξ is reported)",
+        );
         report.check_le("speed / (r/ξ) ≤ 1.1", speed / u_pred, 1.1);
+        report.last_informational("the upper side of the same window");
         report.check_le(
             "force dipole alone: straight path, lateral RMS (µm)",
             s.lateral_rms,
