@@ -33,9 +33,9 @@
 //! Criteria: the platelet flips (θ falls by π within the time limit), keeps its shape (aspect
 //! ratio within 3 %), rotates rigidly (marker turn within 5 % of θ's), and, on the resolution
 //! ladder, the period within 3 % of Jeffery's (full) or the half period within 10 % (quick)
-//! — the issue's targets —
-//! and the fitted orbit's half period within 2 % of the measured one (the motion is a Jeffery
-//! orbit); the extrapolated half period within 3 % of Jeffery's, with the linear fit's
+//! — the issue's targets —; the fitted orbit's half period within 2 % of the measured one
+//! (the motion is a Jeffery orbit) is informational, since the two rates are fitted to the
+//! same θ(t); the extrapolated half period within 3 % of Jeffery's, with the linear fit's
 //! residuals below 1 % (the first-order assumption holds over the ladder). The quick run
 //! also compares its half period with the full run's finest grid (within 10 %), as the
 //! tank-treading quick run does with its frequency. The confinement and membrane studies
@@ -409,6 +409,11 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
                 measured_half,
                 0.02,
             );
+            report.last_informational(
+                "restates the fit: the two rates are fitted to the same θ(t) whose half period \
+                 they reproduce, so it cannot fail where the motion is any orbit of that form; it \
+                 shows the rate fit is faithful, not that the period is right",
+            );
         }
         shape_rows.push(vec![
             tag.clone(),
@@ -656,7 +661,7 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
          aspect ratio of the spheroid the fluid sees, (ω_s/ω_f)^½, and the shear rate that turns \
          it, ω_s + ω_f, independently of the nominal shape. Over these runs the hydrodynamic \
          S2/S1 is {:.2}–{:.2} of the mesh's and the turning shear {:.3}–{:.3} of γ̇; where the \
-         fitted orbit reproduces the half period (criterion), the period excess is the shape the \
+         fitted orbit reproduces the half period (informational row), the period excess is the shape the \
          flow sees — the immersed-boundary shell at S2/h = {:.1}–{:.1} acts as a thinner disc, which \
          loses its time in the slow phase (disc along the flow) — not an error of the imposed \
          flow or of the angle measurement.",
