@@ -14,7 +14,10 @@
 //!    `−(r/N) d` at distance `s_j` behind the centre, an axial Stokeslet whose flow at the
 //!    centre is `−(r/N) d/(4πη s_j)`, so `U_b = r/ξ − Σ_j r/(4πηN s_j)`. Both are reported;
 //!    the window `0.3 ≤ U/(r/ξ) ≤ 1.1` is informational (the periodic images and the
-//!    boundary's thickening are not computed, so neither value is a 10 % prediction);
+//!    boundary's thickening are not computed, so neither value is a 10 % prediction).
+//!
+//!    **Hold-out** (full run): the force dipole on a longer body (2.5 × 1 µm) that no
+//!    criterion or setting was chosen on, held to the same criteria and reported beside it;
 //! 2. **the shipped case** (torque dipole + tilt) over 0.5 s: the centroid trajectory is
 //!    fitted by a helix. Its axis ê is the direction of the least-squares line through the
 //!    centroids; the centroids projected on the plane normal to ê are fitted by a circle
@@ -522,6 +525,89 @@ pub fn swimming(quick: bool) -> Result<Report, String> {
         format!("{:.2} / {:.1e}", tr.max_displacement, tr.max_slip),
         format!("{} / {:.0}", tr.steps, tr.wall),
     ]];
+
+    // Hold-out (full run): a longer body that no criterion or setting was chosen on, the
+    // force dipole with the same thrust and bundle, held to the same criteria.
+    if !quick {
+        let mut over = dipole_over.clone();
+        over.extend(
+            [
+                "cells.0.semi_axes=[\"1.25 um\", \"0.5 um\", \"0.5 um\"]",
+                "cells.0.center=[\"-1.5 um\", \"0 um\", \"0 um\"]",
+                "cells.0.vertices=200",
+            ]
+            .map(String::from),
+        );
+        let h = run_swimmer(&over, every)?;
+        if let Some(e) = &h.trace.error {
+            return Err(format!("hold-out run failed: {e}"));
+        }
+        let [ha, hb, hc] = h.semi_axes;
+        let hxi = prolate_axial_drag(ha, (hb * hc).sqrt(), mu);
+        let hpred = h.thrust_pn / hxi;
+        let htr = &h.trace;
+        let hi0 = htr
+            .t
+            .iter()
+            .position(|&t| t >= 0.2 * dipole_end)
+            .unwrap_or(0);
+        let hs = straight(htr, hi0);
+        let hspeed = hs.velocity.length();
+        let halong = hs.velocity.dot(hs.mean_axis);
+        let tag = "hold-out, 2.5 × 1 µm body";
+        report.metric(format!("{tag}: swimming speed"), hspeed, "µm/s");
+        report.metric(format!("{tag}: predicted r/ξ"), hpred, "µm/s");
+        report.metric(format!("{tag}: measured / r/ξ"), hspeed / hpred, "");
+        report.check_ge(
+            format!("{tag}: swims along its axis: cos(velocity, τ)"),
+            halong / hspeed.max(1e-300),
+            0.99,
+        );
+        report.check_le(
+            format!("{tag}: zero net force on fluid + swimmer: max |ΣF|/r"),
+            htr.max_net_force,
+            1e-10,
+        );
+        report.check_le(
+            format!("{tag}: zero net torque: max |ΣX×F|/(r L_box)"),
+            htr.max_net_torque,
+            1e-10,
+        );
+        report.check_le(
+            format!("{tag}: fluid momentum stays zero: max |P|/(r t)"),
+            htr.max_momentum,
+            1e-8,
+        );
+        report.check_le(
+            format!("{tag}: body keeps its shape: max relative semi-axis change"),
+            htr.max_shape_change,
+            0.05,
+        );
+        report.check_le(
+            format!("{tag}: straight path, lateral RMS (µm)"),
+            hs.lateral_rms,
+            0.05 * h_um,
+        );
+        report.check_ge(format!("{tag}: speed / (r/ξ) ≥ 0.3"), hspeed / hpred, 0.3);
+        report.last_informational("the main run's window, for comparison");
+        rows.push(vec![
+            "hold-out: 2.5 × 1 µm body, force dipole".into(),
+            format!("{dipole_end}"),
+            format!("{hspeed:.3}"),
+            format!("{halong:.3}"),
+            format!("{:.2e}", hs.lateral_rms),
+            format!(
+                "{:.1e} / {:.1e} / {:.1e}",
+                htr.max_net_force, htr.max_net_torque, htr.max_momentum
+            ),
+            format!(
+                "{:.1e} / {:.1e}",
+                htr.max_shape_change, htr.max_volume_change
+            ),
+            format!("{:.2} / {:.1e}", htr.max_displacement, htr.max_slip),
+            format!("{} / {:.0}", htr.steps, htr.wall),
+        ]);
+    }
 
     // The shipped case: torque dipole + tilt, helical path.
     let helix_end = if quick { 0.04 } else { 0.5 };
