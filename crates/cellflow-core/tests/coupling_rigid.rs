@@ -456,7 +456,7 @@ fn rigid_constraint_with_the_multigrid_solver_matches_the_direct_one() {
 /// The volume constraint (`rigid_interior`) adds points inside the body; a sphere's spin in
 /// shear does not depend on them (its interior moves rigidly either way, the fluid outside
 /// sees the same surface): within 0.3 % of the surface-only spin at 32³ (a/h = 4), with the
-/// multiplier still force- and torque-free.
+/// multiplier still force- and torque-free, and more constraint points than without.
 #[test]
 fn interior_constraint_points_leave_a_sphere_spin_unchanged() {
     let spin = |interior: bool| {
@@ -465,10 +465,16 @@ fn interior_constraint_points_leave_a_sphere_spin_unchanged() {
             ..Setup::base()
         });
         let r = run(&mut s, 1.0, 0.2, 25);
-        (mean_tail(&r.spin, 5), r)
+        let points = s.solver.rigid_load(0).expect("a rigid cell").1.len();
+        (mean_tail(&r.spin, 5), r, points)
     };
-    let (surface, _) = spin(false);
-    let (volume, r) = spin(true);
+    let (surface, _, n_surface) = spin(false);
+    let (volume, r, n_volume) = spin(true);
+    // The option is not a no-op: the interior of the unit sphere holds points 1.3 h apart.
+    assert!(
+        n_volume > n_surface + 20,
+        "{n_volume} constraint points with the interior, {n_surface} without"
+    );
     let rel = (volume / surface - 1.0).abs();
     eprintln!("sphere spin: surface {surface:.6}, with interior {volume:.6} ({rel:.2e})");
     assert!(

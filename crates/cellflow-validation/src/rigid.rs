@@ -466,34 +466,13 @@ pub fn prolate_drag(cells: usize, dir: cellflow_core::Vec3) -> Result<f64, Strin
     use cellflow_core::coupling::{
         CellMechanics, CoupledSolver, CouplingParams, Kernel, RigidBody, RigidMotion,
     };
-    use cellflow_core::fluid::bc::FluidBoundaries;
-    use cellflow_core::fluid::stepper::{
-        AdvectionScheme, FluidParams, FluidSolver, FluidState, ViscousScheme,
-    };
-    use cellflow_core::grid::{Grid, Topology};
+    use cellflow_core::fluid::stepper::FluidState;
     use cellflow_core::membrane::generate;
     use cellflow_core::Vec3;
     let e = |e: &dyn std::fmt::Display| e.to_string();
-    let (side, re, dt) = (8.0, 0.1, 0.5);
-    let grid = Grid::new(
-        [cells; 3],
-        [side; 3],
-        [-0.5 * side; 3],
-        [Topology::Periodic; 3],
-    )
-    .map_err(|x| e(&x))?;
-    let fluid = FluidSolver::new(
-        grid.clone(),
-        FluidBoundaries::no_slip(&grid),
-        FluidParams {
-            reynolds: re,
-            advection: AdvectionScheme::Stokes,
-            viscous: ViscousScheme::BackwardEuler,
-            body_force: -dir / side.powi(3),
-            ..Default::default()
-        },
-    )
-    .map_err(|x| e(&x))?;
+    let (side, dt) = (8.0, 0.5);
+    let re = crate::sedimentation::REYNOLDS;
+    let (grid, fluid) = crate::sedimentation::periodic_box(side, cells, -dir / side.powi(3))?;
     let body_shape = Body::Prolate(1.0, 0.5);
     let h = side / cells as f64;
     let vertices = (1.15 * body_shape.area() / (0.7 * h).powi(2)).ceil() as usize;

@@ -97,7 +97,7 @@ use crate::report::{Plot, Report, Series, Table};
 
 const PI: f64 = std::f64::consts::PI;
 /// Reynolds number of the box (µ = 1/Re).
-const REYNOLDS: f64 = 0.1;
+pub const REYNOLDS: f64 = 0.1;
 /// Sphere radius.
 const RADIUS: f64 = 1.0;
 /// Time step and steps per run (module docs).
@@ -213,11 +213,15 @@ impl Settled {
     }
 }
 
-/// Runs the sphere in the periodic box of side `side` on `cells`³ under `F = (0,0,−force)`
-/// (module docs).
-pub fn settle(kernel: Kernel, side: f64, cells: usize, force: f64) -> Result<Settled, String> {
+/// The fully periodic box of side `side` on `cells`³ centred on the origin, Re = 0.1
+/// (µ = 10), Stokes advection, backward Euler, with the uniform body force `body_force`
+/// (the one that cancels a body's load, so the box's net force is zero).
+pub fn periodic_box(
+    side: f64,
+    cells: usize,
+    body_force: Vec3,
+) -> Result<(Grid, FluidSolver), String> {
     let e = |e: &dyn std::fmt::Display| e.to_string();
-    let start = std::time::Instant::now();
     let grid = Grid::new(
         [cells; 3],
         [side; 3],
@@ -225,20 +229,28 @@ pub fn settle(kernel: Kernel, side: f64, cells: usize, force: f64) -> Result<Set
         [Topology::Periodic; 3],
     )
     .map_err(|x| e(&x))?;
-    let bc = FluidBoundaries::no_slip(&grid);
     let fluid = FluidSolver::new(
         grid.clone(),
-        bc,
+        FluidBoundaries::no_slip(&grid),
         FluidParams {
             reynolds: REYNOLDS,
             advection: AdvectionScheme::Stokes,
             viscous: ViscousScheme::BackwardEuler,
-            // g = −F/L³ with F = (0, 0, −force).
-            body_force: Vec3::new(0.0, 0.0, force / side.powi(3)),
+            body_force,
             ..Default::default()
         },
     )
     .map_err(|x| e(&x))?;
+    Ok((grid, fluid))
+}
+
+/// Runs the sphere in the periodic box of side `side` on `cells`³ under `F = (0,0,−force)`
+/// (module docs).
+pub fn settle(kernel: Kernel, side: f64, cells: usize, force: f64) -> Result<Settled, String> {
+    let e = |e: &dyn std::fmt::Display| e.to_string();
+    let start = std::time::Instant::now();
+    // g = −F/L³ with F = (0, 0, −force).
+    let (grid, fluid) = periodic_box(side, cells, Vec3::new(0.0, 0.0, force / side.powi(3)))?;
     let h = side / cells as f64;
     let vertices = (1.15 * 4.0 * PI * RADIUS * RADIUS / (0.7 * h).powi(2)).ceil() as usize;
     let mesh = generate::sphere(vertices, RADIUS).map_err(|x| e(&x))?;

@@ -608,6 +608,19 @@ const LEVEL_SET_ANDERSON: usize = 5;
 /// target of the rest-shape calibration (independent of Mills' data).
 pub const EVANS_FUNG_DIAMETER: Real = 7.82;
 
+/// What in this validation was chosen or changed after its results were seen (in every
+/// report, quick or full).
+const NOTE_AFTER_RESULTS: &str =
+    "Chosen after results were seen: the calibrated model's form, an oblate rest shape, was \
+         chosen after scratch runs (N = 1000, the literature moduli) had put every transverse \
+         diameter inside the bars for rest aspects 0.55 and 0.6 and left some outside for 0.5, \
+         0.8 and 0.95; the calibration target (the unloaded axial diameter equal to D₀) was \
+         picked next and gave 0.577, inside that range. The aspect is therefore calibrated on D₀, \
+         but choosing the rest shape as the thing to calibrate was informed by Mills' data. The \
+         loading variants, the local-area moduli of the sensitivity table and the calibration \
+         bracket (0.45–0.75, narrowed from 0.3–0.95 because flat or round references relax \
+         slowly) were also set after first runs. Mills' bars, the criteria, are unchanged.";
+
 /// Why the literature set's rows inform rather than decide.
 const LITERATURE_WHY: &str = "the literature moduli with the biconcave cell as its own \
      stress-free shape, shown unchanged as the stretching issue asks; the verdict is the \
@@ -1031,6 +1044,7 @@ pub fn stretching(quick: bool) -> Report {
         EVANS_FUNG_DIAMETER,
         if quick { 500 } else { 1000 }
     ));
+    report.notes.push(NOTE_AFTER_RESULTS.into());
     report.notes.push(
         "N = 100 is reported but not held to the acceptance criterion (only 5 loaded vertices per side; the coarse \
          cell is not resolved enough for the local load)."

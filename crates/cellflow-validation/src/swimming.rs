@@ -366,6 +366,61 @@ pub fn spin_rate(tr: &SwimTrace, i0: usize) -> f64 {
     line_fit(&tr.t[i0..], &angles).1
 }
 
+/// The force-dipole run's criteria, named with `prefix`: straight along its axis, zero net
+/// force, torque and fluid momentum, shape kept.
+fn dipole_criteria(report: &mut Report, prefix: &str, cos_dir: f64, tr: &SwimTrace) {
+    report.check_ge(
+        format!("{prefix}swims along its axis: cos(velocity, τ)"),
+        cos_dir,
+        0.99,
+    );
+    report.check_le(
+        format!("{prefix}zero net force on fluid + swimmer: max |ΣF|/r"),
+        tr.max_net_force,
+        1e-10,
+    );
+    report.check_le(
+        format!("{prefix}zero net torque: max |ΣX×F|/(r L_box)"),
+        tr.max_net_torque,
+        1e-10,
+    );
+    report.check_le(
+        format!("{prefix}fluid momentum stays zero: max |P|/(r t)"),
+        tr.max_momentum,
+        1e-8,
+    );
+    report.check_le(
+        format!("{prefix}body keeps its shape: max relative semi-axis change"),
+        tr.max_shape_change,
+        0.05,
+    );
+}
+
+/// A row of the runs table for a force-dipole run.
+fn dipole_row(
+    name: &str,
+    end: f64,
+    speed: f64,
+    along: f64,
+    lateral_rms: f64,
+    tr: &SwimTrace,
+) -> Vec<String> {
+    vec![
+        name.into(),
+        format!("{end}"),
+        format!("{speed:.3}"),
+        format!("{along:.3}"),
+        format!("{lateral_rms:.2e}"),
+        format!(
+            "{:.1e} / {:.1e} / {:.1e}",
+            tr.max_net_force, tr.max_net_torque, tr.max_momentum
+        ),
+        format!("{:.1e} / {:.1e}", tr.max_shape_change, tr.max_volume_change),
+        format!("{:.2} / {:.1e}", tr.max_displacement, tr.max_slip),
+        format!("{} / {:.0}", tr.steps, tr.wall),
+    ]
+}
+
 /// `cellflow validate swimming`.
 pub fn swimming(quick: bool) -> Result<Report, String> {
     let start = std::time::Instant::now();
@@ -471,27 +526,7 @@ pub fn swimming(quick: bool) -> Result<Report, String> {
         along,
         0.1 * u_pred,
     );
-    report.check_ge("swims along its axis: cos(velocity, τ)", cos_dir, 0.99);
-    report.check_le(
-        "zero net force on fluid + swimmer: max |ΣF|/r",
-        tr.max_net_force,
-        1e-10,
-    );
-    report.check_le(
-        "zero net torque: max |ΣX×F|/(r L_box)",
-        tr.max_net_torque,
-        1e-10,
-    );
-    report.check_le(
-        "fluid momentum stays zero: max |P|/(r t)",
-        tr.max_momentum,
-        1e-8,
-    );
-    report.check_le(
-        "body keeps its shape: max relative semi-axis change",
-        tr.max_shape_change,
-        0.05,
-    );
+    dipole_criteria(&mut report, "", cos_dir, tr);
     if !quick {
         report.check_ge(
             "speed / (r/ξ) ≥ 0.3 (bundle backflow, images and IB thickening slow it)",
@@ -511,20 +546,14 @@ pub fn swimming(quick: bool) -> Result<Report, String> {
             0.05 * h_um,
         );
     }
-    let mut rows = vec![vec![
-        "force dipole (T = 0, tilt 0)".into(),
-        format!("{dipole_end}"),
-        format!("{speed:.3}"),
-        format!("{along:.3}"),
-        format!("{:.2e}", s.lateral_rms),
-        format!(
-            "{:.1e} / {:.1e} / {:.1e}",
-            tr.max_net_force, tr.max_net_torque, tr.max_momentum
-        ),
-        format!("{:.1e} / {:.1e}", tr.max_shape_change, tr.max_volume_change),
-        format!("{:.2} / {:.1e}", tr.max_displacement, tr.max_slip),
-        format!("{} / {:.0}", tr.steps, tr.wall),
-    ]];
+    let mut rows = vec![dipole_row(
+        "force dipole (T = 0, tilt 0)",
+        dipole_end,
+        speed,
+        along,
+        s.lateral_rms,
+        tr,
+    )];
 
     // Hold-out (full run): a longer body that no criterion or setting was chosen on, the
     // force dipole with the same thrust and bundle, held to the same criteria.
@@ -558,30 +587,11 @@ pub fn swimming(quick: bool) -> Result<Report, String> {
         report.metric(format!("{tag}: swimming speed"), hspeed, "µm/s");
         report.metric(format!("{tag}: predicted r/ξ"), hpred, "µm/s");
         report.metric(format!("{tag}: measured / r/ξ"), hspeed / hpred, "");
-        report.check_ge(
-            format!("{tag}: swims along its axis: cos(velocity, τ)"),
+        dipole_criteria(
+            &mut report,
+            &format!("{tag}: "),
             halong / hspeed.max(1e-300),
-            0.99,
-        );
-        report.check_le(
-            format!("{tag}: zero net force on fluid + swimmer: max |ΣF|/r"),
-            htr.max_net_force,
-            1e-10,
-        );
-        report.check_le(
-            format!("{tag}: zero net torque: max |ΣX×F|/(r L_box)"),
-            htr.max_net_torque,
-            1e-10,
-        );
-        report.check_le(
-            format!("{tag}: fluid momentum stays zero: max |P|/(r t)"),
-            htr.max_momentum,
-            1e-8,
-        );
-        report.check_le(
-            format!("{tag}: body keeps its shape: max relative semi-axis change"),
-            htr.max_shape_change,
-            0.05,
+            htr,
         );
         report.check_le(
             format!("{tag}: straight path, lateral RMS (µm)"),
@@ -590,23 +600,14 @@ pub fn swimming(quick: bool) -> Result<Report, String> {
         );
         report.check_ge(format!("{tag}: speed / (r/ξ) ≥ 0.3"), hspeed / hpred, 0.3);
         report.last_informational("the main run's window, for comparison");
-        rows.push(vec![
-            "hold-out: 2.5 × 1 µm body, force dipole".into(),
-            format!("{dipole_end}"),
-            format!("{hspeed:.3}"),
-            format!("{halong:.3}"),
-            format!("{:.2e}", hs.lateral_rms),
-            format!(
-                "{:.1e} / {:.1e} / {:.1e}",
-                htr.max_net_force, htr.max_net_torque, htr.max_momentum
-            ),
-            format!(
-                "{:.1e} / {:.1e}",
-                htr.max_shape_change, htr.max_volume_change
-            ),
-            format!("{:.2} / {:.1e}", htr.max_displacement, htr.max_slip),
-            format!("{} / {:.0}", htr.steps, htr.wall),
-        ]);
+        rows.push(dipole_row(
+            "hold-out: 2.5 × 1 µm body, force dipole",
+            dipole_end,
+            hspeed,
+            halong,
+            hs.lateral_rms,
+            htr,
+        ));
     }
 
     // The shipped case: torque dipole + tilt, helical path.

@@ -91,9 +91,9 @@ struct Entry {
 
 /// The dense preconditioner of one shape.
 struct Shape {
-    /// The surface points (what identifies a shape), then all constraint points (the
-    /// surface's, then the interior's when the volume is constrained).
-    surface: Vec<Vec3>,
+    /// The constraint points: the surface's (the first `surface`, which identify a
+    /// shape), then the interior's when the volume is constrained.
+    surface: usize,
     reference: Vec<Vec3>,
     radius: Real,
     m_ex: Real,
@@ -184,17 +184,24 @@ impl RigidConstraint {
             } else {
                 b.reference().to_vec()
             };
-            let shape = match shapes.iter().position(|s| s.surface == surface) {
+            let shape = match shapes
+                .iter()
+                .position(|s| s.reference[..s.surface] == surface[..])
+            {
                 Some(s) => s,
                 None => {
-                    let mut reference = surface.clone();
-                    if interior {
+                    let inside = if interior {
                         // At the vertices' spacing when the surface points are the vertices.
                         let s = if spacing > 0.0 { spacing * h } else { h };
-                        reference.extend(b.interior_points(s, &surface));
-                    }
+                        b.interior_points(s, &surface)
+                    } else {
+                        Vec::new()
+                    };
+                    let n_surface = surface.len();
+                    let mut reference = surface;
+                    reference.extend(inside);
                     shapes.push(Shape {
-                        surface,
+                        surface: n_surface,
                         reference,
                         radius: b.radius(),
                         m_ex: (density_ratio - 1.0) * b.volume(),
