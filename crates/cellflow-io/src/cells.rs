@@ -35,7 +35,7 @@ use std::path::Path;
 
 use cellflow_core::coupling::{
     ActiveForcing, Contact, ContactParams, CouplingParams, CouplingScheme, FluidResponse, Kernel,
-    Propulsion, PropulsionParams, RigidMotion, Transfer,
+    MembraneStep, Propulsion, PropulsionParams, RigidMotion, Transfer,
 };
 use cellflow_core::grid::{Grid, Topology};
 use cellflow_core::membrane::generate::{self, EvansFung};
@@ -95,6 +95,20 @@ pub struct CouplingSection {
     /// The fluid's response inside the dlm solid solve: `mass` (default) or `full`.
     #[serde(default)]
     pub fluid_response: Option<ResponseName>,
+    /// The membrane's time scheme in the monolithic solve: `bdf2` (the default with
+    /// `fluid_response = "full"`) or `backward-euler`; only with `fluid_response = "full"`.
+    #[serde(default)]
+    pub membrane_step: Option<MembraneStepName>,
+}
+
+/// Names of the membrane's time scheme in the monolithic solid solve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MembraneStepName {
+    /// Backward Euler, kernel at the midpoint (first order).
+    BackwardEuler,
+    /// BDF2, kernel at the end of the step (second order).
+    Bdf2,
 }
 
 /// Names of the fluid's response inside the dlm solid solve.
@@ -622,6 +636,27 @@ pub fn resolve_coupling(c: &CouplingSection, file: &str) -> Result<CouplingParam
                 format!(
                     "\"full\" is a solid solve of scheme = \"dlm\"; scheme \"{}\" has none (ib moves with the fluid, dlm-paper lags the multiplier)",
                     p.scheme.name()
+                ),
+            ));
+        }
+    }
+    // The monolithic solve's default time scheme is BDF2 (measured: the tank-treading
+    // case at 10× its Δt, θ̄ 0.32° from ib's against backward Euler's 0.98°, guide §5).
+    if p.fluid_response == FluidResponse::Full {
+        p.membrane_step = MembraneStep::Bdf2;
+    }
+    if let Some(m) = c.membrane_step {
+        p.membrane_step = match m {
+            MembraneStepName::BackwardEuler => MembraneStep::BackwardEuler,
+            MembraneStepName::Bdf2 => MembraneStep::Bdf2,
+        };
+        if p.fluid_response != FluidResponse::Full {
+            return Err(cerr(
+                file,
+                "coupling.membrane_step",
+                format!(
+                    "\"{}\" is a time scheme of the monolithic solid solve: set coupling.fluid_response = \"full\" (and scheme = \"dlm\")",
+                    p.membrane_step.name()
                 ),
             ));
         }

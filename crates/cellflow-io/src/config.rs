@@ -990,6 +990,16 @@ fn resolve(
             }
         }
     }
+    if let Some((c, ca)) = stiffest_membrane(&cells, &grid, &bc, &params) {
+        let h = grid.h().into_iter().fold(Real::INFINITY, Real::min);
+        let edge = mean_edge(&cells[c]);
+        if ca < DENSE_STIFF_CAPILLARY && edge < DENSE_STIFF_EDGE * h {
+            warnings.push(format!(
+                "cell {c}: capillary number µγ̇a/k_s ≈ {ca:.2e} with a mean edge of {:.2} h:                  a membrane this stiff moves nearly rigidly, and vertices closer than about                  {DENSE_STIFF_EDGE} h make that motion ill-conditioned (a spherical capsule at                  Ca = 1e-4 with edges of 0.9 h spins 1.4 % above the rigid sphere, with 1.4 h                  within 1 %; docs/validation/stiff-capsule.md); use fewer vertices, or                  model = \"rigid\" for a cell that should not deform",
+                edge / h
+            ));
+        }
+    }
     if !cells.is_empty() && grid.topology().contains(&Topology::Flat) {
         return Err(cerr(file, "cells", "cells need a 3D domain (no flat axis)"));
     }
@@ -1023,6 +1033,36 @@ fn resolve(
 /// 1.035 with cosine4 and 1.013 with peskin4, and its 40³ half period moves by 2.5 %. So
 /// up to Ca ≈ 2e-2 the kernel changes a stiff cell's answer by per cents.
 pub const COSINE_STIFF_CAPILLARY: Real = 2e-2;
+
+/// The capillary number below which `cellflow check` warns about a membrane whose vertices
+/// are closer than [`DENSE_STIFF_EDGE`] grid spacings. Measured (docs/validation/stiff-capsule.md,
+/// spherical capsule in shear, 32³, peskin4, monolithic dlm): with edges of 0.9 h the spin is
+/// within 0.2 % of the rigid sphere's at Ca = 1e-3 and 1.4 % above it at 1e-4; with 1.4 h
+/// within 1 % down to 1e-6.
+pub const DENSE_STIFF_CAPILLARY: Real = 1e-3;
+
+/// The mean edge, in grid spacings, below which a stiff membrane is warned about
+/// ([`DENSE_STIFF_CAPILLARY`]); between the measured 0.9 h (too dense) and 1.4 h.
+pub const DENSE_STIFF_EDGE: Real = 1.2;
+
+/// The mean edge length of a cell's mesh at its initial positions (solver units).
+fn mean_edge(cell: &crate::cells::ResolvedCell) -> Real {
+    let x = &cell.positions;
+    let (mut sum, mut count) = (0.0, 0usize);
+    for t in cell.mesh.triangles() {
+        for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+            if let (Some(p), Some(q)) = (x.get(a as usize), x.get(b as usize)) {
+                sum += (*p - *q).length();
+                count += 1;
+            }
+        }
+    }
+    if count == 0 {
+        Real::INFINITY
+    } else {
+        sum / count as Real
+    }
+}
 
 /// The shear rate the case imposes (solver units): the largest over the bounded axes of
 /// the walls' tangential velocity difference over the gap, and of the Poiseuille wall shear
@@ -1316,6 +1356,12 @@ fn core_reference() -> Vec<(&'static str, &'static str, &'static str, &'static s
             "mass | full",
             "mass",
             "how the fluid answers the multiplier inside the dlm solid solve: its fictitious mass alone (partitioned, one fluid solve per step), or its full linear response (monolithic: one linear fluid solve per Newton–Krylov residual; converges in the Stokes regime and at stiff membranes, docs/guide.md §5)",
+        ),
+        (
+            "coupling.membrane_step",
+            "bdf2 | backward-euler",
+            "bdf2 (with fluid_response = \"full\"; refused without)",
+            "the membrane's time scheme in the monolithic solve: BDF2 with the kernel at the step's end (second order, and damps stiff modes as backward Euler does; a cell's first step, with no previous motion, is backward Euler), or backward Euler with the kernel at the step's midpoint (first order); docs/guide.md §5",
         ),
         (
             "cells[].model",

@@ -249,6 +249,16 @@ fn rigid_cells_resolve_free_and_prescribed_motion() {
     );
 }
 
+/// The first warning of `cases/capsule-shear.toml` with the overrides `sets` that contains
+/// `needle`.
+fn capsule_shear_warning(sets: &[&str], needle: &str) -> Option<String> {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../cases/capsule-shear.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let o: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    let rc = parse_case(&text, "case.toml", &o).unwrap();
+    rc.warnings.iter().find(|w| w.contains(needle)).cloned()
+}
+
 /// A stiff membrane with the paper's cosine kernel is warned about, naming the cell and its
 /// capillary number: the shipped capsule (Re = 1, walls ±4 over 8 → γ̇ = 1, radius 1,
 /// k_s = 2: Ca = 0.5) is not; with k_s = 3000 and Re = 0.1 (Ca = 10/3000 = 3.3e-3, the
@@ -258,14 +268,7 @@ fn rigid_cells_resolve_free_and_prescribed_motion() {
 fn stiff_membrane_with_the_cosine_kernel_is_warned_about() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../cases/capsule-shear.toml");
     let text = std::fs::read_to_string(&path).unwrap();
-    let warned = |sets: &[&str]| -> Option<String> {
-        let o: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-        let rc = parse_case(&text, "case.toml", &o).unwrap();
-        rc.warnings
-            .iter()
-            .find(|w| w.contains("capillary number"))
-            .cloned()
-    };
+    let warned = |sets: &[&str]| capsule_shear_warning(sets, "capillary number");
     let shipped = parse_case(&text, "case.toml", &[]).unwrap();
     let (c, ca) = cellflow_io::config::stiffest_membrane(
         &shipped.cells,
@@ -403,6 +406,58 @@ fn full_fluid_response_resolves_on_dlm_and_is_refused_elsewhere() {
     assert!(e.contains("fluid_response"), "{e}");
 }
 
+/// `coupling.membrane_step`: BDF2 is the default of the full response and backward Euler can
+/// be chosen there; without the full response, or with an unknown name, it is refused naming
+/// the key; the mass response keeps backward Euler.
+#[test]
+fn membrane_step_defaults_to_bdf2_with_the_full_response_and_is_refused_without() {
+    use cellflow_core::coupling::MembraneStep;
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../cases/platelet-flipping.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let parse = |sets: &[&str]| {
+        let o: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        parse_case(&text, "case.toml", &o)
+    };
+    let full = [
+        "coupling.scheme=\"dlm\"",
+        "coupling.fluid_response=\"full\"",
+    ];
+    assert_eq!(
+        parse(&full).unwrap().coupling.membrane_step,
+        MembraneStep::Bdf2
+    );
+    let mut be = full.to_vec();
+    be.push("coupling.membrane_step=\"backward-euler\"");
+    assert_eq!(
+        parse(&be).unwrap().coupling.membrane_step,
+        MembraneStep::BackwardEuler
+    );
+    assert_eq!(
+        parse(&["coupling.scheme=\"dlm\""])
+            .unwrap()
+            .coupling
+            .membrane_step,
+        MembraneStep::BackwardEuler
+    );
+    for sets in [
+        vec!["coupling.scheme=\"dlm\"", "coupling.membrane_step=\"bdf2\""],
+        vec![
+            "coupling.scheme=\"ib\"",
+            "coupling.membrane_step=\"backward-euler\"",
+        ],
+    ] {
+        let e = err(&text, &sets);
+        assert!(
+            e.contains("coupling.membrane_step") && e.contains("fluid_response"),
+            "{sets:?}: {e}"
+        );
+    }
+    let mut bad = full.to_vec();
+    bad.push("coupling.membrane_step=\"crank-nicolson\"");
+    let e = err(&text, &bad);
+    assert!(e.contains("membrane_step"), "{e}");
+}
+
 /// `[packing] model = "rigid"`: the packed cells are rigid, free bodies, and a few coupled
 /// steps of them with contact run (the constraint of several bodies at once, contact loads
 /// on rigid cells); a `[packing.membrane]` beside it is refused naming the packing.
@@ -467,5 +522,36 @@ seed = 3
     assert!(
         e.contains("packing") && e.contains("no elastic moduli"),
         "{e}"
+    );
+}
+
+/// A stiff membrane whose vertices are denser than the grid is warned about, naming the cell,
+/// its capillary number and its mean edge: the shipped capsule (Ca = 0.5) is not; with
+/// Re = 0.1 and k_s = 30000 (Ca = 3.3e-4) its 1000 vertices (edge ≈ 0.45 h at 32³) are, and
+/// 120 vertices (edge ≈ 1.4 h) are not; at k_s = 3000 (Ca = 3.3e-3) neither.
+#[test]
+fn stiff_membrane_with_vertices_denser_than_the_grid_is_warned_about() {
+    let warned = |sets: &[&str]| capsule_shear_warning(sets, "mean edge");
+    assert_eq!(warned(&[]), None);
+    let stiff = [
+        "fluid.reynolds=0.1",
+        "cells.0.membrane.shear_modulus=30000.0",
+        "coupling.kernel=\"peskin4\"",
+    ];
+    let w = warned(&stiff).expect("a warning");
+    assert!(
+        w.starts_with("cell 0:") && w.contains("3.33e-4") && w.contains("0.4"),
+        "{w}"
+    );
+    let mut coarse = stiff.to_vec();
+    coarse.push("cells.0.vertices=120");
+    assert_eq!(warned(&coarse), None);
+    assert_eq!(
+        warned(&[
+            "fluid.reynolds=0.1",
+            "cells.0.membrane.shear_modulus=3000.0",
+            "coupling.kernel=\"peskin4\"",
+        ]),
+        None
     );
 }

@@ -39,13 +39,21 @@ use crate::report::{Plot, Report, Series, Table};
 use crate::tank_treading::{run_rate, RateResult, Resolution};
 
 /// What was chosen after results were seen (in the report's notes).
-const NOTE_AFTER_RESULTS: &str = "Chosen after results were seen: the whole-run dlm at 4x the shipped step (4e-4 s) was added to the tank-treading section after the 10x run failed the θ̄ criterion, to measure the time-step error; the 10x criteria were kept. The quick run's 1.6 revolutions were kept after 1.2 left no marker a full revolution (f NaN).";
+const NOTE_AFTER_RESULTS: &str = "Chosen after results were seen: the whole-run dlm at 4x the shipped step (4e-4 s) was added to the tank-treading section after the 10x run failed the θ̄ criterion, to measure the time-step error; the 10x criteria were kept. The quick run's 1.6 revolutions were kept after 1.2 left no marker a full revolution (f NaN). After that report (backward Euler: θ̄ +0.98° from ib's at 10x, +0.60° at 4x; f −3.6 %, −2.6 %), the monolithic solve's membrane step became BDF2 (coupling.membrane_step), measured first by scratch runs of this tank-treading set-up at 10x and 4x; the backward-Euler rows are kept, informational, with the same criteria.";
 
 /// The monolithic coupling with a massless membrane.
 pub const DLM_FULL: &[&str] = &[
     "coupling.scheme=\"dlm\"",
     "coupling.fluid_response=\"full\"",
     "coupling.density_ratio=1",
+];
+/// The monolithic coupling with the first-order membrane step (backward Euler, the kernel
+/// at the midpoint), the default before BDF2: its rows measure the time-step error.
+pub const DLM_FULL_BE: &[&str] = &[
+    "coupling.scheme=\"dlm\"",
+    "coupling.fluid_response=\"full\"",
+    "coupling.density_ratio=1",
+    "coupling.membrane_step=\"backward-euler\"",
 ];
 /// Explicit immersed boundary (the shipped cases' scheme, restated).
 pub const IB: &[&str] = &["coupling.scheme=\"ib\""];
@@ -161,6 +169,8 @@ fn pl_rung(dt: f64, scheme: &'static [&'static str]) -> Result<f64, String> {
 fn name_of(scheme: &[&str]) -> &'static str {
     if scheme == DLM_FULL {
         "dlm (full response)"
+    } else if scheme == DLM_FULL_BE {
+        "dlm (full, backward Euler)"
     } else {
         "ib"
     }
@@ -204,6 +214,9 @@ pub fn stokes_coupling(quick: bool) -> Result<Report, String> {
     let mut tt_dt = vec![(IB, tt_res.dt), (DLM_FULL, 10.0 * tt_res.dt)];
     if !quick {
         tt_dt.push((DLM_FULL, 4.0 * tt_res.dt));
+        // The first-order membrane step at the same two steps (informational).
+        tt_dt.push((DLM_FULL_BE, 10.0 * tt_res.dt));
+        tt_dt.push((DLM_FULL_BE, 4.0 * tt_res.dt));
     }
     let mut tt: Vec<(&'static str, f64, Result<RateResult, String>)> = Vec::new();
     for &(scheme, dt) in &tt_dt {
@@ -329,22 +342,31 @@ pub fn stokes_coupling(quick: bool) -> Result<Report, String> {
         }
     }
     if let Some((_, _, Ok(ib))) = tt.first() {
-        for (_, dt, r) in &tt[1..] {
+        for (name, dt, r) in &tt[1..] {
             let Ok(dlm) = r else { continue };
+            let first_order = *name == name_of(DLM_FULL_BE);
+            let why = "the first-order membrane step, kept to measure its time-step error \
+                       (the monolithic solve's default is BDF2)";
             report.check_rel(
-                format!("tank-treading: dlm (Δt = {dt:.0e} s) f vs ib f (within the 40³ resolution error of f)"),
+                format!("tank-treading: {name} (Δt = {dt:.0e} s) f vs ib f (within the 40³ resolution error of f)"),
                 dlm.frequency,
                 ib.frequency,
                 TT_F_RESOLUTION,
             );
+            if first_order {
+                report.last_informational(why);
+            }
             report.check_abs(
-                format!("tank-treading: dlm (Δt = {dt:.0e} s) θ̄ vs ib θ̄, deg (within the 40³ resolution error of θ̄)"),
+                format!("tank-treading: {name} (Δt = {dt:.0e} s) θ̄ vs ib θ̄, deg (within the 40³ resolution error of θ̄)"),
                 dlm.theta_mean,
                 ib.theta_mean,
                 TT_THETA_RESOLUTION,
             );
+            if first_order {
+                report.last_informational(why);
+            }
             report.metric(
-                format!("tank-treading: dlm (Δt = {dt:.0e} s)/ib − 1 of f"),
+                format!("tank-treading: {name} (Δt = {dt:.0e} s)/ib − 1 of f"),
                 dlm.frequency / ib.frequency - 1.0,
                 "",
             );

@@ -198,9 +198,38 @@ impl NewtonKrylov {
     /// be evaluated at `y`. The preconditioner approximates the inverse Jacobian.
     pub fn solve<F>(
         &mut self,
+        residual: F,
+        precond: &mut dyn Preconditioner,
+        y: &mut [Real],
+    ) -> Result<NewtonStats, NewtonFailure>
+    where
+        F: FnMut(&[Real], &mut [Real]) -> Result<(), String>,
+    {
+        self.solve_inner(residual, precond, y, None)
+    }
+
+    /// [`NewtonKrylov::solve`] with `G(y)` of the initial guess already known (`g0`, the
+    /// caller's evaluation, e.g. made to choose between guesses): the same iterates, one
+    /// residual evaluation fewer.
+    pub fn solve_from<F>(
+        &mut self,
+        residual: F,
+        precond: &mut dyn Preconditioner,
+        y: &mut [Real],
+        g0: &[Real],
+    ) -> Result<NewtonStats, NewtonFailure>
+    where
+        F: FnMut(&[Real], &mut [Real]) -> Result<(), String>,
+    {
+        self.solve_inner(residual, precond, y, Some(g0))
+    }
+
+    fn solve_inner<F>(
+        &mut self,
         mut residual: F,
         precond: &mut dyn Preconditioner,
         y: &mut [Real],
+        g0: Option<&[Real]>,
     ) -> Result<NewtonStats, NewtonFailure>
     where
         F: FnMut(&[Real], &mut [Real]) -> Result<(), String>,
@@ -209,8 +238,13 @@ impl NewtonKrylov {
         self.resize(n);
         let opt = self.options;
         let mut stats = NewtonStats::default();
-        residual(y, &mut self.g).map_err(NewtonFailure::InitialResidual)?;
-        stats.residual_evaluations += 1;
+        match g0 {
+            Some(g0) if g0.len() == n => self.g.copy_from_slice(g0),
+            _ => {
+                residual(y, &mut self.g).map_err(NewtonFailure::InitialResidual)?;
+                stats.residual_evaluations += 1;
+            }
+        }
         let mut gnorm = norm(&self.g);
         let mut gmax = max_abs(&self.g);
         stats.history.push(gmax);

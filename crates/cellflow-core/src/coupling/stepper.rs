@@ -150,6 +150,37 @@ impl FluidResponse {
     }
 }
 
+/// The membrane's time discretisation inside the monolithic solid solve
+/// (`fluid_response = Full`; `stepper/monolithic.rs`):
+/// `X = Xⁿ + α(Xⁿ − Xⁿ⁻¹) + βΔt I(X_θ) u(X)`, `X_θ = Xⁿ + θ(X − Xⁿ)`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum MembraneStep {
+    /// Backward Euler in the force, the kernel at the step's midpoint (`α = 0, β = 1,
+    /// θ = ½`): first order.
+    #[default]
+    BackwardEuler,
+    /// The second-order backward differentiation formula, the kernel at the end of the
+    /// step (`α = ⅓, β = ⅔, θ = 1`): second order, and like backward Euler it damps the
+    /// membrane's stiff modes (L-stable).
+    Bdf2,
+}
+
+impl MembraneStep {
+    /// All schemes.
+    pub const ALL: [MembraneStep; 2] = [MembraneStep::BackwardEuler, MembraneStep::Bdf2];
+    /// Case-file name.
+    pub fn name(self) -> &'static str {
+        match self {
+            MembraneStep::BackwardEuler => "backward-euler",
+            MembraneStep::Bdf2 => "bdf2",
+        }
+    }
+    /// The scheme of a case-file name.
+    pub fn from_name(s: &str) -> Option<MembraneStep> {
+        MembraneStep::ALL.into_iter().find(|c| c.name() == s)
+    }
+}
+
 /// Parameters of the coupling.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CouplingParams {
@@ -182,6 +213,9 @@ pub struct CouplingParams {
     /// The fluid's response inside the solid solve of [`CouplingScheme::DlmIe`]
     /// ([`FluidResponse::Full`] is refused with the other schemes).
     pub fluid_response: FluidResponse,
+    /// The membrane's time discretisation in the monolithic solve (anything but the default
+    /// is refused unless `fluid_response` is [`FluidResponse::Full`]).
+    pub membrane_step: MembraneStep,
 }
 
 impl Default for CouplingParams {
@@ -214,6 +248,7 @@ impl CouplingParams {
             rigid_spacing: 1.3,
             rigid_interior: false,
             fluid_response: FluidResponse::Mass,
+            membrane_step: MembraneStep::BackwardEuler,
         }
     }
     /// The paper's literal scheme (`c = 1`, `Λ* = Λⁿ`, `ρ_r = 1.18`).
@@ -255,6 +290,18 @@ impl CouplingParams {
                 format!(
                     "\"full\" is a solid solve of the \"dlm\" scheme, not of \"{}\"",
                     self.scheme.name()
+                ),
+            ));
+        }
+        if self.membrane_step != MembraneStep::BackwardEuler
+            && self.fluid_response != FluidResponse::Full
+        {
+            return Err(BuildError::invalid(
+                "coupling.membrane_step",
+                format!(
+                    "\"{}\" is a time scheme of the monolithic solid solve; it needs \
+                     fluid_response = \"full\"",
+                    self.membrane_step.name()
                 ),
             ));
         }
@@ -583,7 +630,7 @@ impl CoupledSolver {
             params.rigid_interior,
         );
         let monolithic = (params.fluid_response == FluidResponse::Full)
-            .then(|| Monolithic::new(&grid, &work, &cells));
+            .then(|| Monolithic::new(&grid, &work, &cells, params.membrane_step));
         Ok(CoupledSolver {
             monolithic,
             forcings: cells.iter().map(|_| None).collect(),

@@ -18,16 +18,19 @@ pub struct Setup {
 
 /// A periodic box 4³ centred on the origin with `n` cells per side, fluid at Re = 1.
 pub fn periodic_box(n: usize) -> (Grid, FluidSolver) {
-    let grid = Grid::new([n; 3], [4.0; 3], [-2.0; 3], [Topology::Periodic; 3]).unwrap();
-    let fluid = FluidSolver::new(
-        grid.clone(),
-        FluidBoundaries::no_slip(&grid),
+    periodic_box_with(
+        n,
         FluidParams {
             reynolds: 1.0,
             ..Default::default()
         },
     )
-    .unwrap();
+}
+
+/// The same box with the given fluid parameters.
+pub fn periodic_box_with(n: usize, fp: FluidParams) -> (Grid, FluidSolver) {
+    let grid = Grid::new([n; 3], [4.0; 3], [-2.0; 3], [Topology::Periodic; 3]).unwrap();
+    let fluid = FluidSolver::new(grid.clone(), FluidBoundaries::no_slip(&grid), fp).unwrap();
     (grid, fluid)
 }
 
@@ -36,7 +39,16 @@ pub fn periodic_box(n: usize) -> (Grid, FluidSolver) {
 /// Solver units: ρ = 1, Re = 1 (µ = 1), shear modulus `ks`, bending 0.02 ks, area and
 /// volume penalties 10 ks / 100 ks.
 pub fn capsule(params: CouplingParams, n: usize, vertices: usize, ks: Real) -> Setup {
-    let (grid, fluid) = periodic_box(n);
+    capsule_in(params, periodic_box(n), vertices, ks)
+}
+
+/// [`capsule`] in the given box and fluid.
+pub fn capsule_in(
+    params: CouplingParams,
+    (grid, fluid): (Grid, FluidSolver),
+    vertices: usize,
+    ks: Real,
+) -> Setup {
     let mesh = generate::sphere(vertices, 1.0).unwrap();
     // Physical parameters in µm/pN with force unit 1 pN: the solver sees them directly.
     let p = MembraneParameters {

@@ -15,10 +15,21 @@
 //!
 //! ```text
 //! Λ(X)   = F(X) + F^a + F^c − m (X − 2Xⁿ + Xⁿ⁻¹)/Δt²            (force on the fluid)
-//! X̃      = (Xⁿ + X)/2                                            (where it acts)
+//! X̃      = Xⁿ + θ (X − Xⁿ)                                       (where it acts)
 //! u(X)   = u* + A [S(X̃) Λ(X) − S(Xⁿ) Λ*]                         (D u = 0 exactly)
-//! G(y)   = y − (Δt/h) I(X̃) u(Xⁿ + h y) = 0,    y = (X − Xⁿ)/h
+//! G(y)   = y − α (Xⁿ − Xⁿ⁻¹)/h − β (Δt/h) I(X̃) u(Xⁿ + h y) = 0,    y = (X − Xⁿ)/h
 //! ```
+//!
+//! with the membrane's time scheme ([`MembraneStep`], `coupling.membrane_step`):
+//! backward Euler `α = 0, β = 1, θ = ½` (first order, the default), or BDF2 `α = ⅓,
+//! β = ⅔, θ = 1` (second order: `X − (4Xⁿ − Xⁿ⁻¹)/3 = ⅔Δt I u`; L-stable like backward
+//! Euler, so the stiff elastic modes are damped, not reflected as by the trapezoidal rule;
+//! its force is spread where it is evaluated, so the internal forces exert no torque on the
+//! fluid). BDF2 takes the previous step's motion: on a variable step (`ω = Δt/Δtⁿ⁻¹`, e.g.
+//! after a health rollback) `α = ω²/(1 + 2ω)`, `β = (1 + ω)/(1 + 2ω)`; with no previous
+//! step (the initial state) the step is backward Euler with the kernel at the end.
+//! The rest of these docs write backward Euler; BDF2 replaces `Δt` by `βΔt` in the guess,
+//! the Jacobian and the preconditioner, and adds `α(Xⁿ − Xⁿ⁻¹)` to the guess.
 //!
 //! `m = (ρ_r − 1)ΔV` is the excess mass (zero at density ratio 1: then this is a
 //! backward-Euler implicit immersed-boundary step in the force, cf. Newren, Fogelson, Guy &
@@ -34,10 +45,29 @@
 //! the fluid receives `Δt ΣΛ(Xⁿ⁺¹)` (`ΣF = 0`). All deformable cells are one system (they
 //! interact through `A`). Rigid cells were moved in stage 2b with `u*`.
 //!
-//! **Solve.** Jacobian-free Newton–Krylov ([`crate::coupling::newton`]) from the
-//! fluid-following guess `y = Δt I(Xⁿ)u*/h` (the explicit IB step; from `y = 0` when the
-//! membrane force is not defined there, e.g. a spring stretched past its limit), tolerance `max|G| ≤ newton_tolerance` (grid
-//! spacings). One residual is one membrane-force evaluation and one kernel location (at
+//! **Solve.** Jacobian-free Newton–Krylov ([`crate::coupling::newton`]), tolerance
+//! `max|G| ≤ newton_tolerance` (grid spacings), from the better of two guesses per cell
+//! (the smaller block `max|G|`; each guess costs one residual, and the chosen one's residual
+//! is Newton's first):
+//!
+//! ```text
+//! y_a = Δt I(Xⁿ)u*/h                                  (fluid-following: the explicit IB step)
+//! X_b = c + U + R(φ)(Xⁿ − c),   y_b = (X_b − Xⁿ)/h     (its rigid part, moved rigidly)
+//! (U, φ) = argmin Σ_k a_k |h y_a,k − U − φ × (X_k − c)|²,   c = Σ a_k X_k / Σ a_k
+//! ```
+//!
+//! (`a_k` the vertices' reference areas, `R(φ)` the finite rotation of angle `|φ|` about
+//! `φ`). Why two: a stiff membrane resists the strain that `y_a` imposes (the shear's
+//! `γ̇Δt`, and the stretch of a linearised rotation) with forces `∝ k_s`, so `G(y_a)` grows
+//! with the stiffness — measured on a capsule in shear at `Ca = µγ̇a/k_s = 1e-5` (32³, 120
+//! vertices, Δt = 0.01): `max|G(y_a)| = 4.8e4` grid spacings on the first step, 18 Newton
+//! iterations; with 300 vertices Newton's line search failed there
+//! (docs/validation/stiff-capsule.md). `X_b` keeps the shape of `Xⁿ`, where the membrane
+//! was in equilibrium, so only the change of its rigid motion is left to Newton. A soft
+//! membrane tank-treads (its vertices move along a nearly fixed shape), which `y_a` follows
+//! and `X_b` does not, so the choice falls on `y_a` there. When the membrane force is not
+//! defined at either guess (a spring stretched past its limit), Newton starts from `y = 0`.
+//! One residual is one membrane-force evaluation and one kernel location (at
 //! `X̃`) per cell, two spreadings, one linear fluid solve and two interpolations. Neglecting
 //! the kernel's motion, the Jacobian is
 //!
@@ -60,7 +90,7 @@
 use rayon::prelude::*;
 
 use super::mobility::GridResponse;
-use super::{CoupledState, CoupledStepStats, CouplingError, Work};
+use super::{CoupledState, CoupledStepStats, CouplingError, MembraneStep, Work};
 use crate::coupling::cell::CellMechanics;
 use crate::coupling::newton::{NewtonFailure, NewtonKrylov, Preconditioner};
 use crate::coupling::precond::StiffnessPreconditioner;
@@ -70,14 +100,55 @@ use crate::fluid::stepper::FluidSolver;
 use crate::grid::{Center, Grid};
 use crate::real::{Real, Vec3};
 
+/// The coefficients `(α, β, θ)` of the membrane's time scheme (module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Kinematics {
+    alpha: Real,
+    beta: Real,
+    theta: Real,
+}
+
+impl Kinematics {
+    /// The coefficients of `step` for a step `dt` after one of `dt_prev` (0: none). BDF2 on
+    /// a variable step, `ω = Δt/Δtⁿ⁻¹`: `α = ω²/(1 + 2ω)`, `β = (1 + ω)/(1 + 2ω)` (⅓, ⅔ at a
+    /// constant step); with no previous step (the initial state) backward Euler with BDF2's
+    /// kernel place.
+    fn of(step: MembraneStep, dt: Real, dt_prev: Real) -> Self {
+        match step {
+            MembraneStep::BackwardEuler => Kinematics {
+                alpha: 0.0,
+                beta: 1.0,
+                theta: 0.5,
+            },
+            MembraneStep::Bdf2 if !(dt_prev > 0.0 && (dt / dt_prev).is_finite()) => Kinematics {
+                alpha: 0.0,
+                beta: 1.0,
+                theta: 1.0,
+            },
+            MembraneStep::Bdf2 => {
+                let w = dt / dt_prev;
+                Kinematics {
+                    alpha: w * w / (1.0 + 2.0 * w),
+                    beta: (1.0 + w) / (1.0 + 2.0 * w),
+                    theta: 1.0,
+                }
+            }
+        }
+    }
+}
+
 /// The workspace of the monolithic solid solve.
 #[derive(Debug)]
 pub(super) struct Monolithic {
+    step: MembraneStep,
     force: MacVector,
     du: MacVector,
     dp: Field<Center>,
     y: Vec<Real>,
     g: Vec<Real>,
+    /// The second guess `y_b` and its residual (module docs, "Solve").
+    y_alt: Vec<Real>,
+    g_alt: Vec<Real>,
     /// `(cell, offset in y)` of the deformable cells.
     blocks: Vec<(usize, usize)>,
     /// The offset in `y` of every cell (rigid cells: unused), so a residual finds a cell's
@@ -111,7 +182,12 @@ impl Preconditioner for BlockPc<'_> {
 
 impl Monolithic {
     /// The workspace on `grid` for the deformable cells of `work`.
-    pub(super) fn new(grid: &Grid, work: &[Work], cells: &[Box<dyn CellMechanics>]) -> Self {
+    pub(super) fn new(
+        grid: &Grid,
+        work: &[Work],
+        cells: &[Box<dyn CellMechanics>],
+        step: MembraneStep,
+    ) -> Self {
         let mut blocks = Vec::new();
         let mut offset_of = vec![0; work.len()];
         let mut offset = 0;
@@ -123,11 +199,14 @@ impl Monolithic {
             }
         }
         Monolithic {
+            step,
             force: MacVector::zeros(grid),
             du: MacVector::zeros(grid),
             dp: Field::zeros(grid),
             y: vec![0.0; offset],
             g: vec![0.0; offset],
+            y_alt: vec![0.0; offset],
+            g_alt: vec![0.0; offset],
             blocks,
             offset_of,
             response: GridResponse::new(grid),
@@ -179,6 +258,7 @@ impl Monolithic {
             return Ok(());
         }
         let n0 = self.self_mobility(fluid, transfer, dt)?;
+        let kin = Kinematics::of(self.step, dt, state.dt_prev);
         // Initial guess, I(Xⁿ)u* (kept) and the preconditioner per cell.
         for &(c, o) in &self.blocks {
             let cs = &state.cells[c];
@@ -189,7 +269,9 @@ impl Monolithic {
             w.ju_star.resize(n, Vec3::ZERO);
             transfer.interpolate(&w.st_old, &state.fluid.u, &mut w.ju_star);
             for k in 0..n {
-                let g = dt * w.ju_star[k] / h;
+                // (Written so that backward Euler's `α = 0, β = 1` rounds as `Δt I u*/h`.)
+                let g =
+                    (kin.beta * dt) * w.ju_star[k] / h + (kin.alpha / h) * (cs.x[k] - cs.x_prev[k]);
                 self.y[o + 3 * k] = g.x;
                 self.y[o + 3 * k + 1] = g.y;
                 self.y[o + 3 * k + 2] = g.z;
@@ -198,7 +280,7 @@ impl Monolithic {
                 pc.stiffness.clear();
                 cells[c].add_stiffness(&cs.x, &mut pc.stiffness);
                 for k in 0..n {
-                    pc.mass[k] = 1.0 / (n0 * dt) + rho_excess * dv[c][k] / (dt * dt);
+                    pc.mass[k] = 1.0 / (n0 * kin.beta * dt) + rho_excess * dv[c][k] / (dt * dt);
                 }
                 pc.factor();
             }
@@ -214,15 +296,59 @@ impl Monolithic {
         let mut eval = |yv: &[Real], g: &mut [Real], work: &mut [Work]| -> Result<(), String> {
             residual(
                 cells, dv, fluid, transfer, work, blocks, offset_of, cstate, force, du, dp, dt, h,
-                rho_excess, yv, g,
+                rho_excess, kin, yv, g,
             )
         };
+        // The second guess per cell, then the better of the two per cell.
+        let mut y_alt = std::mem::take(&mut self.y_alt);
+        let mut g0 = std::mem::take(&mut self.g);
+        let mut g_alt = std::mem::take(&mut self.g_alt);
+        for (b, &(c, o)) in blocks.iter().enumerate() {
+            let end = blocks.get(b + 1).map(|&(_, e)| e).unwrap_or(y.len());
+            if !rigid_guess(
+                &cstate.cells[c].x,
+                cells[c].reference_vertex_areas(),
+                &y[o..end],
+                h,
+                &mut y_alt[o..end],
+            ) {
+                y_alt[o..end].copy_from_slice(&y[o..end]);
+            }
+        }
+        let ok_a = eval(&y, &mut g0, work).is_ok();
+        let ok_b = eval(&y_alt, &mut g_alt, work).is_ok();
+        let mut chose = [false; 2];
+        for (b, &(_, o)) in blocks.iter().enumerate() {
+            let end = blocks.get(b + 1).map(|&(_, e)| e).unwrap_or(y.len());
+            let worst = |g: &[Real], ok: bool| {
+                let m = max_abs(g);
+                if ok && m.is_finite() {
+                    m
+                } else {
+                    Real::INFINITY
+                }
+            };
+            let take_b = worst(&g_alt[o..end], ok_b) < worst(&g0[o..end], ok_a);
+            if take_b {
+                y[o..end].copy_from_slice(&y_alt[o..end]);
+                g0[o..end].copy_from_slice(&g_alt[o..end]);
+            }
+            chose[take_b as usize] = true;
+        }
+        stats.residual_evaluations += 2;
+        // Newton may start from the known residual when it is that of the whole guess.
+        let known = (ok_a || ok_b) && !(chose[0] && chose[1]) && (!chose[0] || ok_a);
         let solved = {
             let mut pc = BlockPc {
                 blocks,
                 local: &mut pcs,
             };
-            match newton.solve(|yv, g| eval(yv, g, work), &mut pc, &mut y) {
+            let first = if known {
+                newton.solve_from(|yv, g| eval(yv, g, work), &mut pc, &mut y, &g0)
+            } else {
+                newton.solve(|yv, g| eval(yv, g, work), &mut pc, &mut y)
+            };
+            match first {
                 // The fluid-following guess (the explicit IB step) can overshoot so far
                 // that the membrane force is not defined there (a spring past its maximal
                 // extension): start again from Xⁿ, where it is.
@@ -237,6 +363,9 @@ impl Monolithic {
             work[c].precond = pc.take();
         }
         self.pcs = pcs;
+        self.y_alt = y_alt;
+        self.g = g0;
+        self.g_alt = g_alt;
         let ns = match solved {
             Ok(ns) => ns,
             Err(failure) => {
@@ -277,6 +406,7 @@ impl Monolithic {
             dt,
             h,
             rho_excess,
+            kin,
             &y,
             &mut self.g,
         );
@@ -303,6 +433,62 @@ impl Monolithic {
         stats.residual_evaluations += ns.residual_evaluations + 1;
         Ok(())
     }
+}
+
+/// `max_i |g_i|` (NaN counts as infinite).
+fn max_abs(g: &[Real]) -> Real {
+    g.iter().fold(0.0, |m: Real, v| {
+        if v.is_nan() {
+            Real::INFINITY
+        } else {
+            m.max(v.abs())
+        }
+    })
+}
+
+/// The second guess `y_b` of the module docs for one cell into `yb`: the rigid motion
+/// fitted to the displacement `h ya` of the vertices `x` (weights `area`), applied as a
+/// finite motion. `false` (and `yb` untouched) when the fit is singular.
+fn rigid_guess(x: &[Vec3], area: &[Real], ya: &[Real], h: Real, yb: &mut [Real]) -> bool {
+    use glam::{DMat3, DQuat};
+    let n = x.len();
+    if n < 3 || ya.len() != 3 * n || yb.len() != 3 * n {
+        return false;
+    }
+    let w = |k: usize| area.get(k).copied().filter(|a| *a > 0.0).unwrap_or(1.0);
+    let d = |k: usize| h * Vec3::new(ya[3 * k], ya[3 * k + 1], ya[3 * k + 2]);
+    let (mut wsum, mut c, mut u) = (0.0, Vec3::ZERO, Vec3::ZERO);
+    for k in 0..n {
+        wsum += w(k);
+        c += w(k) * x[k];
+        u += w(k) * d(k);
+    }
+    c /= wsum;
+    u /= wsum;
+    let (mut m, mut l) = (DMat3::ZERO, Vec3::ZERO);
+    for k in 0..n {
+        let r = x[k] - c;
+        m += w(k)
+            * (DMat3::from_diagonal(Vec3::splat(r.length_squared()))
+                - DMat3::from_cols(r * r.x, r * r.y, r * r.z));
+        l += w(k) * r.cross(d(k) - u);
+    }
+    let scale = m.x_axis.x + m.y_axis.y + m.z_axis.z;
+    if !(m.determinant() > 1e-9 * scale.powi(3)) {
+        return false;
+    }
+    let phi = m.inverse() * l;
+    if !phi.is_finite() {
+        return false;
+    }
+    let rot = DMat3::from_quat(DQuat::from_scaled_axis(phi));
+    for k in 0..n {
+        let dk = (c + u + rot * (x[k] - c) - x[k]) / h;
+        yb[3 * k] = dk.x;
+        yb[3 * k + 1] = dk.y;
+        yb[3 * k + 2] = dk.z;
+    }
+    true
 }
 
 /// `u += δu` over the stored faces (ghosts included: both have theirs filled).
@@ -337,10 +523,11 @@ fn residual(
     dt: Real,
     h: Real,
     rho_excess: Real,
+    kin: Kinematics,
     y: &[Real],
     g: &mut [Real],
 ) -> Result<(), String> {
-    // Per cell in parallel: X = Xⁿ + h y, the midpoint X̃ = Xⁿ + h y/2 (in `x_new`) and its
+    // Per cell in parallel: X = Xⁿ + h y, the kernel's place X̃ = Xⁿ + θ h y (in `x_new`) and its
     // kernel weights (in `st_trial`), Λ(X) (in `lambda_new`) and −Λ* (in `force`).
     let bad: Option<(usize, String)> = work
         .par_iter_mut()
@@ -353,7 +540,7 @@ fn residual(
             for k in 0..n {
                 let d = h * Vec3::new(y[o + 3 * k], y[o + 3 * k + 1], y[o + 3 * k + 2]);
                 w.trial_x[k] = cs.x[k] + d;
-                w.x_new[k] = cs.x[k] + 0.5 * d;
+                w.x_new[k] = cs.x[k] + kin.theta * d;
             }
             if let Err(e) = transfer.locate(&w.x_new, &mut w.st_trial) {
                 return Some((c, format!("midpoint: {e}")));
@@ -412,8 +599,10 @@ fn residual(
         let w = &mut work[c];
         transfer.interpolate(&w.st_trial, &state.fluid.u, &mut w.ju_star);
         transfer.interpolate(&w.st_trial, du, &mut w.ju);
+        let xs = &state.cells[c];
         for k in 0..w.ju.len() {
-            let r = (dt / h) * (w.ju_star[k] + w.ju[k]);
+            let r = (kin.beta * dt / h) * (w.ju_star[k] + w.ju[k])
+                + (kin.alpha / h) * (xs.x[k] - xs.x_prev[k]);
             g[o + 3 * k] = y[o + 3 * k] - r.x;
             g[o + 3 * k + 1] = y[o + 3 * k + 1] - r.y;
             g[o + 3 * k + 2] = y[o + 3 * k + 2] - r.z;
