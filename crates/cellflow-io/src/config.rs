@@ -1047,20 +1047,14 @@ pub const DENSE_STIFF_EDGE: Real = 1.2;
 
 /// The mean edge length of a cell's mesh at its initial positions (solver units).
 fn mean_edge(cell: &crate::cells::ResolvedCell) -> Real {
-    let x = &cell.positions;
-    let (mut sum, mut count) = (0.0, 0usize);
-    for t in cell.mesh.triangles() {
-        for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
-            if let (Some(p), Some(q)) = (x.get(a as usize), x.get(b as usize)) {
-                sum += (*p - *q).length();
-                count += 1;
-            }
-        }
+    if cell.positions.len() != cell.mesh.vertices().len() {
+        return Real::INFINITY;
     }
-    if count == 0 {
+    let lengths = cellflow_core::membrane::geometry::edge_lengths(&cell.mesh, &cell.positions);
+    if lengths.is_empty() {
         Real::INFINITY
     } else {
-        sum / count as Real
+        lengths.iter().sum::<Real>() / lengths.len() as Real
     }
 }
 

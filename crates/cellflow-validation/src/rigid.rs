@@ -463,10 +463,7 @@ pub fn spheroid_of_drags(xa: f64, xt: f64, start: (f64, f64)) -> Option<(f64, f6
 /// corrected for the periodic images by the shape-independent leading term of Hasimoto's
 /// series, `1/ξ = U/F + 2.8373/(6πµL)` (its next term, O(V/L³), is 0.2 % here).
 pub fn prolate_drag(cells: usize, dir: cellflow_core::Vec3) -> Result<f64, String> {
-    use cellflow_core::coupling::{
-        CellMechanics, CoupledSolver, CouplingParams, Kernel, RigidBody, RigidMotion,
-    };
-    use cellflow_core::fluid::stepper::FluidState;
+    use cellflow_core::coupling::{Kernel, RigidBody, RigidMotion};
     use cellflow_core::membrane::generate;
     use cellflow_core::Vec3;
     let e = |e: &dyn std::fmt::Display| e.to_string();
@@ -486,18 +483,13 @@ pub fn prolate_drag(cells: usize, dir: cellflow_core::Vec3) -> Result<f64, Strin
         },
     )
     .map_err(|x| e(&x))?;
-    let cell_list: Vec<Box<dyn CellMechanics>> = vec![Box::new(body.clone())];
-    let params = CouplingParams {
-        kernel: Kernel::Peskin4,
-        density_ratio: 1.0,
-        ..CouplingParams::dlm()
-    };
-    let mut solver = CoupledSolver::new(fluid, cell_list, params).map_err(|x| e(&x))?;
-    let mut fs = FluidState::at_rest(&grid);
-    solver.fluid().prepare(&mut fs);
-    let mut state = solver
-        .initial_state(fs, vec![mesh.vertices().to_vec()])
-        .map_err(|x| e(&x))?;
+    let (mut solver, mut state) = crate::sedimentation::one_rigid_body(
+        &grid,
+        fluid,
+        &body,
+        mesh.vertices(),
+        Kernel::Peskin4,
+    )?;
     let mut relative = 0.0;
     for step in 0..30 {
         solver

@@ -82,7 +82,7 @@
 //! L = 5 (φ = 0.034, prediction), linearity at L = 5.
 
 use cellflow_core::coupling::{
-    CellMechanics, CoupledSolver, CouplingParams, Kernel, RigidBody, RigidMotion,
+    CellMechanics, CoupledSolver, CoupledState, CouplingParams, Kernel, RigidBody, RigidMotion,
 };
 use cellflow_core::fluid::bc::FluidBoundaries;
 use cellflow_core::fluid::stepper::{
@@ -244,6 +244,31 @@ pub fn periodic_box(
     Ok((grid, fluid))
 }
 
+/// The coupled solver of one massless rigid `body` in `fluid` at rest (kernel `kernel`),
+/// started at the positions `x0`.
+pub(crate) fn one_rigid_body(
+    grid: &Grid,
+    fluid: FluidSolver,
+    body: &RigidBody,
+    x0: &[Vec3],
+    kernel: Kernel,
+) -> Result<(CoupledSolver, CoupledState), String> {
+    let e = |e: &dyn std::fmt::Display| e.to_string();
+    let cells: Vec<Box<dyn CellMechanics>> = vec![Box::new(body.clone())];
+    let params = CouplingParams {
+        kernel,
+        density_ratio: 1.0,
+        ..CouplingParams::dlm()
+    };
+    let solver = CoupledSolver::new(fluid, cells, params).map_err(|x| e(&x))?;
+    let mut fs = FluidState::at_rest(grid);
+    solver.fluid().prepare(&mut fs);
+    let state = solver
+        .initial_state(fs, vec![x0.to_vec()])
+        .map_err(|x| e(&x))?;
+    Ok((solver, state))
+}
+
 /// Runs the sphere in the periodic box of side `side` on `cells`³ under `F = (0,0,−force)`
 /// (module docs).
 pub fn settle(kernel: Kernel, side: f64, cells: usize, force: f64) -> Result<Settled, String> {
@@ -263,18 +288,7 @@ pub fn settle(kernel: Kernel, side: f64, cells: usize, force: f64) -> Result<Set
         },
     )
     .map_err(|x| e(&x))?;
-    let cell_list: Vec<Box<dyn CellMechanics>> = vec![Box::new(body.clone())];
-    let params = CouplingParams {
-        kernel,
-        density_ratio: 1.0,
-        ..CouplingParams::dlm()
-    };
-    let mut solver = CoupledSolver::new(fluid, cell_list, params).map_err(|x| e(&x))?;
-    let mut fs = FluidState::at_rest(&grid);
-    solver.fluid().prepare(&mut fs);
-    let mut state = solver
-        .initial_state(fs, vec![mesh.vertices().to_vec()])
-        .map_err(|x| e(&x))?;
+    let (mut solver, mut state) = one_rigid_body(&grid, fluid, &body, mesh.vertices(), kernel)?;
     let mut history = Vec::with_capacity(STEPS);
     let mut krylov = 0usize;
     let mut residual: f64 = 0.0;

@@ -90,15 +90,8 @@ const NOTE_MESH: &str = "Changed after the previous report (300 vertices from th
 /// Mean edge length of the generated sphere of `vertices` vertices (radius [`RADIUS`]).
 fn mean_edge(vertices: usize) -> Result<f64, String> {
     let mesh = generate::sphere(vertices, RADIUS).map_err(|x| x.to_string())?;
-    let x = mesh.vertices();
-    let (mut sum, mut count) = (0.0, 0usize);
-    for t in mesh.triangles() {
-        for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
-            sum += (x[a as usize] - x[b as usize]).length();
-            count += 1;
-        }
-    }
-    Ok(sum / count.max(1) as f64)
+    let lengths = cellflow_core::membrane::geometry::edge_lengths(&mesh, mesh.vertices());
+    Ok(lengths.iter().sum::<f64>() / lengths.len().max(1) as f64)
 }
 
 /// The mechanism table at Ca = 1e-4 (module docs): the dense mesh and the generated start,

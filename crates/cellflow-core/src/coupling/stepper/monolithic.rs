@@ -171,7 +171,7 @@ struct BlockPc<'a> {
 impl Preconditioner for BlockPc<'_> {
     fn apply(&mut self, v: &[Real], z: &mut [Real]) {
         for (b, &(_, o)) in self.blocks.iter().enumerate() {
-            let end = self.blocks.get(b + 1).map(|&(_, o2)| o2).unwrap_or(v.len());
+            let end = block_end(self.blocks, b, v.len());
             match self.local[b].as_mut() {
                 Some(pc) => pc.apply(&v[o..end], &mut z[o..end]),
                 None => z[o..end].copy_from_slice(&v[o..end]),
@@ -304,7 +304,7 @@ impl Monolithic {
         let mut g0 = std::mem::take(&mut self.g);
         let mut g_alt = std::mem::take(&mut self.g_alt);
         for (b, &(c, o)) in blocks.iter().enumerate() {
-            let end = blocks.get(b + 1).map(|&(_, e)| e).unwrap_or(y.len());
+            let end = block_end(blocks, b, y.len());
             if !rigid_guess(
                 &cstate.cells[c].x,
                 cells[c].reference_vertex_areas(),
@@ -319,7 +319,7 @@ impl Monolithic {
         let ok_b = eval(&y_alt, &mut g_alt, work).is_ok();
         let mut chose = [false; 2];
         for (b, &(_, o)) in blocks.iter().enumerate() {
-            let end = blocks.get(b + 1).map(|&(_, e)| e).unwrap_or(y.len());
+            let end = block_end(blocks, b, y.len());
             let worst = |g: &[Real], ok: bool| {
                 let m = max_abs(g);
                 if ok && m.is_finite() {
@@ -374,7 +374,7 @@ impl Monolithic {
                 let g = newton.last_residual();
                 let (mut cell, mut vertex, mut res) = (blocks[0].0, 0, 0.0);
                 for (b, &(c, o)) in blocks.iter().enumerate() {
-                    let end = blocks.get(b + 1).map(|&(_, e)| e).unwrap_or(g.len());
+                    let end = block_end(blocks, b, g.len());
                     for (k, r) in g[o..end].chunks(3).enumerate() {
                         let m = r.iter().fold(0.0, |a: Real, b| a.max(b.abs()));
                         if m > res || !m.is_finite() {
@@ -433,6 +433,11 @@ impl Monolithic {
         stats.residual_evaluations += ns.residual_evaluations + 1;
         Ok(())
     }
+}
+
+/// The end in `y` (of length `len`) of block `b` of `blocks` (`(cell, offset)`, by offset).
+fn block_end(blocks: &[(usize, usize)], b: usize, len: usize) -> usize {
+    blocks.get(b + 1).map(|&(_, o)| o).unwrap_or(len)
 }
 
 /// `max_i |g_i|` (NaN counts as infinite).
