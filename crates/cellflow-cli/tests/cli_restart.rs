@@ -390,24 +390,34 @@ fn coupled_restart_is_bit_identical_dlm_and_ib() {
 /// The rigid platelet (`cases/platelet-rigid.toml` on a 24³ grid): 8 steps, or 4 steps, a
 /// restart and 4 more, give the same bits (the rigid constraint's dense preconditioner is
 /// rebuilt from the grid, kernel, time step and shape alone) and the same coupling rows,
-/// GMRES counts included.
+/// GMRES counts included — as shipped (the lagged correction: no GMRES iteration, the field's
+/// slip below 25 %) and with the GMRES solve (and Crank–Nicolson viscosity).
 #[test]
 fn rigid_cell_restart_is_bit_identical() {
-    let a = restart_round_trip(
-        "rigid",
-        "platelet-rigid.toml",
-        &["domain.cells=[24, 24, 24]", "time.dt=\"1e-5 s\""],
-        "4e-5 s",
-        "8e-5 s",
-    );
-    let rows = std::fs::read_to_string(a.join("coupling.csv")).unwrap();
-    let last = rows.lines().last().unwrap();
-    let gmres: usize = last.split(',').nth(11).unwrap().parse().unwrap();
-    assert!(
-        (1..=60).contains(&gmres),
-        "GMRES iterations {gmres}: {last}"
-    );
-    let _ = std::fs::remove_dir_all(a.parent().unwrap());
+    for (name, extra, gmres_range) in [
+        ("rigid-lagged", vec![], 0..=0),
+        (
+            "rigid-solve",
+            vec![
+                "coupling.rigid_correction=\"solve\"",
+                "fluid.viscous=\"crank-nicolson\"",
+            ],
+            1..=60,
+        ),
+    ] {
+        let mut sets = vec!["domain.cells=[24, 24, 24]", "time.dt=\"1e-5 s\""];
+        sets.extend(extra);
+        let a = restart_round_trip(name, "platelet-rigid.toml", &sets, "4e-5 s", "8e-5 s");
+        let rows = std::fs::read_to_string(a.join("coupling.csv")).unwrap();
+        let last = rows.lines().last().unwrap();
+        let gmres: usize = last.split(',').nth(11).unwrap().parse().unwrap();
+        let residual: f64 = last.split(',').nth(12).unwrap().parse().unwrap();
+        assert!(
+            gmres_range.contains(&gmres) && residual <= 0.25,
+            "{name}: GMRES iterations {gmres}, residual {residual}: {last}"
+        );
+        let _ = std::fs::remove_dir_all(a.parent().unwrap());
+    }
 }
 
 /// The monolithic solid solve (dlm, full fluid response) restarts bit for bit: its state is

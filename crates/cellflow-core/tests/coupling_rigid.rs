@@ -1,8 +1,10 @@
 //! Rigid cells in the coupled step: a free sphere in linear shear between walls, Stokes
 //! linearity, force and torque balance of the multiplier, prescribed motion.
 
+use cellflow_core::coupling::stepper::RIGID_LAG_SLIP;
 use cellflow_core::coupling::{
-    CellMechanics, CoupledSolver, CoupledState, CouplingParams, Kernel, RigidBody, RigidMotion,
+    CellMechanics, CoupledSolver, CoupledState, CouplingParams, Kernel, RigidBody, RigidCorrection,
+    RigidMotion,
 };
 use cellflow_core::fluid::bc::FluidBoundaries;
 use cellflow_core::fluid::stepper::{
@@ -33,6 +35,8 @@ struct Setup {
     solver: SolverKind,
     /// Constraint points inside the body as well.
     interior: bool,
+    /// How the constraint's correction reaches the fluid.
+    correction: RigidCorrection,
 }
 
 impl Setup {
@@ -48,6 +52,7 @@ impl Setup {
             tolerance: None,
             solver: SolverKind::Direct,
             interior: false,
+            correction: RigidCorrection::Solve,
         }
     }
 }
@@ -66,6 +71,7 @@ fn shear(setup: Setup) -> Shear {
         tolerance,
         solver,
         interior,
+        correction,
     } = setup;
     let grid = Grid::new(
         [n; 3],
@@ -98,6 +104,7 @@ fn shear(setup: Setup) -> Shear {
         kernel,
         density_ratio: 1.0,
         rigid_interior: interior,
+        rigid_correction: correction,
         ..CouplingParams::dlm()
     };
     if let Some(t) = tolerance {
@@ -360,23 +367,149 @@ fn prescribed_motion_is_followed_and_its_load_is_linear() {
 /// is bit-identical for rigid cells too.
 #[test]
 fn rigid_steps_are_bit_identical_after_a_restart() {
-    let setup = Setup {
-        n: 24,
-        vertices: 500,
-        advection: AdvectionScheme::AdamsBashforth2,
-        ..Setup::base()
+    for correction in RigidCorrection::ALL {
+        let setup = Setup {
+            n: 24,
+            vertices: 500,
+            advection: AdvectionScheme::AdamsBashforth2,
+            correction,
+            ..Setup::base()
+        };
+        let mut a = shear(setup);
+        for _ in 0..3 {
+            a.solver.step(&mut a.state, 0.1).unwrap();
+        }
+        let mut b = shear(setup);
+        b.state = a.state.clone();
+        for _ in 0..2 {
+            a.solver.step(&mut a.state, 0.1).unwrap();
+            b.solver.step(&mut b.state, 0.1).unwrap();
+        }
+        assert!(
+            a.state == b.state,
+            "{}: the restarted solver's state differs",
+            correction.name()
+        );
+    }
+}
+
+/// The lagged correction (no linear fluid solve) moves the body as the solved constraint
+/// does: at Δt = 0.2 (the sphere turns 0.1 rad, its surface 0.4 h, per step) the free
+/// sphere's settled spin differs from the solved one by less than the solved one's own time
+/// error there (its change from Δt = 0.2 to 0.05; measured 3.2e-4 against 8.5e-4), and by
+/// less than 1e-4 at Δt = 0.05. Its multiplier is force- and torque-free, only the first
+/// step (no multiplier history: the guess slips by 1) is solved, and the field's slip left
+/// at the constraint points stays below [`RIGID_LAG_SLIP`]. Stokes linearity: at half the
+/// shear rate ω/γ̇ is the same within 0.5 % (the stiff-cell issue's bound; measured 4.4e-4,
+/// the sphere turning half as far per step).
+#[test]
+fn lagged_correction_moves_the_body_as_the_solve_does() {
+    let settle = |correction: RigidCorrection, rate: Real, dt: Real| {
+        let mut s = shear(Setup {
+            correction,
+            rate,
+            ..Setup::base()
+        });
+        let (mut solves, mut slip) = (Vec::new(), 0.0 as Real);
+        let mut spin = Vec::new();
+        let (mut force, mut torque) = (0.0 as Real, 0.0 as Real);
+        for _ in 0..(5.0 / dt).round() as usize {
+            let st = s.solver.step(&mut s.state, dt).unwrap();
+            solves.push(st.rigid_fluid_solves);
+            if solves.len() > 1 {
+                slip = slip.max(st.rigid_residual);
+            }
+            spin.push(-velocity(&s).1.z / (0.5 * rate));
+            let ((f, t), lambda) = s.solver.rigid_load(0).expect("a rigid cell");
+            let a: Real = lambda.iter().map(|l| l.length()).sum();
+            force = force.max(f.length() / a);
+            torque = torque.max(t.length() / (s.body.radius() * a));
+        }
+        (mean_tail(&spin, 5), solves, slip, force.max(torque))
     };
-    let mut a = shear(setup);
-    for _ in 0..3 {
-        a.solver.step(&mut a.state, 0.1).unwrap();
+    let (solved, ..) = settle(RigidCorrection::Solve, 1.0, 0.2);
+    let (fine, ..) = settle(RigidCorrection::Solve, 1.0, 0.05);
+    let (lagged, solves, slip, balance) = settle(RigidCorrection::Lagged, 1.0, 0.2);
+    let (lagged_fine, ..) = settle(RigidCorrection::Lagged, 1.0, 0.05);
+    let (lag, time) = ((lagged - solved).abs(), (solved - fine).abs());
+    assert!(
+        lag < time,
+        "Δt = 0.2: lagged spin {lagged:.8} vs solved {solved:.8} ({lag:.1e}); the solved \
+         one's time error {time:.1e} (Δt = 0.05: {fine:.8})"
+    );
+    let rel = (lagged_fine / fine - 1.0).abs();
+    assert!(
+        rel <= 1e-4,
+        "Δt = 0.05: lagged spin {lagged_fine:.8} vs solved {fine:.8} ({rel:.1e})"
+    );
+    assert!(
+        solves[0] > 0 && solves[1..].iter().all(|&n| n == 0),
+        "linear fluid solves per step: {solves:?}"
+    );
+    assert!(slip <= RIGID_LAG_SLIP, "field slip {slip:.2e}");
+    assert!(
+        balance <= 1e-10,
+        "force/torque of the multiplier {balance:.1e}"
+    );
+    let (half, ..) = settle(RigidCorrection::Lagged, 0.5, 0.2);
+    assert!(
+        (half / lagged - 1.0).abs() <= 5e-3,
+        "ω/(γ̇/2) = {half:.8} at γ̇ = 0.5 vs {lagged:.8} at 1"
+    );
+}
+
+/// Where the lagged correction does not hold, the set-up is refused naming the key:
+/// - with Crank–Nicolson viscosity, which carries the field's lag to the next step with a
+///   factor → −1 at the grid scale, so that the lag does not decay;
+/// - with more than one cell: the other cells see the uncorrected field, and between rigid
+///   bodies the per-body dense solve is a block-Jacobi step over the bodies, one per time
+///   step, which converges slowly for close pairs. Measured with a scratch test of this
+///   commit: two free spheres (radius 1, 400 vertices) passing in shear in the 8³ box at
+///   24³, centres (∓1.6, ±0.5, 0), Δt = 0.2, 20 steps: their velocities 0.32 (of γ̇a)
+///   off the GMRES solve's (U = (1.19, −0.04, 0) against (0.99, −0.29, 0)), i.e. most of
+///   their interaction missed.
+#[test]
+fn lagged_correction_is_refused_where_it_does_not_hold() {
+    let build = |viscous: ViscousScheme, spheres: usize| {
+        let grid = Grid::new([16; 3], [8.0; 3], [-4.0; 3], [Topology::Periodic; 3]).unwrap();
+        let fluid = FluidSolver::new(
+            grid.clone(),
+            FluidBoundaries::no_slip(&grid),
+            FluidParams {
+                reynolds: 0.1,
+                viscous,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let mesh = generate::sphere(200, 1.0).unwrap();
+        let cells: Vec<Box<dyn CellMechanics>> = (0..spheres)
+            .map(|i| {
+                let c = Vec3::new(-2.0 + 4.0 * i as Real, 0.0, 0.0);
+                let x: Vec<Vec3> = mesh.vertices().iter().map(|v| *v + c).collect();
+                Box::new(RigidBody::new(&x, mesh.triangles().to_vec(), RigidMotion::FREE).unwrap())
+                    as Box<dyn CellMechanics>
+            })
+            .collect();
+        let params = CouplingParams {
+            kernel: Kernel::Peskin4,
+            density_ratio: 1.0,
+            rigid_correction: RigidCorrection::Lagged,
+            ..CouplingParams::dlm()
+        };
+        CoupledSolver::new(fluid, cells, params).map(|_| ())
+    };
+    assert!(build(ViscousScheme::BackwardEuler, 1).is_ok());
+    for (viscous, spheres, words) in [
+        (ViscousScheme::CrankNicolson, 1, "backward-euler"),
+        (ViscousScheme::BackwardEuler, 2, "one rigid cell"),
+    ] {
+        let msg = build(viscous, spheres).unwrap_err().to_string();
+        assert!(
+            msg.contains("coupling.rigid_correction") && msg.contains(words),
+            "{msg}"
+        );
     }
-    let mut b = shear(setup);
-    b.state = a.state.clone();
-    for _ in 0..2 {
-        a.solver.step(&mut a.state, 0.1).unwrap();
-        b.solver.step(&mut b.state, 0.1).unwrap();
-    }
-    assert!(a.state == b.state, "the restarted solver's state differs");
 }
 
 /// Positions that are not a rigid image of the shape are refused when the state is built.

@@ -35,7 +35,7 @@ use std::path::Path;
 
 use cellflow_core::coupling::{
     ActiveForcing, Contact, ContactParams, CouplingParams, CouplingScheme, FluidResponse, Kernel,
-    MembraneStep, Propulsion, PropulsionParams, RigidMotion, Transfer,
+    MembraneStep, Propulsion, PropulsionParams, RigidCorrection, RigidMotion, Transfer,
 };
 use cellflow_core::grid::{Grid, Topology};
 use cellflow_core::membrane::generate::{self, EvansFung};
@@ -92,6 +92,10 @@ pub struct CouplingSection {
     /// Constrain rigid cells over their volume too (default false: the surface only).
     #[serde(default)]
     pub rigid_interior: Option<bool>,
+    /// How the rigid constraint's correction reaches the fluid: `solve` (default) or
+    /// `lagged`.
+    #[serde(default)]
+    pub rigid_correction: Option<RigidCorrectionName>,
     /// The fluid's response inside the dlm solid solve: `mass` (default) or `full`.
     #[serde(default)]
     pub fluid_response: Option<ResponseName>,
@@ -109,6 +113,16 @@ pub enum MembraneStepName {
     BackwardEuler,
     /// BDF2, kernel at the end of the step (second order).
     Bdf2,
+}
+
+/// Names of the rigid constraint's correction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RigidCorrectionName {
+    /// GMRES with the fluid's linear response inside.
+    Solve,
+    /// The dense body-mobility solve alone, the field's share lagged to the next step.
+    Lagged,
 }
 
 /// Names of the fluid's response inside the dlm solid solve.
@@ -623,6 +637,12 @@ pub fn resolve_coupling(c: &CouplingSection, file: &str) -> Result<CouplingParam
     }
     if let Some(v) = c.rigid_interior {
         p.rigid_interior = v;
+    }
+    if let Some(r) = c.rigid_correction {
+        p.rigid_correction = match r {
+            RigidCorrectionName::Solve => RigidCorrection::Solve,
+            RigidCorrectionName::Lagged => RigidCorrection::Lagged,
+        };
     }
     if let Some(r) = c.fluid_response {
         p.fluid_response = match r {

@@ -893,6 +893,17 @@ fn resolve(
         time_scale: ts,
     };
     let coupling = crate::cells::resolve_coupling(&case.coupling, file)?;
+    if coupling.rigid_correction == cellflow_core::coupling::RigidCorrection::Lagged
+        && params.viscous != ViscousScheme::BackwardEuler
+    {
+        return Err(cerr(
+            file,
+            "coupling.rigid_correction",
+            "\"lagged\" needs fluid.viscous = \"backward-euler\" (Crank–Nicolson carries the lagged \
+             share of the correction to the next step with a factor → −1 at the grid scale, and \
+             the lag does not decay; docs/guide.md §5)",
+        ));
+    }
     let force_scale_n = density * uc * uc * lc * lc;
     let mut cells = crate::cells::resolve_cells(
         &case.cells,
@@ -953,6 +964,20 @@ fn resolve(
         }
         None => None,
     };
+    if coupling.rigid_correction == cellflow_core::coupling::RigidCorrection::Lagged
+        && !(cells.len() == 1 && cells[0].rigid.is_some())
+    {
+        return Err(cerr(
+            file,
+            "coupling.rigid_correction",
+            format!(
+                "\"lagged\" holds one rigid cell alone, got {} cells: other cells would see the \
+                 uncorrected field, and between rigid bodies the lag misses most of a close \
+                 pair's interaction (docs/guide.md §5); use \"solve\"",
+                cells.len()
+            ),
+        ));
+    }
     if cells
         .iter()
         .any(|c| c.bending == crate::cells::BendingName::LevelSet)
@@ -1344,6 +1369,12 @@ fn core_reference() -> Vec<(&'static str, &'static str, &'static str, &'static s
             "bool",
             "false",
             "rigid cells: constrain a lattice of points inside the body as well as its surface (at coupling.rigid_spacing), so the enclosed fluid moves rigidly by construction; it changes a thin body's flipping period by a few per cent at S/h ≈ 4, in the opposite sense to the surface-only constraint (docs/validation/rigid.md, \"Mechanisms\")",
+        ),
+        (
+            "coupling.rigid_correction",
+            "solve | lagged",
+            "solve",
+            "rigid cells: GMRES on the constraint with the fluid's linear response inside (the field ends each step rigid at the constraint points to coupling.rigid_tolerance; one linear fluid solve per iteration), or the body's motion from the dense body-mobility solve alone with the field's share of the correction lagged to the next step (no linear fluid solve; needs fluid.viscous = \"backward-euler\" and one rigid cell alone; a step whose guess slips by more than 25 % of the velocity, such as the first, is solved; the field then keeps the guess's slip, 0.7–0.8 % on the rigid platelet, 3 % in its first steps; docs/guide.md §5)",
         ),
         (
             "coupling.fluid_response",

@@ -304,7 +304,8 @@ fn stiff_membrane_with_the_cosine_kernel_is_warned_about() {
     assert!(w.contains("3.33e-3"), "{w}");
 }
 
-/// What a rigid cell cannot have is refused naming the key: elastic moduli, a prescribed
+/// What a rigid cell cannot have is refused naming the key: elastic moduli, the lagged
+/// correction with Crank–Nicolson viscosity or beside another cell, a prescribed
 /// motion with an axis left free, loads on a prescribed body, a prescribed velocity on a
 /// free body, motion on a membrane cell, propulsion; and a rigid cell overlapping a wall.
 #[test]
@@ -316,6 +317,22 @@ fn bad_rigid_cells_are_refused_naming_the_key() {
             vec!["cells.0.membrane.shear_modulus=\"5 uN/m\""],
             "cells[0].membrane",
             "no elastic moduli",
+        ),
+        (
+            vec!["fluid.viscous=\"crank-nicolson\""],
+            "coupling.rigid_correction",
+            "backward-euler",
+        ),
+        (
+            vec![
+                "packing.count=1",
+                "packing.model=\"rigid\"",
+                "packing.shape=\"sphere\"",
+                "packing.diameter=\"1 um\"",
+                "packing.vertices=100",
+            ],
+            "coupling.rigid_correction",
+            "one rigid cell alone",
         ),
         (
             vec![

@@ -683,6 +683,8 @@ pub fn rigid(quick: bool) -> Result<Report, String> {
         "box_um": BOX_UM,
         "kernel": "peskin4",
         "constraint_spacing_h": cellflow_core::coupling::CouplingParams::dlm().rigid_spacing,
+        "rigid_correction": "lagged (the case file's)",
+        "viscous": "backward-euler (the case file's)",
         "time_step": "CFL 0.32 at the walls (5e-6 s at 64³)",
     });
     let grids: Vec<usize> = if quick {
@@ -839,9 +841,73 @@ pub fn rigid(quick: bool) -> Result<Report, String> {
             rows: ladder_rows,
         });
     }
+    // The shipped case as it is (40³, 160 vertices; the lagged correction), and with the
+    // GMRES solve of the constraint (same viscosity; and with Crank–Nicolson, the case
+    // before the lagged correction).
+    let f = flip(Body::Oblate(0.47), 40, 160, SHEAR_RATE, false)?;
+    let solved_with = |viscous: &str| {
+        flip_with(
+            Body::Oblate(0.47),
+            40,
+            160,
+            SHEAR_RATE,
+            false,
+            &Variant {
+                overrides: vec![
+                    "coupling.rigid_correction=\"solve\"".into(),
+                    format!("fluid.viscous=\"{viscous}\""),
+                ],
+                ..Variant::default()
+            },
+        )
+    };
+    let solved = solved_with("backward-euler")?;
+    let solved_cn = solved_with("crank-nicolson")?;
+    report.check_rel(
+        "shipped case (40³, 160 vertices): half period, lagged correction vs GMRES solve",
+        f.half_period,
+        solved.half_period,
+        1e-3,
+    );
+    report.metric(
+        "shipped case: half period, GMRES solve with Crank–Nicolson viscosity vs lagged",
+        solved_cn.half_period / f.half_period - 1.0,
+        "-",
+    );
+    report.tables.push(Table {
+        title: "The constraint's correction: the shipped case (0.47 platelet, 40³, 160 vertices)"
+            .into(),
+        header: [
+            "correction",
+            "viscosity",
+            "T/2 (ms)",
+            "vs Jeffery",
+            "vs lagged",
+            "steps",
+            "wall (s)",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows: [
+            (&f, "lagged (shipped)", "backward Euler"),
+            (&solved, "GMRES solve", "backward Euler"),
+            (&solved_cn, "GMRES solve", "Crank–Nicolson"),
+        ]
+        .iter()
+        .map(|(g, c, v)| {
+            vec![
+                c.to_string(),
+                v.to_string(),
+                format!("{:.5}", g.half_period * 1e3),
+                format!("{:+.2} %", 100.0 * (g.half_period / g.jeffery - 1.0)),
+                format!("{:+.1e}", g.half_period / f.half_period - 1.0),
+                g.steps.to_string(),
+                format!("{:.1}", g.wall),
+            ]
+        })
+        .collect(),
+    });
     if quick {
-        // The shipped case as it is (40³, 160 vertices).
-        let f = flip(Body::Oblate(0.47), 40, 160, SHEAR_RATE, false)?;
         push_row(&mut table, &f);
         report.check_rel(
             "shipped case (40³, 160 vertices): half period vs Jeffery",
@@ -985,9 +1051,12 @@ pub fn rigid(quick: bool) -> Result<Report, String> {
     report.wall_seconds = start.elapsed().as_secs_f64();
     report.notes.push(NOTE_AFTER_RESULTS.into());
     report.notes.push(format!(
-        "Rigid cells move by the implicit rigid-body constraint (GMRES with the fluid's linear response \
-         inside, dense body-frame mobility preconditioner); Δt is set by the walls' CFL (0.32), not by a \
-         membrane stiffness. Wall time {:.0} s.",
+        "Rigid cells move by the implicit rigid-body constraint, as the case file ships it: the lagged \
+         correction (the body's motion and multiplier from the dense body-frame mobility solve, the \
+         field's share lagged to the next step, no linear fluid solve per step; backward-Euler \
+         viscosity), against the GMRES solve with the fluid's linear response inside in the table \
+         'The constraint's correction' (its 0.1 % bound was set after a scratch run had given 7e-6); \
+         Δt is set by the walls' CFL (0.32), not by a membrane stiffness. Wall time {:.0} s.",
         start.elapsed().as_secs_f64()
     ));
     Ok(report)

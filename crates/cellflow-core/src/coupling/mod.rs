@@ -38,6 +38,6 @@ pub use newton::{NewtonKrylov, NewtonOptions, NewtonStats};
 pub use rigid::{Pose, RigidBody, RigidMotion};
 pub use stepper::{
     CellState, CoupledSolver, CoupledState, CoupledStepStats, CouplingError, CouplingParams,
-    CouplingScheme, FluidResponse, MembraneStep,
+    CouplingScheme, FluidResponse, MembraneStep, RigidCorrection,
 };
 pub use transfer::{PlacementError, Stencils, Transfer};

@@ -85,7 +85,7 @@ use super::precond::StiffnessPreconditioner;
 use super::transfer::{PlacementError, Stencils, Transfer};
 use crate::error::{BuildError, SolveError};
 use crate::field::MacVector;
-use crate::fluid::stepper::{FluidSolver, FluidState, StepStats};
+use crate::fluid::stepper::{FluidSolver, FluidState, StepStats, ViscousScheme};
 use crate::grid::Topology;
 use crate::real::{Real, Vec3};
 
@@ -150,6 +150,44 @@ impl FluidResponse {
     }
 }
 
+/// How the rigid-body constraint's correction reaches the fluid (`stepper/rigid_constraint.rs`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum RigidCorrection {
+    /// GMRES on the coupled constraint with the fluid's linear response inside; the
+    /// velocity field ends the step rigid at the constraint points to the tolerance (one
+    /// linear fluid solve per iteration).
+    #[default]
+    Solve,
+    /// The body's motion and multiplier from one application of the dense body-mobility
+    /// solve to the slip of the guess `Λⁿ`; the field's share of the correction is left to
+    /// the next step's guess (no linear fluid solve). Needs backward-Euler viscosity and one
+    /// rigid cell alone; a step whose guess slips by more than [`RIGID_LAG_SLIP`] is solved.
+    Lagged,
+}
+
+/// The largest slip of the guess (relative to the constraint's velocity scale) at which the
+/// lagged correction is used: measured, the shipped rigid platelet's lagged guesses slip by
+/// 7e-3 … 3e-2 (`coupling.csv`) and a sphere turning 0.4 h per step by 7e-2
+/// (`tests/coupling_rigid.rs`), while the first step (no history) slips by 1 and the second
+/// of the sphere by 0.15; those above are solved.
+pub const RIGID_LAG_SLIP: Real = 0.25;
+
+impl RigidCorrection {
+    /// All corrections.
+    pub const ALL: [RigidCorrection; 2] = [RigidCorrection::Solve, RigidCorrection::Lagged];
+    /// Case-file name.
+    pub fn name(self) -> &'static str {
+        match self {
+            RigidCorrection::Solve => "solve",
+            RigidCorrection::Lagged => "lagged",
+        }
+    }
+    /// The correction of a case-file name.
+    pub fn from_name(s: &str) -> Option<RigidCorrection> {
+        RigidCorrection::ALL.into_iter().find(|c| c.name() == s)
+    }
+}
+
 /// The membrane's time discretisation inside the monolithic solid solve
 /// (`fluid_response = Full`; `stepper/monolithic.rs`):
 /// `X = Xⁿ + α(Xⁿ − Xⁿ⁻¹) + βΔt I(X_θ) u(X)`, `X_θ = Xⁿ + θ(X − Xⁿ)`.
@@ -210,6 +248,8 @@ pub struct CouplingParams {
     /// the surface encloses moves rigidly by construction (Glowinski's DLM over the body's
     /// volume) rather than only through the surface constraint's kernel.
     pub rigid_interior: bool,
+    /// How the rigid constraint's correction reaches the fluid.
+    pub rigid_correction: RigidCorrection,
     /// The fluid's response inside the solid solve of [`CouplingScheme::DlmIe`]
     /// ([`FluidResponse::Full`] is refused with the other schemes).
     pub fluid_response: FluidResponse,
@@ -247,6 +287,7 @@ impl CouplingParams {
             },
             rigid_spacing: 1.3,
             rigid_interior: false,
+            rigid_correction: RigidCorrection::Solve,
             fluid_response: FluidResponse::Mass,
             membrane_step: MembraneStep::BackwardEuler,
         }
@@ -592,6 +633,29 @@ impl CoupledSolver {
         params: CouplingParams,
     ) -> Result<CoupledSolver, BuildError> {
         params.validate()?;
+        if params.rigid_correction == RigidCorrection::Lagged
+            && fluid.params().viscous != ViscousScheme::BackwardEuler
+        {
+            return Err(BuildError::invalid(
+                "coupling.rigid_correction",
+                "\"lagged\" needs fluid.viscous = \"backward-euler\": Crank–Nicolson carries the \
+                 lagged share of the correction to the next step with factor −1 at the grid \
+                 scale, and the lag does not decay",
+            ));
+        }
+        if params.rigid_correction == RigidCorrection::Lagged
+            && !(cells.len() == 1 && cells[0].rigid().is_some())
+        {
+            return Err(BuildError::invalid(
+                "coupling.rigid_correction",
+                format!(
+                    "\"lagged\" holds one rigid cell alone, got {} cells: other cells would see \
+                     the uncorrected field, and between rigid bodies the lag misses most of a \
+                     close pair's interaction (tests/coupling_rigid.rs); use \"solve\"",
+                    cells.len()
+                ),
+            ));
+        }
         let grid = fluid.grid().clone();
         if grid.topology().contains(&Topology::Flat) {
             return Err(BuildError::invalid(
@@ -628,6 +692,7 @@ impl CoupledSolver {
             params.rigid,
             params.rigid_spacing,
             params.rigid_interior,
+            params.rigid_correction,
         );
         let monolithic = (params.fluid_response == FluidResponse::Full)
             .then(|| Monolithic::new(&grid, &work, &cells, params.membrane_step));

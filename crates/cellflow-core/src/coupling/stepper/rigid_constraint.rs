@@ -32,6 +32,28 @@
 //! needs one); otherwise GMRES ends on the true residual of its iterate and keeps that
 //! response; a guess within the tolerance costs no solve at all.
 //!
+//! **Lagged correction** ([`RigidCorrection::Lagged`]). GMRES's first iteration scales the
+//! preconditioned slip `P⁻¹r₀` by 0.998–1.0002 and removes 99.5–99.9 % of it on the rigid
+//! platelet (measured), so `P⁻¹r₀` alone gives the step's `ΔΛ` and `Y` as well as the
+//! iteration does; what the iteration's linear solve adds is the field's share
+//! `A S ΔΛ`. The lagged correction takes `z = z₀ + P⁻¹r₀` and leaves the field at `u*`:
+//! the next step's guess (`Λⁿ`, see below) spreads the corrected multiplier, and its slip
+//! holds what the field lacked. No linear fluid solve. Its error is the field's memory of
+//! the missing `δu = A S ΔΛ`: the next step's velocity keeps a factor `a_k` of each mode of
+//! it, `a_k = 1/(1 + νΔt k²)` for backward-Euler viscosity (for Crank–Nicolson
+//! `(1 − νΔtk²/2)/(1 + νΔtk²/2) → −1` at the grid scale). With the guess `Λ_g = Λⁿ` a mode's
+//! error obeys `d_{n+1} = a(d_n − d_{n−1})`, roots `|z|² = a < 1`: stable at every `a` of
+//! backward Euler and unstable at Crank–Nicolson's `a = −1` (refused when building); with the
+//! linear extrapolation it obeys `z³ = a(z − 1)²`, unstable for `a > ½` — the strain modes
+//! at the box scale (`a → 1`), measured: the slip grew ×1.3 per step — so the lagged mode
+//! keeps `Λⁿ`. The field ends the step with the slip its guess had (6.7e-3 … 7.9e-3 of the
+//! velocity scale on the shipped rigid platelet after its first steps, 3.2e-2 at most,
+//! reported as `rigid_residual`); the body's motion is
+//! that of the solved step: the 0.47 platelet's half period at 40³ and 64³ differs from the
+//! solved one by 7e-6 and 2e-6 relative, by 2e-5 and 1e-4 at 10× and 100× the Reynolds
+//! number (viscous memory 0.5 and 0.9 at the body scale); BENCHMARKS.md. A step whose guess
+//! slips by more than [`RIGID_LAG_SLIP`] (the first, with no history) is solved.
+//!
 //! **Preconditioner** (after Kallemov et al. 2016, §4): per body, the exact solve of the
 //! system above with `N` replaced by a dense approximation `Ñ` built once per shape and time
 //! step: the response of the grid to a unit point force at the domain centre `x_s`,
@@ -51,7 +73,7 @@ use glam::DMat3;
 use rayon::prelude::*;
 
 use super::mobility::GridResponse;
-use super::{CoupledState, CoupledStepStats, CouplingError, Work};
+use super::{CoupledState, CoupledStepStats, CouplingError, RigidCorrection, Work, RIGID_LAG_SLIP};
 use crate::coupling::cell::CellMechanics;
 use crate::coupling::gmres::{Gmres, GmresOptions};
 use crate::coupling::rigid::{Pose, RigidBody, RigidMotion};
@@ -139,6 +161,9 @@ pub(super) struct RigidConstraint {
     z: Vec<Real>,
     b: Vec<Real>,
     r0: Vec<Real>,
+    /// The lagged correction `P⁻¹ r₀`.
+    dz: Vec<Real>,
+    correction: RigidCorrection,
     response: GridResponse,
     /// The fluid responses `(δu, δp)` of GMRES's first [`KEPT`] operator applications
     /// (allocated at the first solve): the iterate's response is their combination.
@@ -172,6 +197,7 @@ impl RigidConstraint {
         options: GmresOptions,
         spacing: Real,
         interior: bool,
+        correction: RigidCorrection,
     ) -> Option<RigidConstraint> {
         let h = grid.h().iter().copied().fold(Real::INFINITY, Real::min);
         let mut entries = Vec::new();
@@ -258,6 +284,8 @@ impl RigidConstraint {
             z: vec![0.0; offset],
             b: vec![0.0; offset],
             r0: vec![0.0; offset],
+            dz: vec![0.0; offset],
+            correction,
             response: GridResponse::new(grid),
             kept: Vec::new(),
         })
@@ -309,7 +337,12 @@ impl RigidConstraint {
             } else if lp.len() != e.n || !(state.dt_prev > 0.0) {
                 e.guess.copy_from_slice(l);
             } else {
-                let r = dt / state.dt_prev;
+                // The lagged correction keeps `Λⁿ` (module docs: the linear extrapolation
+                // makes its lag unstable).
+                let r = match self.correction {
+                    RigidCorrection::Solve => dt / state.dt_prev,
+                    RigidCorrection::Lagged => 0.0,
+                };
                 for k in 0..e.n {
                     e.guess[k] = l[k] + r * (l[k] - lp[k]);
                 }
@@ -554,6 +587,9 @@ impl RigidConstraint {
             }
             self.z[q..q + 6].copy_from_slice(&y0a);
         }
+        if self.lagged(scale) {
+            return self.lagged_correction(cells, work, state, dt, scale, stats);
+        }
         if self.kept.is_empty() {
             let g = fluid.grid();
             self.kept = (0..KEPT)
@@ -645,30 +681,97 @@ impl RigidConstraint {
             fluid.prepare(&mut state.fluid);
         }
         stats.rigid_fluid_solves = solves;
-        for e in entries.iter_mut() {
-            let b = body(cells, e.cell);
-            let o = e.offset;
-            let (mut f, mut t) = (Vec3::ZERO, Vec3::ZERO);
-            for k in 0..e.n {
-                let l = e.guess[k] + Vec3::new(z[o + 3 * k], z[o + 3 * k + 1], z[o + 3 * k + 2]);
-                e.lambda[k] = l;
-                f += l;
-                t += e.arm[k].cross(l);
-            }
-            e.load = (f, t);
-            let w = &mut work[e.cell];
-            let nv = state.cells[e.cell].x.len();
-            let n = e.n;
-            w.size_step_buffers(nv);
-            // The cell's vertices carry no multiplier: it lives on the constraint points.
-            w.lambda_new.iter_mut().for_each(|v| *v = Vec3::ZERO);
-            let y = &z[o + 3 * n..o + 3 * n + 6];
-            let next =
-                e.pose
-                    .advanced(Vec3::new(y[0], y[1], y[2]), Vec3::new(y[3], y[4], y[5]), dt);
-            b.place(&next, &mut w.x_new);
-        }
+        finish(entries, cells, work, state, z, dt);
         Ok(())
+    }
+
+    /// Whether this step takes the lagged correction ([`RigidCorrection::Lagged`]): the
+    /// guess's slip `‖r₀‖` at most [`RIGID_LAG_SLIP`] of the tolerance's scale.
+    fn lagged(&self, scale: (Real, Real)) -> bool {
+        if self.correction != RigidCorrection::Lagged {
+            return false;
+        }
+        let norm = norm2(&self.b).max(scale.0.max(scale.1).sqrt());
+        norm > 0.0 && norm2(&self.r0) <= RIGID_LAG_SLIP * norm
+    }
+
+    /// The lagged correction: `z = z₀ + P⁻¹ r₀` (the dense body-mobility solve of the
+    /// preconditioner, no fluid solve), the field left as `u*`. `rigid_residual` is then
+    /// the slip the field keeps, `‖I u* − K Y‖` over the scale.
+    fn lagged_correction(
+        &mut self,
+        cells: &[Box<dyn CellMechanics>],
+        work: &mut [Work],
+        state: &mut CoupledState,
+        dt: Real,
+        scale: (Real, Real),
+        stats: &mut CoupledStepStats,
+    ) -> Result<(), CouplingError> {
+        let RigidConstraint {
+            entries,
+            shapes,
+            scratch,
+            pc_buf,
+            z,
+            b,
+            r0,
+            dz,
+            ..
+        } = self;
+        precondition(entries, shapes, pc_buf, r0, dz);
+        z.iter_mut().zip(dz.iter()).for_each(|(z, d)| *z += d);
+        let mut slip = 0.0;
+        for (e, sc) in entries.iter().zip(scratch.iter()) {
+            let y = &z[e.offset + 3 * e.n..e.offset + 3 * e.n + 6];
+            for k in 0..e.n {
+                slip += (sc.iu[k] - rigid_velocity(y, e.arm[k])).length_squared();
+            }
+        }
+        let norm = norm2(b).max(scale.0.max(scale.1).sqrt());
+        stats.rigid_iterations = 0;
+        stats.rigid_fluid_solves = 0;
+        stats.rigid_residual = if norm > 0.0 { slip.sqrt() / norm } else { 0.0 };
+        finish(entries, cells, work, state, z, dt);
+        Ok(())
+    }
+}
+
+fn norm2(v: &[Real]) -> Real {
+    v.iter().map(|x| x * x).sum::<Real>().sqrt()
+}
+
+/// Each rigid cell's `Λⁿ⁺¹ = Λ_g + ΔΛ`, its load, and `Xⁿ⁺¹` from the solved rigid velocity
+/// (read from `z`).
+fn finish(
+    entries: &mut [Entry],
+    cells: &[Box<dyn CellMechanics>],
+    work: &mut [Work],
+    state: &CoupledState,
+    z: &[Real],
+    dt: Real,
+) {
+    for e in entries.iter_mut() {
+        let b = body(cells, e.cell);
+        let o = e.offset;
+        let (mut f, mut t) = (Vec3::ZERO, Vec3::ZERO);
+        for k in 0..e.n {
+            let l = e.guess[k] + Vec3::new(z[o + 3 * k], z[o + 3 * k + 1], z[o + 3 * k + 2]);
+            e.lambda[k] = l;
+            f += l;
+            t += e.arm[k].cross(l);
+        }
+        e.load = (f, t);
+        let w = &mut work[e.cell];
+        let nv = state.cells[e.cell].x.len();
+        let n = e.n;
+        w.size_step_buffers(nv);
+        // The cell's vertices carry no multiplier: it lives on the constraint points.
+        w.lambda_new.iter_mut().for_each(|v| *v = Vec3::ZERO);
+        let y = &z[o + 3 * n..o + 3 * n + 6];
+        let next = e
+            .pose
+            .advanced(Vec3::new(y[0], y[1], y[2]), Vec3::new(y[3], y[4], y[5]), dt);
+        b.place(&next, &mut w.x_new);
     }
 }
 
