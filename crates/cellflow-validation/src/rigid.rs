@@ -367,8 +367,14 @@ pub fn sphere_shear_box(
     Ok((grid, fluid))
 }
 
-/// The settled ω/(γ̇/2) of a free rigid sphere in shear on `n`³ (module docs).
+/// The settled ω/(γ̇/2) of a free rigid sphere of radius 1 in shear on `n`³ (module docs).
 pub fn sphere_spin(n: usize) -> Result<f64, String> {
+    sphere_spin_of(n, 1.0)
+}
+
+/// [`sphere_spin`] for a sphere of radius `radius` (mesh edge ≈ 0.7 h, constraint points at
+/// the default spacing).
+pub fn sphere_spin_of(n: usize, radius: f64) -> Result<f64, String> {
     use cellflow_core::coupling::{
         CellMechanics, CoupledSolver, CouplingParams, Kernel, RigidBody, RigidMotion,
     };
@@ -377,8 +383,9 @@ pub fn sphere_spin(n: usize) -> Result<f64, String> {
     let e = |e: &dyn std::fmt::Display| e.to_string();
     let (grid, fluid) = sphere_shear_box(n, 1.0)?;
     let h = 8.0 / n as f64;
-    let vertices = (1.15 * 4.0 * std::f64::consts::PI / (0.7 * h).powi(2)).ceil() as usize;
-    let mesh = generate::sphere(vertices, 1.0).map_err(|x| e(&x))?;
+    let vertices =
+        (1.15 * 4.0 * std::f64::consts::PI * radius * radius / (0.7 * h).powi(2)).ceil() as usize;
+    let mesh = generate::sphere(vertices, radius).map_err(|x| e(&x))?;
     let body = RigidBody::new(
         mesh.vertices(),
         mesh.triangles().to_vec(),

@@ -33,7 +33,9 @@
 //! at any Ca at this Δt; Stokes linearity at Ca = 1e-4 (quick: 1e-3): ω/γ̇ at γ̇ = 1 and 0.5 (particle
 //! Reynolds numbers γ̇a²/ν = 0.1, 0.05) within 0.5 %. The soft end (Ca = 1e-1, 1e-2) is
 //! informative (a capsule that deforms need not spin like a sphere), and so is Ca = 1e-6's
-//! spin (40 steps: its cost per step is what is measured there). Nothing was tuned on these
+//! spin (40 steps: its cost per step is what is measured there). Hold-out (full run, set
+//! before any run of it): a capsule of radius 1.25 at Ca = 1e-4 against the rigid sphere of
+//! that radius on the same grid, within the same 1 %. Nothing was tuned on these
 //! runs: the mesh (300 vertices) and Δt were chosen on Ca = 3.3e-4 runs of
 //! `cases/capsule-shear.toml`, where 1000 vertices (edge 0.45 h) gave ω/(γ̇/2) 1.4 % below
 //! the rigid value and 300 vertices 0.4 % (that choice is stated in the report). The 120
@@ -77,6 +79,14 @@ const QUICK_STEPS: usize = 200;
 /// γ̇ = 1, and its steps (t = 3, as the main runs).
 const FLUID_DT: f64 = 0.05;
 const FLUID_STEPS: usize = 60;
+/// The hold-out (full run): a capsule of another size, radius 1.25 (confinement a/H = 0.31
+/// against 0.25), at Ca = 1e-4 with the main runs' mesh spacing (188 vertices: 120 × 1.25²),
+/// against the rigid sphere of that radius on the same grid. Set before any run of it;
+/// nothing was tuned on it.
+pub const HOLD_OUT_RADIUS: f64 = 1.25;
+const HOLD_OUT_VERTICES: usize = 188;
+const HOLD_OUT_CA: f64 = 1e-4;
+
 /// The time step of the capsule runs (`cases/capsule-shear.toml` at Re = 0.1): the
 /// stiffest capsules also run 40 steps of it (failure and cost only).
 const CASE_DT: f64 = 0.0025;
@@ -111,14 +121,16 @@ fn mechanism_table(
         CapsuleMesh {
             vertices: DENSE_VERTICES,
             relaxed: false,
+            ..MAIN_MESH
         },
         CapsuleMesh {
             vertices: DENSE_VERTICES,
             relaxed: true,
+            ..MAIN_MESH
         },
         CapsuleMesh {
-            vertices: VERTICES,
             relaxed: false,
+            ..MAIN_MESH
         },
         MAIN_MESH,
     ] {
@@ -192,6 +204,8 @@ pub struct CapsuleSpin {
 /// The capsule's mesh and start.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CapsuleMesh {
+    /// Radius `a` of the capsule (the hold-out: [`HOLD_OUT_RADIUS`]).
+    pub radius: f64,
     /// Vertices of the generated sphere.
     pub vertices: usize,
     /// Start from the membrane's discrete equilibrium (else from the generated mesh).
@@ -200,6 +214,7 @@ pub struct CapsuleMesh {
 
 /// The mesh of the report's main runs.
 pub const MAIN_MESH: CapsuleMesh = CapsuleMesh {
+    radius: RADIUS,
     vertices: VERTICES,
     relaxed: true,
 };
@@ -222,7 +237,7 @@ pub fn capsule_in_shear(
     let e = |e: &dyn std::fmt::Display| e.to_string();
     // The box of the rigid sphere it is compared with (µ = 1/Re = MU).
     let (grid, fluid) = crate::rigid::sphere_shear_box(n, gd)?;
-    let mesh = generate::sphere(shape.vertices, RADIUS).map_err(|x| e(&x))?;
+    let mesh = generate::sphere(shape.vertices, shape.radius).map_err(|x| e(&x))?;
     let p = MembraneParameters {
         shear_modulus: ks,
         bending_modulus: 0.02 * ks,
@@ -236,7 +251,7 @@ pub fn capsule_in_shear(
     if shape.relaxed {
         let opts = MinimiserOptions {
             force_tolerance: RELAX_FORCE,
-            initial_step: 1e-4 * RADIUS,
+            initial_step: 1e-4 * shape.radius,
             ..Default::default()
         };
         let load = vec![Vec3::ZERO; start_x.len()];
@@ -301,7 +316,7 @@ pub fn capsule_spin(
     let c = x.iter().copied().sum::<Vec3>() / x.len() as f64;
     let deformation = x
         .iter()
-        .map(|p| ((*p - c).length() / RADIUS - 1.0).abs())
+        .map(|p| ((*p - c).length() / shape.radius - 1.0).abs())
         .fold(0.0, f64::max);
     Ok(CapsuleSpin {
         spin: tail.iter().sum::<f64>() / tail.len().max(1) as f64,
@@ -445,6 +460,66 @@ pub fn stiff_capsule(quick: bool) -> Result<Report, String> {
             );
         }
     }
+    // The hold-out: another size (full run).
+    if !quick {
+        let shape = CapsuleMesh {
+            radius: HOLD_OUT_RADIUS,
+            vertices: HOLD_OUT_VERTICES,
+            relaxed: true,
+        };
+        let a = HOLD_OUT_RADIUS;
+        let ca = HOLD_OUT_CA;
+        let ks = MU * a / ca;
+        let rigid_a = crate::rigid::sphere_spin_of(n, a)?;
+        report.metric(
+            format!("hold-out: rigid sphere of radius {a}, {n}³: ω/(γ̇/2)"),
+            rigid_a,
+            "-",
+        );
+        let r = capsule_spin(n, ks, 1.0, dt, STEPS, shape);
+        report.check_ge(
+            format!("hold-out (radius {a}, Ca = {ca:.0e}): {STEPS} steps without a solver failure"),
+            r.is_ok() as u8 as f64,
+            1.0,
+        );
+        if let Ok(s) = &r {
+            report.check_rel(
+                format!(
+                    "hold-out (radius {a}, Ca = {ca:.0e}): ω/(γ̇/2) vs the rigid sphere of its radius on the same grid"
+                ),
+                s.spin,
+                rigid_a,
+                0.01,
+            );
+            report.tables.push(Table {
+                title: format!(
+                    "Hold-out: a capsule of radius {a} ({HOLD_OUT_VERTICES} vertices, relaxed start) at Ca = {ca:.0e}, {n}³, set before any run of it"
+                ),
+                header: [
+                    "radius",
+                    "k_s",
+                    "ω/(γ̇/2)",
+                    "rigid sphere of that radius",
+                    "vs rigid",
+                    "max |r − a|/a",
+                    "Krylov / step",
+                    "wall s / step",
+                ]
+                .map(String::from)
+                .to_vec(),
+                rows: vec![vec![
+                    format!("{a}"),
+                    format!("{ks:.3e}"),
+                    format!("{:.4}", s.spin),
+                    format!("{rigid_a:.4}"),
+                    format!("{:+.2} %", 100.0 * (s.spin / rigid_a - 1.0)),
+                    format!("{:.1e}", s.deformation),
+                    format!("{:.1}", s.krylov_per_step),
+                    format!("{:.3}", s.seconds_per_step),
+                ]],
+            });
+        }
+    }
     // Stokes linearity at a stiff point: ω/γ̇ at two shear rates, same k_s.
     let ks = MU * RADIUS / ca_lin;
     let lin = [
@@ -534,8 +609,8 @@ mod tests {
     #[test]
     fn stiff_capsule_first_step_starts_near_its_rigid_motion() {
         let shape = CapsuleMesh {
-            vertices: VERTICES,
             relaxed: false,
+            ..MAIN_MESH
         };
         let (mut solver, mut state, _) = capsule_in_shear(32, 1e6, 1.0, shape).unwrap();
         let st = solver.step(&mut state, DT).unwrap();
