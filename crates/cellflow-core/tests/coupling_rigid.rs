@@ -621,3 +621,50 @@ fn interior_constraint_points_leave_a_sphere_spin_unchanged() {
         r.torque
     );
 }
+
+/// The lagged correction's difference from the solve is a time-step error, first order and
+/// smaller than the solve's own: a free sphere 1.5 radii above the centre translates with
+/// the shear (≈ 0.5 h per step at Δt = 0.08); its settled velocity under the lagged
+/// correction differs from the solved one by 0.6 % at Δt = 0.08 and 0.12 % at 0.02
+/// (measured; ratio 4.9), while the solved velocity itself moves by 1.6 % between the two
+/// steps. Asserted: the lag's difference below the solve's own change, and falling ≥ 3× for
+/// 4× the step.
+#[test]
+fn lagged_correction_error_is_first_order_and_below_the_solves_own() {
+    let settle = |correction: RigidCorrection, dt: Real| {
+        let mut s = shear(Setup {
+            correction,
+            ..Setup::base()
+        });
+        let x: Vec<Vec3> = s.state.cells[0]
+            .x
+            .iter()
+            .map(|p| *p + Vec3::new(0.0, 1.5, 0.0))
+            .collect();
+        s.state = s
+            .solver
+            .initial_state(s.state.fluid.clone(), vec![x])
+            .unwrap();
+        let mut ux = Vec::new();
+        for _ in 0..(4.0 / dt).round() as usize {
+            s.solver.step(&mut s.state, dt).unwrap();
+            ux.push(velocity(&s).0.x);
+        }
+        mean_tail(&ux, (0.4 / dt).round() as usize)
+    };
+    let (coarse, fine) = (
+        settle(RigidCorrection::Solve, 0.08),
+        settle(RigidCorrection::Solve, 0.02),
+    );
+    let lag_coarse = (settle(RigidCorrection::Lagged, 0.08) - coarse).abs();
+    let lag_fine = (settle(RigidCorrection::Lagged, 0.02) - fine).abs();
+    let own = (coarse - fine).abs();
+    assert!(
+        lag_coarse < own && lag_fine < own,
+        "lag {lag_coarse:.2e} (Δt 0.08), {lag_fine:.2e} (0.02); the solve's own change {own:.2e}"
+    );
+    assert!(
+        lag_coarse >= 3.0 * lag_fine,
+        "lag {lag_coarse:.2e} at Δt = 0.08 vs {lag_fine:.2e} at 0.02: not first order"
+    );
+}

@@ -51,7 +51,10 @@
 //! reported as `rigid_residual`); the body's motion is
 //! that of the solved step: the 0.47 platelet's half period at 40³ and 64³ differs from the
 //! solved one by 7e-6 and 2e-6 relative, by 2e-5 and 1e-4 at 10× and 100× the Reynolds
-//! number (viscous memory 0.5 and 0.9 at the body scale); BENCHMARKS.md. A step whose guess
+//! number (viscous memory 0.5 and 0.9 at the body scale); BENCHMARKS.md. The difference is
+//! first order in Δt and below the solve's own time error (a sphere translating 0.5 h per
+//! step: 0.6 % against 1.6 %, `tests/coupling_rigid.rs`); walls are not in `Ñ`, so a body
+//! near one lags more (3.2 h from a wall: spin 0.27 %, velocity 1 %). A step whose guess
 //! slips by more than [`RIGID_LAG_SLIP`] (the first, with no history) is solved.
 //!
 //! **Preconditioner** (after Kallemov et al. 2016, §4): per body, the exact solve of the
