@@ -893,17 +893,6 @@ fn resolve(
         time_scale: ts,
     };
     let coupling = crate::cells::resolve_coupling(&case.coupling, file)?;
-    if coupling.rigid_correction == cellflow_core::coupling::RigidCorrection::Lagged
-        && params.viscous != ViscousScheme::BackwardEuler
-    {
-        return Err(cerr(
-            file,
-            "coupling.rigid_correction",
-            "\"lagged\" needs fluid.viscous = \"backward-euler\" (Crank–Nicolson carries the lagged \
-             share of the correction to the next step with a factor → −1 at the grid scale, and \
-             the lag does not decay; docs/guide.md §5)",
-        ));
-    }
     let force_scale_n = density * uc * uc * lc * lc;
     let mut cells = crate::cells::resolve_cells(
         &case.cells,
@@ -964,19 +953,12 @@ fn resolve(
         }
         None => None,
     };
-    if coupling.rigid_correction == cellflow_core::coupling::RigidCorrection::Lagged
-        && !(cells.len() == 1 && cells[0].rigid.is_some())
-    {
-        return Err(cerr(
-            file,
-            "coupling.rigid_correction",
-            format!(
-                "\"lagged\" holds one rigid cell alone, got {} cells: other cells would see the \
-                 uncorrected field, and between rigid bodies the lag misses most of a close \
-                 pair's interaction (docs/guide.md §5); use \"solve\"",
-                cells.len()
-            ),
-        ));
+    if let Some(why) = coupling.rigid_correction.refusal(
+        params.viscous,
+        cells.len(),
+        cells.first().is_some_and(|c| c.rigid.is_some()),
+    ) {
+        return Err(cerr(file, "coupling.rigid_correction", why));
     }
     if cells
         .iter()

@@ -169,10 +169,41 @@ pub enum RigidCorrection {
 /// lagged correction is used: measured, the shipped rigid platelet's lagged guesses slip by
 /// 7e-3 … 3e-2 (`coupling.csv`) and a sphere turning 0.4 h per step by 7e-2
 /// (`tests/coupling_rigid.rs`), while the first step (no history) slips by 1 and the second
-/// of the sphere by 0.15; those above are solved.
+/// of the sphere by 0.15; those above are solved. Chosen after those measurements: first
+/// 0.05, which solved every step of the sphere in shear.
 pub const RIGID_LAG_SLIP: Real = 0.25;
 
 impl RigidCorrection {
+    /// Why this correction cannot hold a set-up with `viscous` viscosity and `cells` cells
+    /// (the first rigid when `first_rigid`), or `None`. The lagged one needs backward-Euler
+    /// viscosity and one rigid cell alone (module docs of `stepper/rigid_constraint.rs`,
+    /// docs/guide.md §5); the case file's check and [`CoupledSolver::new`] both ask it.
+    pub fn refusal(
+        self,
+        viscous: ViscousScheme,
+        cells: usize,
+        first_rigid: bool,
+    ) -> Option<String> {
+        if self != RigidCorrection::Lagged {
+            return None;
+        }
+        if viscous != ViscousScheme::BackwardEuler {
+            return Some(
+                "\"lagged\" needs fluid.viscous = \"backward-euler\": Crank–Nicolson carries \
+                 the lagged share of the correction to the next step with a factor → −1 at the \
+                 grid scale, and the lag does not decay (docs/guide.md §5)"
+                    .into(),
+            );
+        }
+        if !(cells == 1 && first_rigid) {
+            return Some(format!(
+                "\"lagged\" holds one rigid cell alone, got {cells} cells: other cells would see \
+                 the uncorrected field, and between rigid bodies the lag misses most of a close \
+                 pair's interaction (docs/guide.md §5); use \"solve\""
+            ));
+        }
+        None
+    }
     /// All corrections.
     pub const ALL: [RigidCorrection; 2] = [RigidCorrection::Solve, RigidCorrection::Lagged];
     /// Case-file name.
@@ -633,28 +664,12 @@ impl CoupledSolver {
         params: CouplingParams,
     ) -> Result<CoupledSolver, BuildError> {
         params.validate()?;
-        if params.rigid_correction == RigidCorrection::Lagged
-            && fluid.params().viscous != ViscousScheme::BackwardEuler
-        {
-            return Err(BuildError::invalid(
-                "coupling.rigid_correction",
-                "\"lagged\" needs fluid.viscous = \"backward-euler\": Crank–Nicolson carries the \
-                 lagged share of the correction to the next step with factor −1 at the grid \
-                 scale, and the lag does not decay",
-            ));
-        }
-        if params.rigid_correction == RigidCorrection::Lagged
-            && !(cells.len() == 1 && cells[0].rigid().is_some())
-        {
-            return Err(BuildError::invalid(
-                "coupling.rigid_correction",
-                format!(
-                    "\"lagged\" holds one rigid cell alone, got {} cells: other cells would see \
-                     the uncorrected field, and between rigid bodies the lag misses most of a \
-                     close pair's interaction (tests/coupling_rigid.rs); use \"solve\"",
-                    cells.len()
-                ),
-            ));
+        if let Some(why) = params.rigid_correction.refusal(
+            fluid.params().viscous,
+            cells.len(),
+            cells.first().is_some_and(|c| c.rigid().is_some()),
+        ) {
+            return Err(BuildError::invalid("coupling.rigid_correction", why));
         }
         let grid = fluid.grid().clone();
         if grid.topology().contains(&Topology::Flat) {
