@@ -122,9 +122,10 @@ fn unstable_step_stops_with_diagnosis_dump_and_resumable_checkpoint() {
     let msg = text(&o);
     assert_eq!(o.status.code(), Some(3), "{msg}");
     // The explosion shows first as CFL > 2 at step 6 (CFL 0.22-0.23 for steps 1-3, then
-    // 0.39, 0.94, 2.6); the message names step, quantity, limit and the history.
+    // 0.40, 0.99, 2.86 with the default kernel, peskin4); the message names step, quantity,
+    // limit and the history.
     assert!(msg.contains("health check failed at step 6"), "{msg}");
-    assert!(msg.contains("cfl: CFL max|u| dt / h_min = 2.6"), "{msg}");
+    assert!(msg.contains("cfl: CFL max|u| dt / h_min = 2.86"), "{msg}");
     assert!(msg.contains("(limit 2.0000e0)"), "{msg}");
     assert!(
         msg.contains("after the previous steps, oldest first: [2.2500e-1"),

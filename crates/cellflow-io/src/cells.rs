@@ -153,9 +153,9 @@ pub enum SchemeName {
 #[serde(rename_all = "kebab-case")]
 pub enum KernelName {
     /// The paper's cosine kernel.
-    #[default]
     Cosine4,
-    /// Peskin's 4-point kernel.
+    /// Peskin's 4-point kernel (the default).
+    #[default]
     Peskin4,
     /// The 3-point kernel.
     Roma3,

@@ -1289,8 +1289,8 @@ fn core_reference() -> Vec<(&'static str, &'static str, &'static str, &'static s
         (
             "coupling.kernel",
             "cosine4 | peskin4 | roma3",
-            "cosine4",
-            "regularised delta kernel (cosine4 is the paper's)",
+            "peskin4",
+            "regularised delta kernel: peskin4 (Peskin 2002) has the first-moment condition; cosine4 is the paper's, which lacks it (`check` warns for stiff and rigid cells)",
         ),
         (
             "coupling.density_ratio",

@@ -262,8 +262,8 @@ fn capsule_shear_warning(sets: &[&str], needle: &str) -> Option<String> {
 /// A stiff membrane with the paper's cosine kernel is warned about, naming the cell and its
 /// capillary number: the shipped capsule (Re = 1, walls ±4 over 8 → γ̇ = 1, radius 1,
 /// k_s = 2: Ca = 0.5) is not; with k_s = 3000 and Re = 0.1 (Ca = 10/3000 = 3.3e-3, the
-/// stiff-cell issue's spin 0.975) it is, and not with peskin4; a Poiseuille body force
-/// counts as a shear.
+/// stiff-cell issue's spin 0.975) it is, and not with peskin4 (the default, or named); a
+/// Poiseuille body force counts as a shear.
 #[test]
 fn stiff_membrane_with_the_cosine_kernel_is_warned_about() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../cases/capsule-shear.toml");
@@ -283,19 +283,23 @@ fn stiff_membrane_with_the_cosine_kernel_is_warned_about() {
     let stiff = [
         "fluid.reynolds=0.1",
         "cells.0.membrane.shear_modulus=3000.0",
+        "coupling.kernel=\"cosine4\"",
     ];
     let w = warned(&stiff).expect("a warning");
     assert!(
         w.starts_with("cell 0:") && w.contains("3.33e-3") && w.contains("peskin4"),
         "{w}"
     );
-    let mut with_peskin = stiff.to_vec();
+    // The default kernel (peskin4) is not warned about, nor peskin4 named.
+    assert_eq!(warned(&stiff[..2]), None);
+    let mut with_peskin = stiff[..2].to_vec();
     with_peskin.push("coupling.kernel=\"peskin4\"");
     assert_eq!(warned(&with_peskin), None);
     // Walls at rest, a body force along x: Poiseuille wall shear |g| L Re / 2.
     let poiseuille = [
         "fluid.reynolds=0.1",
         "cells.0.membrane.shear_modulus=3000.0",
+        "coupling.kernel=\"cosine4\"",
         "walls.y_low=[0.0, 0.0, 0.0]",
         "walls.y_high=[0.0, 0.0, 0.0]",
         "fluid.body_force=[2.5, 0.0, 0.0]",

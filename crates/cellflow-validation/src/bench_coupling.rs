@@ -2,7 +2,8 @@
 //!
 //! 1. **Transfer**: locate + spread + interpolate of an Evans–Fung RBC mesh (1000, 10 000 and
 //!    100 000 vertices, scaled into the box) on an 80³ periodic × walls × periodic grid, with
-//!    the paper's cosine kernel, on the current rayon pool; best and median of `reps`.
+//!    each kernel (the paper's cosine kernel has a compact stencil path, the others store
+//!    their weights), on the current rayon pool; best and median of `reps`.
 //! 2. **Coupled step at the tank-treading size**: an 80³ shear channel (walls in y moving ±,
 //!    periodic x and z, box 20 µm, h = 0.25 µm), one 1000-vertex Evans–Fung RBC at the centre
 //!    with the default physical membrane (µ₀ = 6.3 µN/m, k_c = 2.4e-19 J, the paper's area
@@ -49,9 +50,12 @@ fn channel(n: usize, len: Real) -> Result<(Grid, FluidBoundaries), String> {
 /// The transfer table.
 pub fn bench_transfer(reps: usize) -> Result<Table, String> {
     let (grid, _) = channel(80, 1.0)?;
-    let t = Transfer::new(&grid, Kernel::Cosine4);
     let mut rows = Vec::new();
-    for &nv in &[1000usize, 10_000, 100_000] {
+    for (kernel, &nv) in Kernel::ALL
+        .into_iter()
+        .flat_map(|k| [1000usize, 10_000, 100_000].iter().map(move |n| (k, n)))
+    {
+        let t = Transfer::new(&grid, kernel);
         let mesh = generate::evans_fung_rbc(nv, EvansFung::default()).map_err(s)?;
         // Scale the 7.8 µm cell to 0.4 of the box and centre it.
         let x: Vec<Vec3> = mesh.vertices().iter().map(|v| *v * (0.4 / 7.82)).collect();
@@ -73,6 +77,7 @@ pub fn bench_transfer(reps: usize) -> Result<Table, String> {
         let best = times[0];
         let median = times[times.len() / 2];
         rows.push(vec![
+            kernel.name().to_string(),
             format!("{}", x.len()),
             format!("{:.3}", best * 1e3),
             format!("{:.3}", median * 1e3),
@@ -81,10 +86,11 @@ pub fn bench_transfer(reps: usize) -> Result<Table, String> {
     }
     Ok(Table {
         title: format!(
-            "Transfer: locate + spread + interpolate on 80³, cosine kernel, {} threads",
+            "Transfer: locate + spread + interpolate on 80³, {} threads",
             rayon::current_num_threads()
         ),
         header: vec![
+            "kernel".into(),
             "vertices".into(),
             "best ms".into(),
             "median ms".into(),

@@ -65,7 +65,7 @@ pub const SECOND_ASPECT_STIFFNESS: f64 = 4.0;
 /// Half period of the full run's finest grid (80³, 625 vertices; docs/validation/jeffery.json,
 /// "S2/S1 = 0.47, 80³: measured half period"), the reference of the quick run's
 /// resolution criterion.
-const FULL_HALF_PERIOD_80: f64 = 4.3303e-3;
+const FULL_HALF_PERIOD_80: f64 = 4.2434e-3;
 
 /// One run's set-up.
 #[derive(Debug, Clone, Copy)]
@@ -84,8 +84,8 @@ pub struct JefferyRun {
     pub box_um: f64,
     /// Which study of the full run the run belongs to.
     pub study: Study,
-    /// The delta kernel (`coupling.kernel`), `None` for the case file's (the paper's
-    /// cosine kernel).
+    /// The delta kernel (`coupling.kernel`), `None` for the case file's (the default,
+    /// Peskin's 4-point kernel).
     pub kernel: Option<Kernel>,
     /// Factor on the case file's shear and local-area moduli (1: the case's).
     pub stiffness: f64,
@@ -321,7 +321,7 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
         .chain(
             // The membrane alone refined at h = 0.3125 µm (edge ≈ 2h … h/2), with the
             // paper's cosine kernel and with Peskin's (the first-moment condition).
-            [None, Some(Kernel::Peskin4)]
+            [Some(Kernel::Cosine4), None]
                 .into_iter()
                 .flat_map(|kernel| {
                     [(50, 1.5e-6), (100, 1.5e-6), (200, 6e-7), (400, 2.5e-7)]
@@ -382,7 +382,7 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
                 j.aspect,
                 j.cells,
                 j.vertices,
-                j.kernel.unwrap_or(Kernel::Cosine4).name()
+                j.kernel.unwrap_or_default().name()
             )
         } else if j.box_um == 10.0 {
             format!("S2/S1 = {}, {}³", j.aspect, j.cells)
@@ -758,7 +758,7 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
             "Membrane resolution at a fixed grid (32³, h = 0.3125 µm, 10 µm box): refining \
              the membrane alone (mean edge ≈ {:.2} … {:.2} µm) moves the period away from \
              Jeffery's. Half-period excess with the paper's cosine kernel: {}; with Peskin's \
-             4-point kernel: {}. So at a fixed grid the immersed boundary does not converge to \
+             4-point kernel (the default): {}. So at a fixed grid the immersed boundary does not converge to \
              Jeffery's orbit as the membrane is refined: the denser the membrane, the thinner \
              the disc the flow sees. The resolution ladder above refines both together \
              (edge ≈ h), and its extrapolation to h → 0 is the convergence statement. The \
@@ -771,13 +771,13 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
              of {:.1} across the ladder.",
             edge(50),
             edge(400),
+            line(Some(Kernel::Cosine4)),
             line(None),
-            line(Some(Kernel::Peskin4)),
             coarsest,
+            turning(Some(Kernel::Cosine4)),
             turning(None),
-            turning(Some(Kernel::Peskin4)),
-            spread(Some(Kernel::Peskin4)),
-            spread(None)
+            spread(None),
+            spread(Some(Kernel::Cosine4))
         ));
     }
     report.notes.push(

@@ -27,9 +27,9 @@
 //! time discretisation of the membrane force (explicit at `Xⁿ` vs backward Euler at `Xⁿ⁺¹`),
 //! so their difference is a time-step error and must lie within the *resolution* error of the
 //! shipped grid, which the committed reports measure: tank-treading at γ̇ = 20 1/s, 40³ vs
-//! 60³ (docs/validation/tank-treading.md, table 'Resolution': f 5.523 vs 4.933 rad/s, θ̄
-//! 15.61° vs 16.40°), and the platelet's half period on the 40³ and 64³ rungs of the
-//! resolution ladder (docs/validation/jeffery.md: +11.4 % and +7.8 % of Jeffery's). These
+//! 60³ (docs/validation/tank-treading.md, table 'Resolution': f 5.504 vs 4.888 rad/s, θ̄
+//! 15.67° vs 16.47°), and the platelet's half period on the 40³ and 64³ rungs of the
+//! resolution ladder (docs/validation/jeffery.md: +8.8 % and +6.2 % of Jeffery's). These
 //! constants are inputs taken from those reports, not fitted here.
 
 use serde_json::json;
@@ -60,11 +60,11 @@ pub const IB: &[&str] = &["coupling.scheme=\"ib\""];
 
 /// Tank-treading resolution error at 40³ (docs/validation/tank-treading.md, 'Resolution',
 /// γ̇ = 20 1/s): relative change of f from 40³ to 60³, and of θ̄ in degrees.
-const TT_F_RESOLUTION: f64 = (5.523 - 4.933) / 4.933;
-const TT_THETA_RESOLUTION: f64 = 16.40 - 15.61;
+const TT_F_RESOLUTION: f64 = (5.504 - 4.888) / 4.888;
+const TT_THETA_RESOLUTION: f64 = 16.47 - 15.67;
 /// Platelet half-period resolution error at 40³ (docs/validation/jeffery.md, resolution
-/// ladder S2/S1 = 0.47: +11.4 % at 40³, +7.8 % at 64³ of Jeffery's), relative to the 40³ one.
-const PL_RESOLUTION: f64 = (11.4 - 7.8) / 111.4;
+/// ladder S2/S1 = 0.47: +8.8 % at 40³, +6.2 % at 64³ of Jeffery's), relative to the 40³ one.
+const PL_RESOLUTION: f64 = (8.8 - 6.2) / 108.8;
 
 /// The smallest triangle area over its initial one that `cellflow run`'s health check
 /// accepts by default (the initial mesh is the rest state in both cases).

@@ -49,7 +49,7 @@ const LENGTH: f64 = 20e-6;
 const LAMBDA_EXP: f64 = 10.0 / 35.0;
 /// f/γ̇ of the full run at γ̇ = 45 s⁻¹ (docs/validation/tank-treading.json), the reference
 /// of the quick run.
-const FULL_F_OVER_GD_45: f64 = 0.2521;
+const FULL_F_OVER_GD_45: f64 = 0.2517;
 
 /// Resolution and time step of one variant.
 #[derive(Debug, Clone, Copy)]

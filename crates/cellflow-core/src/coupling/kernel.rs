@@ -21,6 +21,23 @@
 //! `0.0215 h |F|` per node). The two Peskin kernels satisfy the first-moment condition
 //! exactly, so they interpolate linear fields exactly and conserve torque exactly. The tests
 //! in `tests/coupling_transfer.rs` measure all of these on random offsets.
+//!
+//! **Default: [`Kernel::Peskin4`].** The paper's kernel is kept as an option (`coupling.kernel
+//! = "cosine4"`), and `cellflow check` warns when it is used with rigid cells or a membrane
+//! stiffer than capillary number 2e-2. The reason is the torque error above. A stiff membrane's
+//! nodal forces are large and nearly cancel, so the shifted points of action leave a net
+//! torque that the fluid does not balance. Measured at the same grid and time step
+//! (`docs/guide.md` §5, `docs/validation/jeffery.md`):
+//! - a near-rigid capsule spins at 0.79–0.93 of γ̇/2 at Ca = 1.1e-3 with the cosine kernel and
+//!   at 0.99 with Peskin's;
+//! - at 3.3e-4 the DLM solve fails with the cosine kernel and runs with Peskin's;
+//! - the platelet's (T/2)·γ̇ differs by 3.5 % between its two shear rates with the cosine
+//!   kernel and by 1.3 % with Peskin's.
+//!
+//! Both kernels have the same support and Σφ², so a soft cell's result changes only within
+//! its resolution error (the tank-treading and stokes-coupling reports, regenerated under
+//! this default). The 3-point kernel is cheaper, but its hydrodynamic radius differs from the
+//! 4-point kernels' (`docs/validation/sedimentation.md`).
 
 use crate::real::Real;
 
@@ -28,9 +45,9 @@ use crate::real::Real;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum Kernel {
     /// The paper's cosine kernel, support 4h.
-    #[default]
     Cosine4,
-    /// Peskin's 4-point kernel, support 4h.
+    /// Peskin's 4-point kernel, support 4h (the default: see the module docs).
+    #[default]
     Peskin4,
     /// The 3-point kernel of Roma, Peskin & Berger, support 3h.
     Roma3,
@@ -126,6 +143,11 @@ impl Kernel {
             ];
             return first;
         }
+        if self == Kernel::Peskin4 {
+            // One square root gives all four weights (see `peskin_weights`).
+            *w = peskin_weights(s - first as Real - 1.0);
+            return first;
+        }
         for (m, wm) in w.iter_mut().enumerate() {
             *wm = if m < p {
                 self.phi(s - (first + m as i64) as Real)
@@ -176,6 +198,44 @@ pub(crate) fn cosine_weights(sn: Real, cs: Real, down: bool) -> [[Real; 4]; 2] {
             0.25 * (1.0 - csc),
             0.25 * (1.0 - snc),
         ],
+    ]
+}
+
+/// Peskin's 4-point kernel at `s` grid spacings: the first index of the face-aligned window,
+/// whether the centre-aligned window (at `s − ½`) starts one index lower, and the offsets
+/// `x = s − first − 1 ∈ [0, 1)` of the face- and centre-aligned windows (the compact form
+/// of a stencil; [`peskin_weights`] expands each).
+#[inline]
+pub(crate) fn peskin_phase(s: Real) -> (i64, bool, Real, Real) {
+    let first = (s - 2.0).floor() as i64 + 1;
+    let first_c = (s - 0.5 - 2.0).floor() as i64 + 1;
+    (
+        first,
+        first_c != first,
+        s - first as Real - 1.0,
+        s - 0.5 - first_c as Real - 1.0,
+    )
+}
+
+/// Peskin's 4-point weights at the points `first … first + 3` for the offset
+/// `x = s − first − 1 ∈ [0, 1)`: the points sit at `r = 1 + x, x, x − 1, x − 2`, and both
+/// branches of φ share `q = √(1 + 4x − 4x²)`:
+///
+/// ```text
+/// φ(1 + x) = (3 − 2x − q)/8,  φ(x) = (3 − 2x + q)/8,  φ(1 − x) = (1 + 2x + q)/8,  φ(2 − x) = (1 + 2x − q)/8
+/// ```
+///
+/// (they sum to one, and their first moment vanishes, for every `x`).
+#[inline(always)]
+pub(crate) fn peskin_weights(x: Real) -> [Real; 4] {
+    let q = (1.0 + 4.0 * x * (1.0 - x)).sqrt();
+    let a = 3.0 - 2.0 * x;
+    let b = 1.0 + 2.0 * x;
+    [
+        0.125 * (a - q),
+        0.125 * (a + q),
+        0.125 * (b + q),
+        0.125 * (b - q),
     ]
 }
 
@@ -231,6 +291,32 @@ mod tests {
                         w[m]
                     );
                 }
+            }
+        }
+    }
+    #[test]
+    fn peskin_phase_and_weights_equal_the_kernel_at_both_alignments() {
+        let k = Kernel::Peskin4;
+        for t in 0..=400 {
+            let s = -3.0 + t as Real / 40.0;
+            let (first, down, xf, xc) = peskin_phase(s);
+            for (align, (shift, start, x)) in [(0.0, first, xf), (0.5, first - i64::from(down), xc)]
+                .into_iter()
+                .enumerate()
+            {
+                assert!((0.0..1.0).contains(&x), "s={s} alignment {align}: x={x}");
+                let w = peskin_weights(x);
+                for (m, wm) in w.iter().enumerate() {
+                    let direct = k.phi(s - shift - (start + m as i64) as Real);
+                    assert!(
+                        (wm - direct).abs() <= 1e-15,
+                        "s={s} alignment {align} point {m}: {wm} vs {direct}"
+                    );
+                }
+                let moment: Real = (0..4)
+                    .map(|m| (s - shift - (start + m as i64) as Real) * w[m])
+                    .sum();
+                assert!(moment.abs() < 1e-14, "s={s} first moment {moment}");
             }
         }
     }

@@ -300,7 +300,8 @@ impl CouplingParams {
     pub fn dlm() -> Self {
         CouplingParams {
             scheme: CouplingScheme::DlmIe,
-            kernel: Kernel::Cosine4,
+            // Peskin's kernel, not the paper's cosine kernel: see `kernel`'s module docs.
+            kernel: Kernel::Peskin4,
             density_ratio: 1.18,
             volume_factor: 8.0 / 3.0,
             extrapolate: true,

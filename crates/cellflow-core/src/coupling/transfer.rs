@@ -31,11 +31,13 @@
 //!
 //! Data flow: [`Transfer::locate`] computes the weights of all vertices once into a
 //! [`Stencils`] buffer (reused, no allocation after the first call); [`Transfer::interpolate`]
-//! and [`Transfer::spread`] then use them. For the cosine kernel a vertex is stored compact,
+//! and [`Transfer::spread`] then use them. For the 4-point kernels a vertex is stored compact,
 //! 64 bytes (per axis the first index of the face-aligned window, whether the centre-aligned
-//! one starts a point lower, and `sin θ`, `cos θ` of the face-aligned phase; one `sin_cos`
-//! per axis gives both alignments, `kernel::cosine_phase`) and expanded to the 24
-//! weights and indices on use; the other kernels store them (288 bytes). Interpolation sums
+//! one starts a point lower, and two numbers: for the cosine kernel `sin θ`, `cos θ` of the
+//! face-aligned phase, one `sin_cos` per axis giving both alignments, `kernel::cosine_phase`;
+//! for Peskin's the two alignments' offsets, one square root each on use,
+//! `kernel::peskin_phase`) and expanded to the 24 weights and indices on use; the 3-point
+//! kernel stores them (288 bytes). Interpolation sums
 //! each stencil's 16 x-rows into four partial sums (4-wide arithmetic, an AVX2 instance
 //! chosen at run time: the same operations, the same bits), spreading writes a row whose
 //! four points are consecutive and weighted as one slice. Interpolation is a gather and parallelises over
@@ -55,7 +57,7 @@
 
 use rayon::prelude::*;
 
-use super::kernel::{cosine_phase, cosine_weights, Kernel};
+use super::kernel::{cosine_phase, cosine_weights, peskin_phase, peskin_weights, Kernel};
 use crate::field::{Field, MacVector};
 use crate::grid::{Grid, Location, Topology};
 use crate::real::has_avx2;
@@ -103,26 +105,28 @@ struct VertexStencil {
     weight: [[[Real; 4]; 2]; 3],
 }
 
-/// The weights of one vertex for [`Kernel::Cosine4`], compact (64 bytes instead of the
+/// The weights of one vertex for the 4-point kernels, compact (64 bytes instead of the
 /// 288 of a [`VertexStencil`]): per axis the first index of the face-aligned window
 /// (wrapped into `[0, n)` on a periodic axis, raw on a bounded one), whether the
-/// centre-aligned window starts one lower (bit `a` of `down`), and `(sin θ, cos θ)` of the
-/// face-aligned phase (see `kernel::cosine_phase`). Expanded on use by
-/// [`Transfer::expand`]: the stencil arrays are read once per interpolation and once per
-/// spreading, so their size is memory traffic.
+/// centre-aligned window starts one lower (bit `a` of `down`), and two numbers from which
+/// both alignments' weights follow: `(sin θ, cos θ)` of the face-aligned phase for
+/// [`Kernel::Cosine4`] (`kernel::cosine_phase`), the face- and centre-aligned offsets for
+/// [`Kernel::Peskin4`] (`kernel::peskin_phase`). Expanded on use by [`Transfer::expand`]:
+/// the stencil arrays are read once per interpolation and once per spreading, so their size
+/// is memory traffic.
 #[derive(Debug, Clone, Copy, Default)]
-struct CosineStencil {
+struct CompactStencil {
     first: [i32; 3],
     down: u8,
-    sin_cos: [[Real; 2]; 3],
+    phase: [[Real; 2]; 3],
 }
 
 /// The kernel weights of a set of vertices on one grid (see [`Transfer::locate`]): compact
-/// ones for the cosine kernel, full ones for the others (one of the two is used).
+/// ones for the 4-point kernels, full ones for the 3-point kernel (one of the two is used).
 #[derive(Debug, Clone, Default)]
 pub struct Stencils {
     v: Vec<VertexStencil>,
-    c: Vec<CosineStencil>,
+    c: Vec<CompactStencil>,
     /// Vertex order by slab, and the slab boundaries in it (spreading colours).
     order: Vec<u32>,
     slab_start: Vec<usize>,
@@ -244,20 +248,25 @@ impl Transfer {
         let o = self.grid.origin();
         let topo = self.grid.topology();
         let kernel = self.kernel;
-        if kernel == Kernel::Cosine4 {
+        if matches!(kernel, Kernel::Cosine4 | Kernel::Peskin4) {
             st.v.clear();
-            st.c.resize(x.len(), CosineStencil::default());
-            let fill = |p: &Vec3, cs: &mut CosineStencil| {
+            st.c.resize(x.len(), CompactStencil::default());
+            let fill = |p: &Vec3, cs: &mut CompactStencil| {
                 let pa = p.to_array();
                 cs.down = 0;
                 for a in 0..3 {
                     if topo[a] == Topology::Flat {
                         cs.first[a] = 0;
-                        cs.sin_cos[a] = [0.0, 1.0];
+                        cs.phase[a] = [0.0, 1.0];
                         continue;
                     }
-                    let (first, down, sn, cn) = cosine_phase((pa[a] - o[a]) / h[a]);
-                    cs.sin_cos[a] = [sn, cn];
+                    let s = (pa[a] - o[a]) / h[a];
+                    let (first, down, p0, p1) = if kernel == Kernel::Cosine4 {
+                        cosine_phase(s)
+                    } else {
+                        peskin_phase(s)
+                    };
+                    cs.phase[a] = [p0, p1];
                     if down {
                         cs.down |= 1 << a;
                     }
@@ -285,7 +294,7 @@ impl Transfer {
         Ok(())
     }
 
-    /// The full weights of every vertex (kernels other than the cosine one).
+    /// The full weights of every vertex (the 3-point kernel).
     fn locate_full(&self, x: &[Vec3], st: &mut Stencils) {
         let n = self.grid.n();
         let h = self.grid.h();
@@ -342,10 +351,11 @@ impl Transfer {
 
     /// The full stencil of a compact one: the cosine weights from `(sin θ, cos θ)`, the
     /// centre-aligned ones from the phase `θ ∓ π/4` (the formulas of
-    /// `kernel::cosine_weights`), and the indices wrapped (periodic) or clamped
-    /// (bounded, as [`Transfer::locate_full`]).
+    /// `kernel::cosine_weights`); Peskin's from the two offsets (`kernel::peskin_weights`,
+    /// one square root each); the indices wrapped (periodic) or clamped (bounded, as
+    /// [`Transfer::locate_full`]).
     #[inline(always)]
-    fn expand(&self, cs: &CosineStencil) -> VertexStencil {
+    fn expand(&self, cs: &CompactStencil) -> VertexStencil {
         let n = self.grid.n();
         let topo = self.grid.topology();
         let mut vs = VertexStencil::default();
@@ -354,9 +364,13 @@ impl Transfer {
                 vs.weight[a] = [[1.0, 0.0, 0.0, 0.0]; 2];
                 continue;
             }
-            let [sn, cn] = cs.sin_cos[a];
+            let [p0, p1] = cs.phase[a];
             let down = cs.down & (1 << a) != 0;
-            vs.weight[a] = cosine_weights(sn, cn, down);
+            vs.weight[a] = if self.kernel == Kernel::Cosine4 {
+                cosine_weights(p0, p1, down)
+            } else {
+                [peskin_weights(p0), peskin_weights(p1)]
+            };
             let na = n[a] as i32;
             let f0 = cs.first[a];
             if topo[a] == Topology::Periodic {
