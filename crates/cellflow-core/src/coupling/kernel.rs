@@ -159,6 +159,16 @@ impl Kernel {
     }
 }
 
+/// The first indices of a 4-point kernel's window at `s` grid spacings, face-aligned (at `s`)
+/// and centre-aligned (at `s − ½`), as [`Kernel::weights`] computes them.
+#[inline(always)]
+fn four_point_windows(s: Real) -> (i64, i64) {
+    (
+        (s - 2.0).floor() as i64 + 1,
+        (s - 0.5 - 2.0).floor() as i64 + 1,
+    )
+}
+
 /// The cosine kernel at `s` grid spacings: the first index of the face-aligned window, whether
 /// the centre-aligned window (at `s − ½`) starts one index lower, and `sin θ`, `cos θ` of the
 /// face-aligned phase `θ = π/2 (s − first)`. With [`cosine_weights`], one sine/cosine pair
@@ -168,8 +178,7 @@ impl Kernel {
 /// with two calls of [`Kernel::weights`] to rounding.
 #[inline]
 pub(crate) fn cosine_phase(s: Real) -> (i64, bool, Real, Real) {
-    let first = (s - 2.0).floor() as i64 + 1;
-    let first_c = (s - 0.5 - 2.0).floor() as i64 + 1;
+    let (first, first_c) = four_point_windows(s);
     let (sn, cs) = (std::f64::consts::FRAC_PI_2 * (s - first as Real)).sin_cos();
     (first, first_c != first, sn, cs)
 }
@@ -207,8 +216,7 @@ pub(crate) fn cosine_weights(sn: Real, cs: Real, down: bool) -> [[Real; 4]; 2] {
 /// of a stencil; [`peskin_weights`] expands each).
 #[inline]
 pub(crate) fn peskin_phase(s: Real) -> (i64, bool, Real, Real) {
-    let first = (s - 2.0).floor() as i64 + 1;
-    let first_c = (s - 0.5 - 2.0).floor() as i64 + 1;
+    let (first, first_c) = four_point_windows(s);
     (
         first,
         first_c != first,
