@@ -668,3 +668,25 @@ fn lagged_correction_error_is_first_order_and_below_the_solves_own() {
         "lag {lag_coarse:.2e} at Δt = 0.08 vs {lag_fine:.2e} at 0.02: not first order"
     );
 }
+
+/// A rigid cell that moves too far in one step is not told its membrane is too stiff (it
+/// has none): the message names the rigid keys (the shipped rigid platelet at
+/// `coupling.rigid_spacing = 1.2` used to fail with "the time step is too large for this
+/// membrane").
+#[test]
+fn rigid_displacement_failure_names_the_rigid_keys() {
+    use cellflow_core::coupling::CouplingError;
+    let e = |rigid| CouplingError::Displacement {
+        cell: 0,
+        rigid,
+        vertex: 7,
+        moved: 2.0,
+        limit: 1.5,
+    };
+    let rigid = e(true).to_string();
+    assert!(
+        rigid.contains("coupling.rigid_correction") && !rigid.contains("membrane"),
+        "{rigid}"
+    );
+    assert!(e(false).to_string().contains("this membrane"));
+}

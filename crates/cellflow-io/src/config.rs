@@ -1344,7 +1344,7 @@ fn core_reference() -> Vec<(&'static str, &'static str, &'static str, &'static s
             "coupling.rigid_spacing",
             "number ≥ 0",
             "1.3",
-            "smallest distance between a rigid cell's constraint points on its surface, in grid spacings (placed independently of the mesh's vertices; 0 = at the vertices); denser points hold thin bodies better but need more GMRES iterations, and below about 0.9 the constraint becomes singular (docs/guide.md §5)",
+            "smallest distance between a rigid cell's constraint points on its surface, in grid spacings (random sequential addition, independent of the mesh's vertices; 0 = at the vertices); a body only a few h thick is seen by the flow a few per cent larger or smaller as it changes (docs/validation/rigid.md, \"Mechanisms\"); denser points need more GMRES iterations, and below about 1.0 the constraint is nearly singular and the lagged correction departs from the solve by a few 1e-3 (docs/guide.md §5)",
         ),
         (
             "coupling.rigid_interior",

@@ -24,11 +24,18 @@
 //!
 //! **Mechanisms** (full run, informative): the prolate body at 40³ with one change at a
 //! time — Δt halved, 15 and 20 µm boxes at the same h (confinement, fitted as
-//! `e∞ + C/L³`), constraint spacing 1.0 / 1.6 / 2.0 h, the interior constrained too
+//! `e∞ + C/L³`), the body's centre h/2 off the grid, constraint spacing 1.0 / 1.25 /
+//! 1.35 / 1.6 / 2.0 h (1.25 and 1.35: the same density within ±8 %, a different random
+//! arrangement of the points — how much the arrangement alone moves the period), the interior constrained too
 //! (`coupling.rigid_interior`) — the same body at 80³ and 96³ beyond the ladder, and the
 //! prolate spheroid `(a_h, b_h)` whose axial and transverse drags equal the body's
 //! ([`prolate_drag`]: periodic box, Hasimoto's leading image correction) with Jeffery's half
 //! period for it: what the translational "hydrodynamic thickening" alone would predict.
+//!
+//! **The lagged correction at dense constraint points** (full run): the shipped case with
+//! its centre h/2 off the grid at spacings 0.9, 1.0, 1.2, 1.3 h, lagged against the GMRES
+//! solve (within 0.1 % from 1.0 h; at 0.9 h informative), the test of the preconditioner's
+//! regularisation floor (`stepper/rigid_constraint.rs`, "Regularisation").
 //!
 //! **Other points, none tuned on:** the 0.47 platelet at a fixed 32³ grid with 50 … 400
 //! vertices (the period may change by < 1 %: the constraint points, not the mesh, carry the
@@ -554,7 +561,19 @@ fn mechanisms(report: &mut Report, plot: &mut Plot) -> Result<(), String> {
                 ..Variant::default()
             },
         ),
+        (
+            "centre h/2 off the grid (x, y, z)".into(),
+            Variant {
+                overrides: vec![format!(
+                    "cells.0.center=[\"{0} um\", \"{0} um\", \"{0} um\"]",
+                    0.5 * BOX_UM / n as f64
+                )],
+                ..Variant::default()
+            },
+        ),
         ("constraint spacing 1.0 h".into(), spacing(1.0)),
+        ("constraint spacing 1.25 h".into(), spacing(1.25)),
+        ("constraint spacing 1.35 h".into(), spacing(1.35)),
         ("constraint spacing 1.6 h".into(), spacing(1.6)),
         ("constraint spacing 2.0 h".into(), spacing(2.0)),
         (
@@ -673,6 +692,94 @@ fn mechanisms(report: &mut Report, plot: &mut Plot) -> Result<(), String> {
         ]);
     }
     report.tables.push(table);
+    Ok(())
+}
+
+/// The shipped case (0.47 platelet, 40³, 160 vertices) with its centre h/2 off the grid
+/// in every direction and its constraint points at `spacing` (grid spacings), with the
+/// lagged correction (`solve = false`, the case file's) or the GMRES solve.
+pub fn dense_flip(spacing: f64, solve: bool) -> Result<Flip, String> {
+    let c = 0.5 * BOX_UM / 40.0;
+    let mut overrides = vec![
+        format!("coupling.rigid_spacing={spacing}"),
+        format!("cells.0.center=[\"{c} um\", \"{c} um\", \"{c} um\"]"),
+    ];
+    if solve {
+        overrides.push("coupling.rigid_correction=\"solve\"".into());
+    }
+    shipped_with(overrides)
+}
+
+/// The shipped case (0.47 platelet, 40³, 160 vertices, γ̇ = 2000 1/s) with `overrides`.
+fn shipped_with(overrides: Vec<String>) -> Result<Flip, String> {
+    flip_with(
+        Body::Oblate(0.47),
+        40,
+        160,
+        SHEAR_RATE,
+        false,
+        &Variant {
+            overrides,
+            ..Variant::default()
+        },
+    )
+}
+
+/// The lagged correction against the solve at constraint points denser than the default
+/// (`rigid_constraint.rs`, "Regularisation").
+fn dense_points(report: &mut Report) -> Result<(), String> {
+    let mut rows = Vec::new();
+    for spacing in [0.9, 1.0, 1.2, 1.3] {
+        let lagged = dense_flip(spacing, false)?;
+        let solved = dense_flip(spacing, true)?;
+        let name = format!(
+            "shipped case h/2 off the grid, constraint spacing {spacing} h: half period, lagged vs solve"
+        );
+        if spacing >= 1.0 {
+            report.check_rel(name, lagged.half_period, solved.half_period, 1e-3);
+        } else {
+            report.metric(name, lagged.half_period / solved.half_period - 1.0, "-");
+        }
+        rows.push(vec![
+            format!("{spacing}"),
+            format!(
+                "{:+.2} %",
+                100.0 * (solved.half_period / solved.jeffery - 1.0)
+            ),
+            format!(
+                "{:+.2} %",
+                100.0 * (lagged.half_period / lagged.jeffery - 1.0)
+            ),
+            format!("{:+.1e}", lagged.half_period / solved.half_period - 1.0),
+            format!("{:.4}", lagged.turning_shear),
+            format!("{:.1} / {:.1}", lagged.wall, solved.wall),
+        ]);
+    }
+    report.tables.push(Table {
+        title: "The lagged correction at dense constraint points (the shipped case, its centre h/2 off the grid)"
+            .into(),
+        header: [
+            "spacing (h)",
+            "T/2 vs Jeffery, solve",
+            "T/2 vs Jeffery, lagged",
+            "lagged vs solve",
+            "turning shear / γ̇, lagged",
+            "wall lagged / solve (s)",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows,
+    });
+    report.notes.push(
+        "The lagged correction at dense constraint points: before the preconditioner's \
+         regularisation floor (ε = 5e-2 of the self-mobility, rigid_constraint.rs \
+         'Regularisation') the shipped case blew up at spacing 1.2 h and 1.1 h (20–40 steps) \
+         and 0.9 h (7 steps), and a prolate body at 0.9 h turned at 0.973 γ̇; this table was \
+         added then, its 0.1 % bound the shipped case's own. Below 1.0 h it informs only: \
+         the constraint is nearly singular there and the lagged step differs from the solve \
+         by a few 1e-3."
+            .into(),
+    );
     Ok(())
 }
 
@@ -853,20 +960,10 @@ pub fn rigid(quick: bool) -> Result<Report, String> {
     // before the lagged correction).
     let f = flip(Body::Oblate(0.47), 40, 160, SHEAR_RATE, false)?;
     let solved_with = |viscous: &str| {
-        flip_with(
-            Body::Oblate(0.47),
-            40,
-            160,
-            SHEAR_RATE,
-            false,
-            &Variant {
-                overrides: vec![
-                    "coupling.rigid_correction=\"solve\"".into(),
-                    format!("fluid.viscous=\"{viscous}\""),
-                ],
-                ..Variant::default()
-            },
-        )
+        shipped_with(vec![
+            "coupling.rigid_correction=\"solve\"".into(),
+            format!("fluid.viscous=\"{viscous}\""),
+        ])
     };
     let solved = solved_with("backward-euler")?;
     let solved_cn = solved_with("crank-nicolson")?;
@@ -1053,6 +1150,7 @@ pub fn rigid(quick: bool) -> Result<Report, String> {
     }
     if !quick {
         mechanisms(&mut report, &mut plot)?;
+        dense_points(&mut report)?;
     }
     report.plots.push(plot);
     report.wall_seconds = start.elapsed().as_secs_f64();
@@ -1074,6 +1172,29 @@ mod tests {
     use super::*;
 
     /// The fit recovers y₀, p of an exact power law.
+    /// The lagged correction at constraint points denser than the default: the shipped
+    /// rigid platelet at `coupling.rigid_spacing = 1.2` with its centre h/2 off the grid
+    /// blew up within ~40 steps (a vertex moved 1.7 h in one step) before the
+    /// preconditioner's regularisation floor; now it flips, and its half period is the
+    /// GMRES solve's within 0.1 % (measured 3e-5 with 318 vertices).
+    #[test]
+    fn lagged_correction_is_stable_at_dense_constraint_points() {
+        let lagged = dense_flip(1.2, false).unwrap();
+        let solved = dense_flip(1.2, true).unwrap();
+        let rel = lagged.half_period / solved.half_period - 1.0;
+        assert!(
+            rel.abs() <= 1e-3,
+            "half period lagged {:.6e} vs solved {:.6e} ({rel:+.1e})",
+            lagged.half_period,
+            solved.half_period
+        );
+        assert!(
+            (lagged.turning_shear - 1.0).abs() <= 0.01,
+            "{}",
+            lagged.turning_shear
+        );
+    }
+
     #[test]
     fn power_extrapolation_recovers_a_power_law() {
         let h = [0.3, 0.25, 0.2, 0.15, 0.1];

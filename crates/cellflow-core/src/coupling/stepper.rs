@@ -487,6 +487,17 @@ pub struct CoupledStepStats {
     pub rigid_seconds: Real,
 }
 
+/// What a too-large step of a vertex says of its cell: a membrane's explicit stiffness
+/// limit, or a rigid cell's constraint.
+fn displacement_cause(rigid: &bool) -> &'static str {
+    if *rigid {
+        "a rigid cell moves as its constraint solves: look at coupling.rigid_correction \
+         (\"solve\" holds at any time step) and coupling.rigid_spacing (docs/guide.md §5)"
+    } else {
+        "the time step is too large for this membrane"
+    }
+}
+
 /// Why a coupled step failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CouplingError {
@@ -515,12 +526,14 @@ pub enum CouplingError {
     },
     /// A vertex moved too far in one step.
     #[error(
-        "cell {cell}, vertex {vertex}: moved {moved:.3} grid spacings in one step (limit {limit}); \
-         the time step is too large for this membrane"
+        "cell {cell}, vertex {vertex}: moved {moved:.3} grid spacings in one step (limit {limit}); {}",
+        displacement_cause(.rigid)
     )]
     Displacement {
         /// Cell index.
         cell: usize,
+        /// Whether the cell is rigid (its motion is the constraint's, not a membrane's).
+        rigid: bool,
         /// Vertex index.
         vertex: usize,
         /// Displacement in grid spacings.

@@ -49,9 +49,10 @@
 //! keeps `Λⁿ`. The field ends the step with the slip its guess had (6.7e-3 … 7.9e-3 of the
 //! velocity scale on the shipped rigid platelet after its first steps, 3.2e-2 at most,
 //! reported as `rigid_residual`); the body's motion is
-//! that of the solved step: the 0.47 platelet's half period at 40³ and 64³ differs from the
-//! solved one by 7e-6 and 2e-6 relative, by 2e-5 and 1e-4 at 10× and 100× the Reynolds
-//! number (viscous memory 0.5 and 0.9 at the body scale); BENCHMARKS.md. The difference is
+//! that of the solved step: the 0.47 platelet's half period at 40³ differs from the solved
+//! one by 4e-5 relative (`cellflow validate rigid`; before the regularisation floor below,
+//! 7e-6 at 40³ and 2e-6 at 64³, and 2e-5 and 1e-4 at 10× and 100× the Reynolds number,
+//! viscous memory 0.5 and 0.9 at the body scale; BENCHMARKS.md). The difference is
 //! first order in Δt and below the solve's own time error (a sphere translating 0.5 h per
 //! step: 0.6 % against 1.6 %, `tests/coupling_rigid.rs`); walls are not in `Ñ`, so a body
 //! near one lags more (3.2 h from a wall: spin 0.27 %, velocity 1 %). A step whose guess
@@ -69,6 +70,25 @@
 //! `Ñ` depends only on the grid, kernel, time step and shape, and the initial guess
 //! `(Λ_g, Yⁿ)` only on the state, so a restart rebuilds the same solve (restarts stay
 //! bit-identical).
+//!
+//! **Regularisation.** `Ñ` is factored as `Ñ + ε n₀ I` with `ε =` [`REGULARISATION`]
+//! (5 × 10⁻²). Constraint points closer than the kernel's width make `Ñ` nearly singular
+//! (its smallest eigenvalues → 0 as the spacing falls below ~1.3 h), and in those modes
+//! the grid's true response `N` at the body's position differs from `Ñ` (built at the
+//! domain centre; the kernel's dependence on a point's offset from the grid, a few per cent
+//! of `n₀`) by far more than `Ñ` itself: a mode with eigenvalues `λ` of `N` and `λ̃` of `Ñ`
+//! is corrected by `μ = λ / λ̃` of what it needs. GMRES absorbs any `μ`; the lagged
+//! correction, which applies `P⁻¹` once per step and lets the field carry the rest, does
+//! not: a mode with `μ > 2` overshoots by more than it corrects and grows every step.
+//! Measured (this commit, the shipped rigid platelet at 40³, Δt = 1e-5 s): unregularised,
+//! `coupling.rigid_spacing = 1.2` and `1.1` blew up in 20–40 steps (CFL 0.39 → 2 at
+//! ×2 a step), `0.9` in 7. With the floor, `μ = λ/(λ̃ + ε n₀) ≤ 1 + δ/ε` for a mismatch
+//! `|λ − λ̃| ≤ δ n₀`, below 2 for `δ < ε`; the lagged half period at 0.9–1.3 h then agrees
+//! with the solve's to 0.2 % or better (`docs/validation/rigid.md`, "The lagged
+//! correction at dense constraint points"; `ε = 2e-2` held as well, `1e-2` did not at
+//! 0.9 h). At the default 1.3 h the floor moves the half period by < 1e-5 relative, and
+//! the solve's GMRES takes about as many iterations (the shipped case solved, 100 steps:
+//! 1.10 a step against 1.04 unregularised; 1.36 against 1.32 at 1.0 h).
 
 use faer::linalg::solvers::Solve;
 use faer::{Mat, MatMut, Side};
@@ -86,6 +106,11 @@ use crate::field::{Field, MacVector};
 use crate::fluid::stepper::FluidSolver;
 use crate::grid::Center;
 use crate::real::{Real, Vec3};
+
+/// The floor of the preconditioner's regularisation, `Ñ + ε n₀ I`, as a fraction of the
+/// mean self-mobility `n₀` (module docs, "Regularisation"). Raised ×100 while the
+/// Cholesky factorisation fails, up to 1.
+pub const REGULARISATION: Real = 5e-2;
 
 /// One rigid cell in the stacked system.
 #[derive(Debug)]
@@ -453,7 +478,7 @@ impl RigidConstraint {
                     "rigid preconditioner: vertex self-mobility {n0:.3e} is not positive"
                 )));
             }
-            let mut eps = 1e-10;
+            let mut eps = REGULARISATION;
             let llt = loop {
                 let mut a = nm.clone();
                 for p in 0..m {
@@ -461,7 +486,7 @@ impl RigidConstraint {
                 }
                 match a.llt(Side::Lower) {
                     Ok(f) => break f,
-                    Err(_) if eps < 1e-2 => eps *= 100.0,
+                    Err(_) if eps < 1.0 => eps *= 100.0,
                     Err(_) => {
                         return Err(CouplingError::State(
                             "rigid preconditioner: the dense mobility is not positive definite"

@@ -550,6 +550,7 @@ impl CoupledSolver {
                 return Err(if d.is_finite() {
                     CouplingError::Displacement {
                         cell: c,
+                        rigid: self.cells[c].rigid().is_some(),
                         vertex: k,
                         moved: d,
                         limit: self.params.max_displacement,
