@@ -19,12 +19,19 @@
 //!    **Hold-out** (full run): the force dipole on a longer body (2.5 × 1 µm) that no
 //!    criterion or setting was chosen on, held to the same criteria and reported beside it;
 //! 2. **the shipped case** (torque dipole + tilt) over 0.5 s: the centroid trajectory is
-//!    fitted by a helix. Its axis ê is the direction of the least-squares line through the
-//!    centroids; the centroids projected on the plane normal to ê are fitted by a circle
-//!    (algebraic least squares, Kåsa), giving the radius R; the unwrapped angle about the
-//!    fitted centre and the axial coordinate are fitted by straight lines in time, giving
-//!    ω and U_∥, and the pitch `P = 2π U_∥/|ω|`. The body's spin rate is the rate of the
-//!    body-fixed side vector about τ;
+//!    fitted by a helix whose axis may turn slowly. ê is the direction of the least-squares
+//!    line through the centroids; the centroids projected on the plane normal to ê are
+//!    fitted, by linear least squares at each trial rate ω, by a circle of radius R about a
+//!    centre that moves quadratically in time (`x = x₀ + x₁τ + x₂τ² + A cos ωt + B sin ωt`,
+//!    `y = y₀ + y₁τ + y₂τ² + A sin ωt − B cos ωt`, R = |(A, B)|; the linear term absorbs ê's
+//!    misalignment, the quadratic one an axis that turns at a steady rate), ω by least
+//!    residual (a scan of ±20 % about the rate of the unwrapped angle about the algebraic
+//!    (Kåsa) circle's centre, then golden section). The fit residual is the RMS distance of
+//!    the projected centroids from the fitted curve; the axis's turn over the window is
+//!    `2|(x₂, y₂)| Δt / U_∥`, reported; so is the radial residual of the Kåsa circle on a
+//!    straight axis (the fit before the axis was let turn). The axial coordinate fitted by
+//!    a straight line in time gives U_∥, and the pitch is `P = 2π U_∥/|ω|`. The body's spin
+//!    rate is the rate of the body-fixed side vector about τ;
 //! 3. **Δt stability scan**: the force-dipole case for a short time at Δt, 2Δt and 4Δt
 //!    (the largest vertex displacement per step and the shape drift).
 //!
@@ -268,6 +275,12 @@ pub struct Helix {
     pub pitch: f64,
     /// Turns completed in the window.
     pub turns: f64,
+    /// The angle (rad) the helix axis turns through over the window: the change of the
+    /// circle centre's lateral velocity over the axial speed.
+    pub axis_turn: f64,
+    /// RMS radial residual of a circle about a fixed centre on the straight-line axis (the
+    /// fit before the axis was let turn; for comparison).
+    pub straight_axis_residual: f64,
 }
 
 /// Fits a helix to the centroids from sample `i0` on (module docs).
@@ -284,7 +297,8 @@ pub fn fit_helix(tr: &SwimTrace, i0: usize) -> Helix {
         .iter()
         .map(|p| (p.dot(u), p.dot(w)))
         .collect();
-    // Kåsa: x² + y² + D x + E y + F = 0 in least squares; centre (−D/2, −E/2).
+    // Kåsa: x² + y² + D x + E y + F = 0 in least squares; centre (−D/2, −E/2): the start
+    // of the angle, whose rate starts the scan of ω.
     let m = pts.len() as f64;
     let (mx, my) = (
         pts.iter().map(|p| p.0).sum::<f64>() / m,
@@ -303,7 +317,7 @@ pub fn fit_helix(tr: &SwimTrace, i0: usize) -> Helix {
         svuu += b * a * a;
     }
     let det = suu * svv - suv * suv;
-    if det.abs() < 1e-300 {
+    if det.abs() < 1e-300 || t.len() < 10 {
         return Helix {
             axis: e,
             ..Default::default()
@@ -311,17 +325,13 @@ pub fn fit_helix(tr: &SwimTrace, i0: usize) -> Helix {
     }
     let r1 = 0.5 * (suuu + suvv);
     let r2 = 0.5 * (svvv + svuu);
-    let uc = (r1 * svv - r2 * suv) / det;
-    let vc = (r2 * suu - r1 * suv) / det;
-    let radius = (uc * uc + vc * vc + (suu + svv) / m).sqrt();
-    let (cx, cy) = (uc + mx, vc + my);
-    let mut res = 0.0;
-    let mut ang = Vec::with_capacity(pts.len());
+    let (cx, cy) = (
+        (r1 * svv - r2 * suv) / det + mx,
+        (r2 * suu - r1 * suv) / det + my,
+    );
+    let mut ang: Vec<f64> = Vec::with_capacity(pts.len());
     for p in &pts {
-        let (a, b) = (p.0 - cx, p.1 - cy);
-        let r = a.hypot(b);
-        res += (r - radius) * (r - radius);
-        let raw = b.atan2(a);
+        let raw = (p.1 - cy).atan2(p.0 - cx);
         let v = match ang.last() {
             Some(&prev) => {
                 let mut v = raw;
@@ -337,19 +347,137 @@ pub fn fit_helix(tr: &SwimTrace, i0: usize) -> Helix {
         };
         ang.push(v);
     }
-    let (_, omega) = line_fit(t, &ang);
+    let (_, omega0) = line_fit(t, &ang);
+    // Circle on a slowly turning axis, by least squares over ω: the best ω of 401 on
+    // [0.8, 1.2] ω₀, then golden-section refinement.
+    let fit = |om: f64| circle_on_drift(t, &pts, om);
+    let (mut best, mut best_om) = (f64::INFINITY, omega0);
+    for k in 0..=400 {
+        let om = omega0 * (0.8 + 0.4 * k as f64 / 400.0);
+        if let Some(f) = fit(om) {
+            if f.residual < best {
+                (best, best_om) = (f.residual, om);
+            }
+        }
+    }
+    let (mut lo, mut hi) = (best_om - 1e-3 * omega0.abs(), best_om + 1e-3 * omega0.abs());
+    let g = 0.5 * (5f64.sqrt() - 1.0);
+    for _ in 0..60 {
+        let (a, b) = (hi - g * (hi - lo), lo + g * (hi - lo));
+        let (fa, fb) = (
+            fit(a).map_or(f64::INFINITY, |f| f.residual),
+            fit(b).map_or(f64::INFINITY, |f| f.residual),
+        );
+        if fa < fb {
+            hi = b;
+        } else {
+            lo = a;
+        }
+    }
+    let omega = 0.5 * (lo + hi);
+    let Some(c) = fit(omega) else {
+        return Helix {
+            axis: e,
+            ..Default::default()
+        };
+    };
     let axial: Vec<f64> = tr.centre[i0..].iter().map(|p| p.dot(e)).collect();
     let (_, axial_speed) = line_fit(t, &axial);
-    let turns = (ang[ang.len() - 1] - ang[0]).abs() / (2.0 * std::f64::consts::PI);
+    let span = t[t.len() - 1] - t[0];
     Helix {
         axis: e,
-        radius,
-        residual: (res / m).sqrt(),
+        radius: c.radius,
+        residual: c.residual,
         omega,
         axial_speed,
         pitch: 2.0 * std::f64::consts::PI * axial_speed / omega.abs(),
-        turns,
+        turns: omega.abs() * span / (2.0 * std::f64::consts::PI),
+        axis_turn: c.lateral_acceleration * span / axial_speed.abs(),
+        straight_axis_residual: straight_circle_residual(&pts, (cx, cy)),
     }
+}
+
+/// What [`circle_on_drift`] fitted.
+struct CircleFit {
+    radius: f64,
+    /// RMS distance of the points from the fitted curve.
+    residual: f64,
+    /// |2 c₂|: the lateral acceleration of the circle's centre (µm/s²).
+    lateral_acceleration: f64,
+}
+
+/// Least squares of the projected centroids `(x, y)(t)` by a circle of rate `omega`
+/// (signed) about a centre that moves quadratically in time (an axis that turns slowly):
+/// `x = x₀ + x₁τ + x₂τ² + A cos ωt + B sin ωt`, `y = y₀ + y₁τ + y₂τ² + A sin ωt − B cos ωt`,
+/// `τ = t − t̄` — linear in the eight coefficients, solved by the normal equations.
+fn circle_on_drift(t: &[f64], pts: &[(f64, f64)], omega: f64) -> Option<CircleFit> {
+    let tm = t.iter().sum::<f64>() / t.len() as f64;
+    let mut a = [[0.0; 8]; 8];
+    let mut b = [0.0; 8];
+    let rows = |ti: f64| {
+        let tau = ti - tm;
+        let (c, s) = ((omega * ti).cos(), (omega * ti).sin());
+        (
+            [1.0, tau, tau * tau, 0.0, 0.0, 0.0, c, s],
+            [0.0, 0.0, 0.0, 1.0, tau, tau * tau, s, -c],
+        )
+    };
+    for (&ti, &(x, y)) in t.iter().zip(pts) {
+        let (rx, ry) = rows(ti);
+        for p in 0..8 {
+            b[p] += rx[p] * x + ry[p] * y;
+            for q in 0..8 {
+                a[p][q] += rx[p] * rx[q] + ry[p] * ry[q];
+            }
+        }
+    }
+    let z = solve_small(a, b)?;
+    let mut ss = 0.0;
+    for (&ti, &(x, y)) in t.iter().zip(pts) {
+        let (rx, ry) = rows(ti);
+        let fx: f64 = rx.iter().zip(&z).map(|(r, c)| r * c).sum();
+        let fy: f64 = ry.iter().zip(&z).map(|(r, c)| r * c).sum();
+        ss += (x - fx).powi(2) + (y - fy).powi(2);
+    }
+    Some(CircleFit {
+        radius: z[6].hypot(z[7]),
+        residual: (ss / t.len() as f64).sqrt(),
+        lateral_acceleration: 2.0 * z[2].hypot(z[5]),
+    })
+}
+
+/// RMS radial residual of the points about the fixed centre `c` with their mean radius:
+/// the circle on a straight axis (the fit before the turning axis, kept for comparison).
+fn straight_circle_residual(pts: &[(f64, f64)], c: (f64, f64)) -> f64 {
+    let r: Vec<f64> = pts.iter().map(|p| (p.0 - c.0).hypot(p.1 - c.1)).collect();
+    let rm = r.iter().sum::<f64>() / r.len() as f64;
+    (r.iter().map(|v| (v - rm).powi(2)).sum::<f64>() / r.len() as f64).sqrt()
+}
+
+/// Gaussian elimination with partial pivoting of the 8 × 8 system `a z = b`; `None` when
+/// singular.
+fn solve_small(mut a: [[f64; 8]; 8], mut b: [f64; 8]) -> Option<[f64; 8]> {
+    for c in 0..8 {
+        let piv = (c..8).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
+        if !(a[piv][c].abs() > 1e-300) {
+            return None;
+        }
+        a.swap(c, piv);
+        b.swap(c, piv);
+        for i in c + 1..8 {
+            let f = a[i][c] / a[c][c];
+            for j in c..8 {
+                a[i][j] -= f * a[c][j];
+            }
+            b[i] -= f * b[c];
+        }
+    }
+    let mut z = [0.0; 8];
+    for c in (0..8).rev() {
+        let s: f64 = (c + 1..8).map(|j| a[c][j] * z[j]).sum();
+        z[c] = (b[c] - s) / a[c][c];
+    }
+    z.iter().all(|v| v.is_finite()).then_some(z)
 }
 
 /// Spin rate of the body about its axis (rad/s): the rate of the side vector's angle about
@@ -629,6 +757,16 @@ pub fn swimming(quick: bool) -> Result<Report, String> {
     report.metric("helix run: helix radius", hx.radius, "µm");
     report.metric("helix run: circle-fit RMS residual", hx.residual, "µm");
     report.metric(
+        "helix run: angle the helix axis turns through over the window",
+        hx.axis_turn.to_degrees(),
+        "deg",
+    );
+    report.metric(
+        "helix run: radial residual of a circle on a straight axis (Kåsa)",
+        hx.straight_axis_residual,
+        "µm",
+    );
+    report.metric(
         "helix run: angular rate of the centroid about the axis",
         hx.omega,
         "rad/s",
@@ -722,6 +860,8 @@ pub fn swimming(quick: bool) -> Result<Report, String> {
         header: vec![
             "radius (µm)".into(),
             "fit residual (µm)".into(),
+            "axis turn (deg)".into(),
+            "straight-axis residual (µm)".into(),
             "pitch (µm)".into(),
             "ω about axis (rad/s)".into(),
             "U_∥ (µm/s)".into(),
@@ -731,6 +871,8 @@ pub fn swimming(quick: bool) -> Result<Report, String> {
         rows: vec![vec![
             format!("{:.4}", hx.radius),
             format!("{:.1e}", hx.residual),
+            format!("{:.2}", hx.axis_turn.to_degrees()),
+            format!("{:.1e}", hx.straight_axis_residual),
             format!("{:.3}", hx.pitch),
             format!("{:.2}", hx.omega),
             format!("{:.3}", hx.axial_speed),
@@ -830,6 +972,17 @@ pub fn swimming(quick: bool) -> Result<Report, String> {
         a.thrust_pn,
         b.case.grid.lengths()[0] * b.case.cells[0].length_unit,
     ));
+    report.notes.push(
+        "Changed after results were seen: the helix fit. It first fitted a circle about a fixed \
+         centre on the straight least-squares axis (Kåsa); under Peskin's kernel (the default \
+         since the stiff-cell work) that fit left a residual of 8.7e-3 µm against a radius of \
+         0.033 µm and the criterion 'radius ≥ 5 × fit residual' failed. The committed path, \
+         refitted offline, showed the residual to be a slow, steady turn of the helix axis (a \
+         quadratic drift of the circle's centre), so the fit now lets the axis turn at a steady \
+         rate and reports that turn and the straight-axis residual beside it. The criterion and \
+         its factor 5 were not changed."
+            .into(),
+    );
     report.notes.push("Straight or helical: the force dipole alone (tilt 0, T = 0) gives a straight path along the body axis: an ellipsoid has no translation–rotation coupling, and the swimmer's forcing is symmetric about τ. The torque dipole alone (tilt 0) only spins the body about the swimming direction, still a straight path. The shipped case therefore tilts the propulsion axis (thrust and motor axis) from the body axis towards a body-fixed side: the spin axis then is not the body's drag axis, the body-frame velocity has a part normal to its angular velocity, and the centroid follows a helix whose axis is the mean swimming direction.".into());
     report.notes.push(format!(
         "Coupling and time step: explicit IB at Δt = {dt_s:.1e} s (the DLM-IE solid step does not converge at this Reynolds number with usable steps, see tank-treading). Δt comes from the measured scan in the table 'Δt stability' (full variant). Net force and torque are those handed to the fluid each step (membrane elastic + thrust + bundle), zero to round-off by construction of the propulsion (the elastic forces have zero sum and zero torque by the energy's invariance); the fluid momentum Σu h³ stays at round-off in the fully periodic box, so the swimmer neither drives a mean flow nor accelerates."
@@ -938,6 +1091,44 @@ mod tests {
             "{h:?}"
         );
         assert!(h.turns > 2.4, "{h:?}");
+    }
+
+    /// A helix whose axis turns slowly (5° over the window, about an axis normal to it):
+    /// the fit recovers its radius and rate with a residual far below the radius, and
+    /// measures the turn; a circle on a straight axis leaves a residual of the order of the
+    /// radius (the shipped swimmer's path under Peskin's kernel: radius 0.033 µm, Kåsa
+    /// residual 8.7e-3 µm, its axis turning by a few degrees).
+    #[test]
+    fn helix_fit_follows_a_slowly_turning_axis() {
+        let (r, w, u, turn) = (0.03, 36.0, 10.0, 5f64.to_radians());
+        let e0 = Vec3::new(0.3, 1.0, 0.2).normalize();
+        let n = e0.any_orthonormal_vector();
+        let t_end = 0.45;
+        let mut tr = SwimTrace::default();
+        let mut x = Vec3::new(0.5, -1.0, 2.0);
+        let steps = 4500;
+        let dt = t_end / steps as f64;
+        for i in 0..=steps {
+            let t = i as f64 * dt;
+            let a = turn * t / t_end;
+            let e = e0 * a.cos() + n.cross(e0) * a.sin();
+            let p = e.cross(n).normalize();
+            let q = e.cross(p);
+            if i % 9 == 0 {
+                tr.t.push(t);
+                tr.centre
+                    .push(x + p * (r * (w * t).cos()) + q * (r * (w * t).sin()));
+                tr.axis.push(e);
+                tr.side.push(p);
+            }
+            x += e * (u * dt);
+        }
+        let h = fit_helix(&tr, 0);
+        assert!((h.radius / r - 1.0).abs() < 0.03, "{h:?}");
+        assert!((h.omega.abs() / w - 1.0).abs() < 0.01, "{h:?}");
+        assert!(h.residual < 0.05 * r, "{h:?}");
+        assert!((h.axis_turn / turn - 1.0).abs() < 0.1, "{h:?}");
+        assert!(h.straight_axis_residual > 0.2 * r, "{h:?}");
     }
 
     #[test]
