@@ -960,6 +960,21 @@ fn resolve(
     ) {
         return Err(cerr(file, "coupling.rigid_correction", why));
     }
+    if coupling.rigid_correction == cellflow_core::coupling::RigidCorrection::Lagged
+        && coupling.rigid_spacing > 0.0
+        && coupling.rigid_spacing < LAGGED_MIN_SPACING
+        && cells.iter().any(|c| c.rigid.is_some())
+    {
+        warnings.push(format!(
+            "coupling.rigid_correction = \"lagged\" with coupling.rigid_spacing = {} < \
+             {LAGGED_MIN_SPACING}: the constraint points are nearly singular there, and the \
+             lagged step, which applies the body's dense mobility once per step, departs from \
+             the GMRES solve (the rigid platelet's half period by 3.7e-3 at 0.9 h, 1.5e-4 at \
+             1.0 h; docs/validation/rigid.md); keep the default 1.3 or use \
+             rigid_correction = \"solve\"",
+            coupling.rigid_spacing
+        ));
+    }
     if cells
         .iter()
         .any(|c| c.bending == crate::cells::BendingName::LevelSet)
@@ -1030,6 +1045,11 @@ fn resolve(
         file: case,
     })
 }
+
+/// Below this `coupling.rigid_spacing` (grid spacings) `check` warns about the lagged rigid
+/// correction: the rigid report's dense-point table (the shipped platelet h/2 off the grid)
+/// has the lagged half period within 1.5e-4 of the solve's at 1.0 h and 3.7e-3 at 0.9 h.
+pub const LAGGED_MIN_SPACING: Real = 1.0;
 
 /// The capillary number below which `cellflow check` warns about the cosine kernel on a
 /// deformable cell. Measured (the stiff-cell issue): a spherical capsule in shear (radius

@@ -308,6 +308,34 @@ fn stiff_membrane_with_the_cosine_kernel_is_warned_about() {
     assert!(w.contains("3.33e-3"), "{w}");
 }
 
+/// The lagged rigid correction at constraint points denser than 1.0 h is warned about
+/// (the lagged step departs from the solve there); the shipped spacing, the solve, and
+/// spacing 0 (the vertices) are not.
+#[test]
+fn lagged_correction_at_dense_constraint_points_is_warned_about() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../cases/platelet-rigid.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let warned = |sets: &[&str]| {
+        let o: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        let rc = parse_case(&text, "case.toml", &o).unwrap();
+        rc.warnings
+            .iter()
+            .find(|w| w.contains("coupling.rigid_spacing"))
+            .cloned()
+    };
+    assert_eq!(warned(&[]), None);
+    let w = warned(&["coupling.rigid_spacing=0.9"]).expect("a warning");
+    assert!(w.contains("0.9 < 1") && w.contains("\"solve\""), "{w}");
+    assert_eq!(
+        warned(&[
+            "coupling.rigid_spacing=0.9",
+            "coupling.rigid_correction=\"solve\""
+        ]),
+        None
+    );
+    assert_eq!(warned(&["coupling.rigid_spacing=0"]), None);
+}
+
 /// What a rigid cell cannot have is refused naming the key: elastic moduli, the lagged
 /// correction with Crank–Nicolson viscosity or beside another cell, a prescribed
 /// motion with an axis left free, loads on a prescribed body, a prescribed velocity on a
