@@ -36,7 +36,10 @@
 //! — the issue's targets —; the fitted orbit's half period within 2 % of the measured one
 //! (the motion is a Jeffery orbit) is informational, since the two rates are fitted to the
 //! same θ(t); the extrapolated half period within 3 % of Jeffery's, with the linear fit's
-//! residuals below 1 % (the first-order assumption holds over the ladder). The quick run
+//! residuals below 1 % (the first-order assumption holds over the ladder). Beside it,
+//! informative: the first-order limit's standard error, the limit at orders 0.5 and 1.5
+//! ([`fixed_order_limit`]), and the order of least residual with its limit
+//! ([`crate::rigid::power_extrapolation`]) — how much the limit rests on the assumed order. The quick run
 //! also compares its half period with the full run's finest grid (within 10 %), as the
 //! tank-treading quick run does with its frequency. The confinement and membrane studies
 //! (h = 0.3125 µm, coarser than the ladder) are diagnostics without a period criterion; the
@@ -251,6 +254,21 @@ pub fn first_order_extrapolation(samples: &[(f64, f64)]) -> Option<(f64, f64)> {
         .map(|s| (s.1 - y0 - c * s.0).abs())
         .fold(0.0, f64::max);
     Some((y0, worst))
+}
+
+/// Least-squares fit of `y = y₀ + c hᵖ` at the given order `p`: `(y₀, standard error of
+/// y₀)`, or `None` with fewer than 3 samples or coincident `h`.
+pub fn fixed_order_limit(h: &[f64], y: &[f64], p: f64) -> Option<(f64, f64)> {
+    let samples: Vec<(f64, f64)> = h.iter().zip(y).map(|(h, y)| (h.powf(p), *y)).collect();
+    let (y0, _) = first_order_extrapolation(&samples)?;
+    let n = samples.len() as f64;
+    let mx = samples.iter().map(|s| s.0).sum::<f64>() / n;
+    let sxx: f64 = samples.iter().map(|s| (s.0 - mx).powi(2)).sum();
+    let my = samples.iter().map(|s| s.1).sum::<f64>() / n;
+    let c = (my - y0) / mx;
+    let ss: f64 = samples.iter().map(|s| (s.1 - y0 - c * s.0).powi(2)).sum();
+    let se = (ss / (n - 2.0) * (1.0 / n + mx * mx / sxx)).sqrt();
+    Some((y0, se))
 }
 
 /// `cellflow validate jeffery`.
@@ -607,6 +625,62 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
                 fit.1 / t_half,
                 0.01,
             );
+            // What the first-order limit rests on: its standard error, its change with the
+            // assumed order, and the order the ladder itself gives.
+            let (hs, ts): (Vec<f64>, Vec<f64>) = ladder_h.iter().copied().unzip();
+            let order_fit = crate::rigid::power_extrapolation(&hs, &ts);
+            let at = |p: f64| fixed_order_limit(&hs, &ts, p);
+            let sensitivity = (at(0.5), at(1.0), at(1.5));
+            if let (Some(free), (Some(lo), Some(one), Some(hi))) = (order_fit, sensitivity) {
+                report.metric(
+                    format!("S2/S1 = {aspect}: first-order limit, standard error / T_J/2"),
+                    one.1 / t_half,
+                    "-",
+                );
+                report.metric(
+                    format!("S2/S1 = {aspect}: limit at order 0.5 vs Jeffery"),
+                    lo.0 / t_half - 1.0,
+                    "-",
+                );
+                report.metric(
+                    format!("S2/S1 = {aspect}: limit at order 1.5 vs Jeffery"),
+                    hi.0 / t_half - 1.0,
+                    "-",
+                );
+                report.metric(
+                    format!("S2/S1 = {aspect}: order of least residual on [0.25, 4]"),
+                    free[1],
+                    "-",
+                );
+                report.metric(
+                    format!("S2/S1 = {aspect}: limit at that order vs Jeffery"),
+                    free[0] / t_half - 1.0,
+                    "-",
+                );
+                let pinned = free[1] <= 0.25 + 1e-9 || free[1] >= 4.0 - 1e-9;
+                report.notes.push(format!(
+                    "Extrapolation, S2/S1 = {aspect} ({} grids): the first-order limit has a \
+                     standard error of {:.2} % of T_J/2 and moves to {:+.2} % / {:+.2} % of \
+                     Jeffery's at order 0.5 / 1.5 (from {:+.2} % at order 1). Fitted with the \
+                     order free (least residual on [0.25, 4]): order {:.2}, limit {:+.2} % \
+                     ± {:.2} %{}. Informative: the criterion keeps the first-order fit it was \
+                     set on; these rows say how much that limit rests on the assumed order.",
+                    hs.len(),
+                    one.1 / t_half * 100.0,
+                    (lo.0 / t_half - 1.0) * 100.0,
+                    (hi.0 / t_half - 1.0) * 100.0,
+                    (one.0 / t_half - 1.0) * 100.0,
+                    free[1],
+                    (free[0] / t_half - 1.0) * 100.0,
+                    free[2] / t_half * 100.0,
+                    if pinned {
+                        " — the order sits at the end of the scan, so the ladder does not \
+                         measure it"
+                    } else {
+                        ""
+                    }
+                ));
+            }
             report.notes.push(format!(
                 "Grid convergence, S2/S1 = {aspect}: with the membrane refined alongside the \
                  grid, the half period is {} above Jeffery's at h = {} µm. The immersed \
@@ -781,7 +855,7 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
         ));
     }
     report.notes.push(
-        "Time step: explicit immersed boundary; with k_c = 1000 k_BT the bending modes at the membrane's edge length limit Δt (≈ k_c k³/μ, k = π/edge): 1e-6 s at edge ≈ 0.25 µm. The consistent DLM step (scheme \"dlm\") fails to converge in this regime (low Reynolds number, Δt ≫ √(M/K)), see the tank-treading report.".into(),
+        "Time step: explicit immersed boundary; with k_c = 1000 k_BT the bending modes at the membrane's edge length limit Δt (≈ k_c k³/μ, k = π/edge): 1e-6 s at edge ≈ 0.25 µm. The partitioned DLM step (scheme \"dlm\" with its default coupling.fluid_response = \"mass\") fails to converge in this regime (low Reynolds number, Δt ≫ √(M/K)), see the tank-treading report; the monolithic one (fluid_response = \"full\") runs this platelet at 10× the step within 0.08 % of this half period (docs/validation/stokes-coupling.md), and is not used here.".into(),
     );
     let mut series = Vec::new();
     // The confinement runs repeat the 10 µm-box curves; θ(t) shows the case's box only.
@@ -868,6 +942,19 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
 mod tests {
     use super::{first_order_extrapolation, stiffness_overrides, CASE, CASE_FILE};
     use cellflow_io::config::parse_case_in;
+
+    /// At the order of an exact power law the limit is exact with zero standard error; at
+    /// another order it moves and the standard error says so.
+    #[test]
+    fn fixed_order_limit_recovers_a_power_law_and_its_error() {
+        let h = [0.25, 0.2, 0.15, 0.125];
+        let y: Vec<f64> = h.iter().map(|h: &f64| 2.0 + 3.0 * h.powf(1.5)).collect();
+        let (y0, se) = super::fixed_order_limit(&h, &y, 1.5).unwrap();
+        assert!((y0 - 2.0).abs() < 1e-12 && se < 1e-12, "{y0} {se}");
+        let (y1, se1) = super::fixed_order_limit(&h, &y, 1.0).unwrap();
+        assert!(y1 < 2.0 && se1 > 1e-4, "{y1} {se1}");
+        assert!(super::fixed_order_limit(&h[..2], &y[..2], 1.0).is_none());
+    }
 
     #[test]
     fn first_order_extrapolation_recovers_a_line_and_reports_the_residual() {
