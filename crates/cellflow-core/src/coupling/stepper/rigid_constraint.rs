@@ -83,12 +83,13 @@
 //! Measured (this commit, the shipped rigid platelet at 40³, Δt = 1e-5 s): unregularised,
 //! `coupling.rigid_spacing = 1.2` and `1.1` blew up in 20–40 steps (CFL 0.39 → 2 at
 //! ×2 a step), `0.9` in 7. With the floor, `μ = λ/(λ̃ + ε n₀) ≤ 1 + δ/ε` for a mismatch
-//! `|λ − λ̃| ≤ δ n₀`, below 2 for `δ < ε`; the lagged half period at 0.9–1.3 h then agrees
-//! with the solve's to 0.2 % or better (`docs/validation/rigid.md`, "The lagged
-//! correction at dense constraint points"; `ε = 2e-2` held as well, `1e-2` did not at
-//! 0.9 h). At the default 1.3 h the floor moves the half period by < 1e-5 relative, and
-//! the solve's GMRES takes about as many iterations (the shipped case solved, 100 steps:
-//! 1.10 a step against 1.04 unregularised; 1.36 against 1.32 at 1.0 h).
+//! `|λ − λ̃| ≤ δ n₀`, below 2 for `δ < ε`; the lagged half period then agrees with the
+//! solve's within 1.5e-4 from 1.0 h up and 3.7e-3 at 0.9 h (`docs/validation/rigid.md`,
+//! "The lagged correction at dense constraint points"; `ε = 2e-2` held as well, `1e-2`
+//! did not at 0.9 h). At the default 1.3 h the floor moves the shipped case's lagged half
+//! period by 4e-5 relative and the solved one by 5e-6, and the solve's GMRES takes about
+//! as many iterations (the shipped case solved, 100 steps: 1.10 a step against 1.04
+//! unregularised; 1.36 against 1.32 at 1.0 h).
 
 use faer::linalg::solvers::Solve;
 use faer::{Mat, MatMut, Side};
@@ -108,8 +109,8 @@ use crate::grid::Center;
 use crate::real::{Real, Vec3};
 
 /// The floor of the preconditioner's regularisation, `Ñ + ε n₀ I`, as a fraction of the
-/// mean self-mobility `n₀` (module docs, "Regularisation"). Raised ×100 while the
-/// Cholesky factorisation fails, up to 1.
+/// mean self-mobility `n₀` (module docs, "Regularisation"); raised once, ×100, if the
+/// Cholesky factorisation fails.
 pub const REGULARISATION: Real = 5e-2;
 
 /// One rigid cell in the stacked system.
