@@ -657,7 +657,7 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
                     free[0] / t_half - 1.0,
                     "-",
                 );
-                let pinned = free[1] <= 0.25 + 1e-9 || free[1] >= 4.0 - 1e-9;
+                let pinned = crate::rigid::order_at_scan_end(free[1]);
                 report.notes.push(format!(
                     "Extrapolation, S2/S1 = {aspect} ({} grids): the first-order limit has a \
                      standard error of {:.2} % of T_J/2 and moves to {:+.2} % / {:+.2} % of \

@@ -292,6 +292,12 @@ pub fn flip_with(
     })
 }
 
+/// Whether an order returned by [`power_extrapolation`] sits at an end of its scan
+/// ([0.25, 4]): the ladder then does not measure the order.
+pub fn order_at_scan_end(p: f64) -> bool {
+    p <= 0.25 + 1e-9 || p >= 4.0 - 1e-9
+}
+
 /// Least-squares fit of `y = y₀ + c hᵖ` with `p` measured: `(y₀, p, standard error of y₀,
 /// largest |residual|, y₀(p − ½), y₀(p + ½))`; `None` with fewer than 3 points.
 pub fn power_extrapolation(h: &[f64], y: &[f64]) -> Option<[f64; 6]> {
@@ -927,7 +933,11 @@ pub fn rigid(quick: bool) -> Result<Report, String> {
                 ladder_rows.push(vec![
                     body.label(),
                     format!("{:+.2} %", 100.0 * (y0 / t_j - 1.0)),
-                    format!("{p:.2}"),
+                    if order_at_scan_end(p) {
+                        format!("{p:.2} (the scan's end: not measured)")
+                    } else {
+                        format!("{p:.2}")
+                    },
                     format!("{:.2} %", 100.0 * se / t_j),
                     format!("{:.2} %", 100.0 * worst / t_j),
                     format!(
@@ -941,7 +951,9 @@ pub fn rigid(quick: bool) -> Result<Report, String> {
     }
     if !ladder_rows.is_empty() {
         report.tables.push(Table {
-            title: "Extrapolation T½(h) = T₀ + c hᵖ over the ladder (p measured)".into(),
+            title:
+                "Extrapolation T½(h) = T₀ + c hᵖ over the ladder (p of least residual on [0.25, 4])"
+                    .into(),
             header: [
                 "body",
                 "T₀ vs Jeffery",
@@ -1193,6 +1205,19 @@ mod tests {
             "{}",
             lagged.turning_shear
         );
+    }
+
+    /// A ladder bent the other way than any power of [0.25, 4] can follow leaves the order
+    /// at the scan's end, and that is flagged; an exact power law's order is not.
+    #[test]
+    fn an_order_at_the_scan_end_is_flagged() {
+        let h = [0.3, 0.25, 0.2, 0.15, 0.1];
+        let bent: Vec<f64> = h.iter().map(|h: &f64| 1.0 + 0.2 * h.powf(0.05)).collect();
+        let [_, p, ..] = power_extrapolation(&h, &bent).unwrap();
+        assert!(order_at_scan_end(p), "{p}");
+        let law: Vec<f64> = h.iter().map(|h: &f64| 1.0 + 0.2 * h.powf(1.7)).collect();
+        let [_, p, ..] = power_extrapolation(&h, &law).unwrap();
+        assert!(!order_at_scan_end(p) && (p - 1.7).abs() < 0.02, "{p}");
     }
 
     #[test]
