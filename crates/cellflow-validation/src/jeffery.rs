@@ -38,7 +38,7 @@
 //! same θ(t); the extrapolated half period within 3 % of Jeffery's, with the linear fit's
 //! residuals below 1 % (the first-order assumption holds over the ladder). Beside it,
 //! informative: the first-order limit's standard error, the limit at orders 0.5 and 1.5
-//! ([`fixed_order_limit`]), and the order of least residual with its limit
+//! ([`crate::rigid::fixed_order_fit`]), and the order of least residual with its limit
 //! ([`crate::rigid::power_extrapolation`]) — how much the limit rests on the assumed order. The quick run
 //! also compares its half period with the full run's finest grid (within 10 %), as the
 //! tank-treading quick run does with its frequency. The confinement and membrane studies
@@ -234,41 +234,12 @@ fn stiffness_overrides(factor: f64) -> Result<Vec<String>, String> {
         .collect()
 }
 
-/// Least-squares fit of `y = y₀ + c x` to `(x, y)` samples: `(y₀, largest |residual|)`, or
-/// `None` with fewer than 3 samples or coincident `x`.
+/// Least-squares fit of `y = y₀ + c x` to `(x, y)` samples ([`crate::rigid::fixed_order_fit`]
+/// at order 1): `(y₀, largest |residual|)`, or `None` with fewer than 3 samples or
+/// coincident `x`.
 pub fn first_order_extrapolation(samples: &[(f64, f64)]) -> Option<(f64, f64)> {
-    if samples.len() < 3 {
-        return None;
-    }
-    let n = samples.len() as f64;
-    let mx = samples.iter().map(|s| s.0).sum::<f64>() / n;
-    let my = samples.iter().map(|s| s.1).sum::<f64>() / n;
-    let sxx: f64 = samples.iter().map(|s| (s.0 - mx).powi(2)).sum();
-    if sxx <= 0.0 {
-        return None;
-    }
-    let c = samples.iter().map(|s| (s.0 - mx) * (s.1 - my)).sum::<f64>() / sxx;
-    let y0 = my - c * mx;
-    let worst = samples
-        .iter()
-        .map(|s| (s.1 - y0 - c * s.0).abs())
-        .fold(0.0, f64::max);
-    Some((y0, worst))
-}
-
-/// Least-squares fit of `y = y₀ + c hᵖ` at the given order `p`: `(y₀, standard error of
-/// y₀)`, or `None` with fewer than 3 samples or coincident `h`.
-pub fn fixed_order_limit(h: &[f64], y: &[f64], p: f64) -> Option<(f64, f64)> {
-    let samples: Vec<(f64, f64)> = h.iter().zip(y).map(|(h, y)| (h.powf(p), *y)).collect();
-    let (y0, _) = first_order_extrapolation(&samples)?;
-    let n = samples.len() as f64;
-    let mx = samples.iter().map(|s| s.0).sum::<f64>() / n;
-    let sxx: f64 = samples.iter().map(|s| (s.0 - mx).powi(2)).sum();
-    let my = samples.iter().map(|s| s.1).sum::<f64>() / n;
-    let c = (my - y0) / mx;
-    let ss: f64 = samples.iter().map(|s| (s.1 - y0 - c * s.0).powi(2)).sum();
-    let se = (ss / (n - 2.0) * (1.0 / n + mx * mx / sxx)).sqrt();
-    Some((y0, se))
+    let (h, y): (Vec<f64>, Vec<f64>) = samples.iter().copied().unzip();
+    crate::rigid::fixed_order_fit(&h, &y, 1.0).map(|(y0, _, _, worst)| (y0, worst))
 }
 
 /// `cellflow validate jeffery`.
@@ -629,7 +600,8 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
             // assumed order, and the order the ladder itself gives.
             let (hs, ts): (Vec<f64>, Vec<f64>) = ladder_h.iter().copied().unzip();
             let order_fit = crate::rigid::power_extrapolation(&hs, &ts);
-            let at = |p: f64| fixed_order_limit(&hs, &ts, p);
+            let at =
+                |p: f64| crate::rigid::fixed_order_fit(&hs, &ts, p).map(|(y0, _, se, _)| (y0, se));
             let sensitivity = (at(0.5), at(1.0), at(1.5));
             if let (Some(free), (Some(lo), Some(one), Some(hi))) = (order_fit, sensitivity) {
                 report.metric(
@@ -942,19 +914,6 @@ pub fn jeffery(quick: bool) -> Result<Report, String> {
 mod tests {
     use super::{first_order_extrapolation, stiffness_overrides, CASE, CASE_FILE};
     use cellflow_io::config::parse_case_in;
-
-    /// At the order of an exact power law the limit is exact with zero standard error; at
-    /// another order it moves and the standard error says so.
-    #[test]
-    fn fixed_order_limit_recovers_a_power_law_and_its_error() {
-        let h = [0.25, 0.2, 0.15, 0.125];
-        let y: Vec<f64> = h.iter().map(|h: &f64| 2.0 + 3.0 * h.powf(1.5)).collect();
-        let (y0, se) = super::fixed_order_limit(&h, &y, 1.5).unwrap();
-        assert!((y0 - 2.0).abs() < 1e-12 && se < 1e-12, "{y0} {se}");
-        let (y1, se1) = super::fixed_order_limit(&h, &y, 1.0).unwrap();
-        assert!(y1 < 2.0 && se1 > 1e-4, "{y1} {se1}");
-        assert!(super::fixed_order_limit(&h[..2], &y[..2], 1.0).is_none());
-    }
 
     #[test]
     fn first_order_extrapolation_recovers_a_line_and_reports_the_residual() {

@@ -298,43 +298,51 @@ pub fn order_at_scan_end(p: f64) -> bool {
     p <= 0.25 + 1e-9 || p >= 4.0 - 1e-9
 }
 
-/// Least-squares fit of `y = y₀ + c hᵖ` with `p` measured: `(y₀, p, standard error of y₀,
-/// largest |residual|, y₀(p − ½), y₀(p + ½))`; `None` with fewer than 3 points.
-pub fn power_extrapolation(h: &[f64], y: &[f64]) -> Option<[f64; 6]> {
+/// Least-squares fit of `y = y₀ + c hᵖ` at a given order `p`: `(y₀, sum of squared
+/// residuals, standard error of y₀, largest |residual|)`; `None` with fewer than 3 points
+/// or coincident `h`.
+pub fn fixed_order_fit(h: &[f64], y: &[f64], p: f64) -> Option<(f64, f64, f64, f64)> {
     let n = h.len();
     if n < 3 || y.len() != n {
         return None;
     }
-    let fit = |p: f64| -> (f64, f64, f64, f64) {
-        let x: Vec<f64> = h.iter().map(|v| v.powf(p)).collect();
-        let mx = x.iter().sum::<f64>() / n as f64;
-        let my = y.iter().sum::<f64>() / n as f64;
-        let sxx: f64 = x.iter().map(|v| (v - mx).powi(2)).sum();
-        let c = x
-            .iter()
-            .zip(y)
-            .map(|(a, b)| (a - mx) * (b - my))
-            .sum::<f64>()
-            / sxx;
-        let y0 = my - c * mx;
-        let res: Vec<f64> = x.iter().zip(y).map(|(a, b)| b - y0 - c * a).collect();
-        let ss: f64 = res.iter().map(|r| r * r).sum();
-        let s2 = if n > 2 { ss / (n - 2) as f64 } else { 0.0 };
-        let se = (s2 * (1.0 / n as f64 + mx * mx / sxx)).sqrt();
-        (y0, ss, se, res.iter().fold(0.0, |m: f64, r| m.max(r.abs())))
-    };
+    let x: Vec<f64> = h.iter().map(|v| v.powf(p)).collect();
+    let mx = x.iter().sum::<f64>() / n as f64;
+    let my = y.iter().sum::<f64>() / n as f64;
+    let sxx: f64 = x.iter().map(|v| (v - mx).powi(2)).sum();
+    if !(sxx > 0.0) {
+        return None;
+    }
+    let c = x
+        .iter()
+        .zip(y)
+        .map(|(a, b)| (a - mx) * (b - my))
+        .sum::<f64>()
+        / sxx;
+    let y0 = my - c * mx;
+    let res: Vec<f64> = x.iter().zip(y).map(|(a, b)| b - y0 - c * a).collect();
+    let ss: f64 = res.iter().map(|r| r * r).sum();
+    let se = (ss / (n - 2) as f64 * (1.0 / n as f64 + mx * mx / sxx)).sqrt();
+    Some((y0, ss, se, res.iter().fold(0.0, |m: f64, r| m.max(r.abs()))))
+}
+
+/// Least-squares fit of `y = y₀ + c hᵖ` with `p` measured (the `p` of least residual on a
+/// 0.01 scan of [0.25, 4], [`fixed_order_fit`] at each): `(y₀, p, standard error of y₀,
+/// largest |residual|, y₀(p − ½), y₀(p + ½))`; `None` with fewer than 3 points.
+pub fn power_extrapolation(h: &[f64], y: &[f64]) -> Option<[f64; 6]> {
     let mut best = (f64::INFINITY, 1.0);
     let mut p = 0.25;
     while p <= 4.0 + 1e-12 {
-        let (_, ss, _, _) = fit(p);
+        let (_, ss, _, _) = fixed_order_fit(h, y, p)?;
         if ss < best.0 {
             best = (ss, p);
         }
         p += 0.01;
     }
     let p = best.1;
-    let (y0, _, se, worst) = fit(p);
-    Some([y0, p, se, worst, fit((p - 0.5).max(0.1)).0, fit(p + 0.5).0])
+    let (y0, _, se, worst) = fixed_order_fit(h, y, p)?;
+    let at = |q: f64| fixed_order_fit(h, y, q).map(|f| f.0);
+    Some([y0, p, se, worst, at((p - 0.5).max(0.1))?, at(p + 0.5)?])
 }
 
 /// The sphere-in-shear box on `n`³ (module docs): walls at y = ±4 moving at ±4γ̇, periodic
@@ -1218,6 +1226,19 @@ mod tests {
         let law: Vec<f64> = h.iter().map(|h: &f64| 1.0 + 0.2 * h.powf(1.7)).collect();
         let [_, p, ..] = power_extrapolation(&h, &law).unwrap();
         assert!(!order_at_scan_end(p) && (p - 1.7).abs() < 0.02, "{p}");
+    }
+
+    /// At the order of an exact power law the limit is exact with zero standard error; at
+    /// another order it moves and the standard error says so.
+    #[test]
+    fn fixed_order_fit_recovers_a_power_law_and_its_error() {
+        let h = [0.25, 0.2, 0.15, 0.125];
+        let y: Vec<f64> = h.iter().map(|h: &f64| 2.0 + 3.0 * h.powf(1.5)).collect();
+        let (y0, _, se, _) = fixed_order_fit(&h, &y, 1.5).unwrap();
+        assert!((y0 - 2.0).abs() < 1e-12 && se < 1e-12, "{y0} {se}");
+        let (y1, _, se1, _) = fixed_order_fit(&h, &y, 1.0).unwrap();
+        assert!(y1 < 2.0 && se1 > 1e-4, "{y1} {se1}");
+        assert!(fixed_order_fit(&h[..2], &y[..2], 1.0).is_none());
     }
 
     #[test]
