@@ -150,6 +150,12 @@ pub fn print_cells(rc: &ResolvedCase) {
                     "#   solver units   length unit = {:.4e}{lu}, force unit = {:.4e}{fu}",
                     cell.length_unit, cell.force_unit
                 );
+                if cell.viscosity_ratio != 1.0 {
+                    println!(
+                        "#   interior       viscosity ratio λ = {:.4}: the viscous stage is a GMRES solve preconditioned by the direct solver (≈ 25–40 iterations of three Helmholtz solves a step; no time-step bound of its own)",
+                        cell.viscosity_ratio
+                    );
+                }
             }
             Err(e) => println!("# cell {i}: cannot build the membrane model: {e}"),
         }

@@ -363,6 +363,12 @@ pub struct CellSpec {
     /// Active propulsion (a swimming bacterium, SPEC §4.6).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub propulsion: Option<PropulsionSpec>,
+    /// Interior-to-exterior viscosity ratio λ (default 1: the fluid's own).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub viscosity_ratio: Option<f64>,
+    /// Interior viscosity (physical cases; the ratio to `fluid.viscosity` is λ).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub interior_viscosity: Option<Quantity>,
 }
 
 /// `[cells.propulsion]`: the force- and torque-free swimmer of
@@ -462,6 +468,12 @@ pub struct PackingSection {
     /// `membrane` (default) or `rigid` (free, force- and torque-free) for every packed cell.
     #[serde(default)]
     pub model: CellModel,
+    /// Interior-to-exterior viscosity ratio of every packed cell (default 1).
+    #[serde(default)]
+    pub viscosity_ratio: Option<f64>,
+    /// Interior viscosity of every packed cell (physical cases).
+    #[serde(default)]
+    pub interior_viscosity: Option<Quantity>,
 }
 
 /// Orientation of packed cells.
@@ -539,6 +551,8 @@ pub struct ResolvedCell {
     pub propulsion: Option<PropulsionParams>,
     /// The motion in solver units, if the cell is rigid.
     pub rigid: Option<RigidMotion>,
+    /// Interior-to-exterior viscosity ratio λ (1: the fluid's own).
+    pub viscosity_ratio: Real,
 }
 
 /// Resolves `[coupling]` into the core's parameters.
@@ -720,6 +734,7 @@ pub fn resolve_cells(
     force_scale_n: Real,
     grid: &Grid,
     coupling: &CouplingParams,
+    fluid_viscosity: Real,
 ) -> Result<Vec<ResolvedCell>, ConfigError> {
     // Membrane length unit: µm (physical) or solver units.
     let to_membrane_len = if dimless { 1.0 } else { 1e6 };
@@ -951,7 +966,10 @@ pub fn resolve_cells(
             )?),
             None => None,
         };
+        let viscosity_ratio =
+            interior_viscosity_ratio(c, &key, file, dimless, fluid_viscosity, rigid.is_some())?;
         out.push(ResolvedCell {
+            viscosity_ratio,
             mesh,
             parameters: p,
             positions,
@@ -965,6 +983,69 @@ pub fn resolve_cells(
         });
     }
     Ok(out)
+}
+
+/// The viscosity ratio λ of entry `c`: `viscosity_ratio`, or `interior_viscosity` over the
+/// fluid's (physical cases), or 1.
+fn interior_viscosity_ratio(
+    c: &CellSpec,
+    key: &dyn Fn(&str) -> String,
+    file: &str,
+    dimless: bool,
+    fluid_viscosity: Real,
+    rigid: bool,
+) -> Result<Real, ConfigError> {
+    let ratio = match (c.viscosity_ratio, &c.interior_viscosity) {
+        (Some(_), Some(_)) => {
+            return Err(cerr(
+                file,
+                &key("interior_viscosity"),
+                "give viscosity_ratio or interior_viscosity, not both",
+            ))
+        }
+        (Some(r), None) => {
+            if !(r.is_finite() && r > 0.0) {
+                return Err(cerr(
+                    file,
+                    &key("viscosity_ratio"),
+                    format!("must be positive and finite, got {r}"),
+                ));
+            }
+            r
+        }
+        (None, Some(q)) => {
+            if dimless {
+                return Err(cerr(
+                    file,
+                    &key("interior_viscosity"),
+                    "dimensionless cases give viscosity_ratio (the fluid's viscosity is 1/Re)",
+                ));
+            }
+            let mu = q.si(file, &key("interior_viscosity"), Dim::VISCOSITY, false)?;
+            if !(mu > 0.0) {
+                return Err(cerr(
+                    file,
+                    &key("interior_viscosity"),
+                    format!("must be positive, got {mu} Pa*s"),
+                ));
+            }
+            mu / fluid_viscosity
+        }
+        (None, None) => 1.0,
+    };
+    if rigid && ratio != 1.0 {
+        let k = if c.viscosity_ratio.is_some() {
+            "viscosity_ratio"
+        } else {
+            "interior_viscosity"
+        };
+        return Err(cerr(
+            file,
+            &key(k),
+            "a rigid cell has no interior flow, so no interior viscosity",
+        ));
+    }
+    Ok(ratio)
 }
 
 /// The rigid motion of entry `ci` in solver units (`None` for a membrane cell), with the
@@ -1422,6 +1503,8 @@ pub fn expand_packing(
         propulsion: None,
         model: p.model,
         motion: None,
+        viscosity_ratio: p.viscosity_ratio,
+        interior_viscosity: p.interior_viscosity.clone(),
     };
     let mesh = generate_mesh(&spec, fixed.len(), file, case_dir, dimless)
         .map_err(|e| cerr(file, "packing", e.msg))?;

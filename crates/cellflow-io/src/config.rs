@@ -904,6 +904,7 @@ fn resolve(
         force_scale_n,
         &grid,
         &coupling,
+        viscosity,
     )?;
     let contact = match &case.contact {
         Some(c) => Some(crate::cells::resolve_contact(
@@ -946,6 +947,7 @@ fn resolve(
                 force_scale_n,
                 &grid,
                 &coupling,
+                viscosity,
             )
             .map_err(|e| cerr(file, "packing", format!("{}{}", e.key, e.msg)))?;
             cells.extend(packed);
@@ -1465,6 +1467,18 @@ fn core_reference() -> Vec<(&'static str, &'static str, &'static str, &'static s
             "rotation about x, then y, then z",
         ),
         (
+            "cells[].viscosity_ratio",
+            "number > 0",
+            "1",
+            "interior-to-exterior viscosity ratio λ (membrane cells): the viscous stage becomes a variable-viscosity GMRES solve preconditioned by the direct solver, tens of Helmholtz solves a step (docs/guide.md)",
+        ),
+        (
+            "cells[].interior_viscosity",
+            "viscosity",
+            "—",
+            "interior viscosity (physical cases; λ = this / fluid.viscosity); give it or viscosity_ratio",
+        ),
+        (
             "cells[].membrane.shear_modulus",
             "tension (N/m)",
             "6.3 uN/m",
@@ -1658,6 +1672,18 @@ fn core_reference() -> Vec<(&'static str, &'static str, &'static str, &'static s
             "membrane | rigid",
             "membrane",
             "the model of every packed cell (rigid: free, force- and torque-free)",
+        ),
+        (
+            "packing.viscosity_ratio",
+            "number > 0",
+            "1",
+            "interior-to-exterior viscosity ratio of every packed cell",
+        ),
+        (
+            "packing.interior_viscosity",
+            "viscosity",
+            "—",
+            "interior viscosity of every packed cell (physical cases)",
         ),
     ]
 }

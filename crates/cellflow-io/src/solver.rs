@@ -1,7 +1,8 @@
 //! Building the coupled solver and its initial state from a resolved case with cells: the
 //! membrane model of each `[[cells]]` entry (with the level-set bending model where asked),
 //! scaled to solver units, the fluid solver, the coupling, and each swimming cell's
-//! propulsion ([`cellflow_core::coupling::Propulsion`]), and the `[contact]` repulsion
+//! propulsion ([`cellflow_core::coupling::Propulsion`]), the cells' interior viscosities
+//! ([`CoupledSolver::set_interior_viscosity`]), and the `[contact]` repulsion
 //! ([`cellflow_core::coupling::Contact`]). Shared by `cellflow run` and
 //! the flow-case validations, so both run exactly what a case file says.
 
@@ -71,6 +72,12 @@ pub fn build_coupled_solver(rc: &ResolvedCase) -> Result<CoupledSolver, String> 
                 .set_forcing(i, Some(Box::new(prop)))
                 .map_err(|e| format!("cells[{i}].propulsion: {e}"))?;
         }
+    }
+    let ratios: Vec<f64> = rc.cells.iter().map(|c| c.viscosity_ratio).collect();
+    if ratios.iter().any(|&r| r != 1.0) {
+        solver
+            .set_interior_viscosity(&ratios)
+            .map_err(|e| e.to_string())?;
     }
     if let Some(p) = rc.contact {
         let ct = Contact::new(&rc.grid, p).map_err(|e| format!("contact: {e}"))?;

@@ -604,3 +604,81 @@ fn stiff_membrane_with_vertices_denser_than_the_grid_is_warned_about() {
         None
     );
 }
+
+/// `viscosity_ratio` and `interior_viscosity` resolve to each cell's λ (the latter over the
+/// fluid's viscosity), packed cells inherit `[packing]`'s, the solver gets them, and bad
+/// input is refused naming the key.
+#[test]
+fn interior_viscosity_resolves_to_a_ratio_and_bad_input_is_refused() {
+    let case = |name: &str| {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../cases/{name}"));
+        std::fs::read_to_string(&path).unwrap()
+    };
+    let tt = case("tank-treading.toml");
+    let set = |o: &[&str]| o.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    // The shipped case: λ = 1.
+    assert_eq!(
+        parse_case(&tt, "case.toml", &[]).unwrap().cells[0].viscosity_ratio,
+        1.0
+    );
+    // 10 cP inside 35 cP dextran: λ = 10/35.
+    let rc = parse_case(
+        &tt,
+        "case.toml",
+        &set(&["cells.0.interior_viscosity=\"10 cP\""]),
+    )
+    .unwrap();
+    assert!((rc.cells[0].viscosity_ratio - 10.0 / 35.0).abs() < 1e-12);
+    let solver = cellflow_io::solver::build_coupled_solver(&rc).unwrap();
+    assert_eq!(solver.interior_viscosity(), Some(&[10.0 / 35.0][..]));
+    let rc = parse_case(&tt, "case.toml", &set(&["cells.0.viscosity_ratio=5"])).unwrap();
+    assert_eq!(rc.cells[0].viscosity_ratio, 5.0);
+    // Refusals, each naming its key.
+    for (o, needle) in [
+        (
+            vec![
+                "cells.0.viscosity_ratio=2",
+                "cells.0.interior_viscosity=\"6 cP\"",
+            ],
+            "cells[0].interior_viscosity: give viscosity_ratio or interior_viscosity",
+        ),
+        (
+            vec!["cells.0.viscosity_ratio=-1"],
+            "cells[0].viscosity_ratio: must be positive",
+        ),
+        (
+            vec!["cells.0.interior_viscosity=\"6 um\""],
+            "cells[0].interior_viscosity",
+        ),
+        (
+            vec!["cells.0.interior_viscosity=\"0 cP\""],
+            "cells[0].interior_viscosity: must be positive",
+        ),
+    ] {
+        let e = parse_case(&tt, "case.toml", &set(&o))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(needle), "{o:?}: {e}");
+    }
+    let rigid = case("platelet-rigid.toml");
+    let e = parse_case(&rigid, "case.toml", &set(&["cells.0.viscosity_ratio=2"]))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("cells[0].viscosity_ratio: a rigid cell has no interior flow"),
+        "{e}"
+    );
+    // Dimensionless cases give the ratio, not a viscosity.
+    let cap = case("capsule-shear.toml");
+    let e = parse_case(&cap, "case.toml", &set(&["cells.0.interior_viscosity=0.5"]))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("dimensionless cases give viscosity_ratio"),
+        "{e}"
+    );
+    // Packed cells take [packing]'s ratio.
+    let many = case("many-cells.toml");
+    let rc = parse_case(&many, "case.toml", &set(&["packing.viscosity_ratio=0.25"])).unwrap();
+    assert!(!rc.cells.is_empty() && rc.cells.iter().all(|c| c.viscosity_ratio == 0.25));
+}

@@ -2,7 +2,8 @@
 //!
 //! The shipped `cases/tank-treading.toml` at the paper's resolution (80³ cells, h = 0.25 µm,
 //! one 1000-vertex RBC), explicit IB, with each bending model (`julicher`, `level-set`,
-//! `off`). After 3 warm-up steps, `reps` steps are timed: the whole step, its fluid part, and
+//! `off`), and with Jülicher's at the experiments' viscosity ratio (10 cP cytoplasm in the
+//! 35 cP medium, λ = 0.29: the interior-viscosity field and the variable-viscosity stage). After 3 warm-up steps, `reps` steps are timed: the whole step, its fluid part, and
 //! the rest (membrane forces + spreading + interpolation and the vertex update); the membrane
 //! forces alone are timed separately on the same positions (`reps` evaluations), so the rest
 //! splits into forces and transfer. Bending cost = forces − forces with bending off.
@@ -21,13 +22,21 @@ const CASE: &str = include_str!("../../../cases/tank-treading.toml");
 pub fn bench_tank_treading(reps: usize) -> Result<Table, String> {
     let reps = reps.max(1);
     let mut rows = Vec::new();
-    for bending in ["julicher", "level-set", "off"] {
-        let overrides = vec![
+    for (label, bending, interior) in [
+        ("julicher", "julicher", None),
+        ("level-set", "level-set", None),
+        ("off", "off", None),
+        ("julicher, λ = 0.29", "julicher", Some("10 cP")),
+    ] {
+        let mut overrides = vec![
             "domain.cells=[80, 80, 80]".to_string(),
             "cells.0.vertices=1000".to_string(),
             "time.dt=\"5e-5 s\"".to_string(),
             format!("cells.0.membrane.bending=\"{bending}\""),
         ];
+        if let Some(mu) = interior {
+            overrides.push(format!("cells.0.interior_viscosity=\"{mu}\""));
+        }
         let rc = parse_case_in(CASE, "cases/tank-treading.toml", &overrides, None)
             .map_err(|e| e.to_string())?;
         let mut solver = build_coupled_solver(&rc)?;
@@ -53,14 +62,18 @@ pub fn bench_tank_treading(reps: usize) -> Result<Table, String> {
         let forces = t1.elapsed().as_secs_f64() / reps as f64;
         let (fluid, rest) = (fluid / reps as f64, rest / reps as f64);
         rows.push(vec![
-            bending.to_string(),
+            label.to_string(),
             format!("{:.1}", 1e3 * step),
             format!("{:.1}", 1e3 * fluid),
             format!("{:.2}", 1e3 * forces),
             format!("{:.2}", 1e3 * (rest - forces).max(0.0)),
         ]);
     }
-    let off: f64 = rows[2][3].parse().unwrap_or(0.0);
+    let off: f64 = rows
+        .iter()
+        .find(|r| r[0] == "off")
+        .and_then(|r| r[3].parse().ok())
+        .unwrap_or(0.0);
     for r in rows.iter_mut() {
         let f: f64 = r[3].parse().unwrap_or(0.0);
         r.push(format!("{:.2}", (f - off).max(0.0)));
@@ -71,7 +84,7 @@ pub fn bench_tank_treading(reps: usize) -> Result<Table, String> {
             rayon::current_num_threads()
         ),
         header: vec![
-            "bending".into(),
+            "bending (interior)".into(),
             "step ms".into(),
             "fluid ms".into(),
             "membrane forces ms".into(),

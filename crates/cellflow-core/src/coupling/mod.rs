@@ -22,6 +22,7 @@ pub mod contact;
 pub mod forcing;
 pub mod gmres;
 pub mod health;
+pub mod indicator;
 pub mod kernel;
 pub mod newton;
 pub mod precond;

@@ -79,14 +79,16 @@ use super::cell::CellMechanics;
 use super::contact::{Contact, ContactStats};
 use super::forcing::ActiveForcing;
 use super::gmres::GmresOptions;
+use super::indicator::{Indicator, InteriorCell};
 use super::kernel::Kernel;
 use super::newton::{NewtonFailure, NewtonKrylov, NewtonOptions};
 use super::precond::StiffnessPreconditioner;
 use super::transfer::{PlacementError, Stencils, Transfer};
 use crate::error::{BuildError, SolveError};
-use crate::field::MacVector;
+use crate::field::{Field, MacVector};
 use crate::fluid::stepper::{FluidSolver, FluidState, StepStats, ViscousScheme};
-use crate::grid::Topology;
+use crate::fluid::viscosity::{EdgeAverage, ViscosityField};
+use crate::grid::{Center, Topology};
 use crate::real::{Real, Vec3};
 
 /// Which coupling scheme.
@@ -639,6 +641,17 @@ pub struct CoupledSolver {
     no_stencils: Stencils,
     /// The monolithic solid solve's workspace (`fluid_response = Full` only).
     monolithic: Option<Monolithic>,
+    /// The cells' interior viscosity (`None`: every cell has the fluid's viscosity).
+    interior: Option<Box<InteriorViscosity>>,
+}
+
+/// The cells' interior viscosity ([`CoupledSolver::set_interior_viscosity`]): one ratio per
+/// cell, the indicator's workspace and the centre field it writes each step (stage 0).
+#[derive(Debug)]
+struct InteriorViscosity {
+    ratios: Vec<Real>,
+    indicator: Indicator,
+    centre: Field<Center>,
 }
 
 impl Work {
@@ -741,7 +754,98 @@ impl CoupledSolver {
             contact: None,
             rigid,
             no_stencils: Stencils::new(),
+            interior: None,
         })
+    }
+
+    /// Sets each cell's interior-to-exterior viscosity ratio `λ` (one per cell; 1 is the
+    /// fluid's own). With any `λ ≠ 1`, every step starts by building the viscosity-ratio
+    /// field of the cells at `Xⁿ` ([`crate::coupling::indicator`], harmonic edge means) and
+    /// the fluid step solves the variable-viscosity viscous stage
+    /// ([`FluidSolver::set_viscosity`]); with all `λ = 1` the step is unchanged bit for bit.
+    /// The field depends only on the positions, so a restart rebuilds it exactly.
+    ///
+    /// Errors (naming the cell): a count other than the cells', a ratio that is not
+    /// positive and finite, a ratio other than 1 on a rigid cell (it has no interior flow)
+    /// or on a cell without triangles, or a fluid set-up that cannot take a viscosity field.
+    pub fn set_interior_viscosity(&mut self, ratios: &[Real]) -> Result<(), BuildError> {
+        if ratios.len() != self.cells.len() {
+            return Err(BuildError::invalid(
+                "viscosity_ratio",
+                format!("{} ratios for {} cells", ratios.len(), self.cells.len()),
+            ));
+        }
+        for (c, (&r, cell)) in ratios.iter().zip(&self.cells).enumerate() {
+            let key = format!("cells[{c}].viscosity_ratio");
+            if !(r.is_finite() && r > 0.0) {
+                return Err(BuildError::invalid(
+                    key,
+                    format!("must be positive and finite, got {r}"),
+                ));
+            }
+            if r != 1.0 && cell.rigid().is_some() {
+                return Err(BuildError::invalid(
+                    key,
+                    "a rigid cell has no interior flow, so no interior viscosity",
+                ));
+            }
+            if r != 1.0 && cell.triangles().is_none() {
+                return Err(BuildError::invalid(
+                    key,
+                    "the cell has no closed surface to enclose an interior",
+                ));
+            }
+        }
+        if ratios.iter().all(|&r| r == 1.0) {
+            self.interior = None;
+            return self.fluid.set_viscosity(None);
+        }
+        let grid = self.fluid.grid().clone();
+        // Checks the fluid set-up before the first step needs it.
+        self.fluid
+            .set_viscosity(Some(ViscosityField::uniform(&grid, 1.0)?))?;
+        self.interior = Some(Box::new(InteriorViscosity {
+            ratios: ratios.to_vec(),
+            indicator: Indicator::new(&grid)?,
+            centre: Field::zeros(&grid),
+        }));
+        Ok(())
+    }
+
+    /// The cells' interior viscosity ratios, if any differs from 1.
+    pub fn interior_viscosity(&self) -> Option<&[Real]> {
+        self.interior.as_ref().map(|i| &i.ratios[..])
+    }
+
+    /// Stage 0: the viscosity-ratio field of the cells at `Xⁿ` handed to the fluid (nothing
+    /// without interior viscosities).
+    fn update_viscosity(&mut self, state: &CoupledState) -> Result<(), CouplingError> {
+        let Some(iv) = self.interior.as_deref_mut() else {
+            return Ok(());
+        };
+        let (cells, ratios) = (&self.cells, &iv.ratios);
+        iv.indicator.viscosity_ratio_of(
+            &self.transfer,
+            cells.len(),
+            |c| {
+                let triangles = cells[c].triangles()?;
+                (ratios[c] != 1.0).then_some(InteriorCell {
+                    triangles,
+                    x: &state.cells[c].x,
+                    ratio: ratios[c],
+                })
+            },
+            &mut iv.centre,
+        )?;
+        let grid = self.fluid.grid().clone();
+        match self.fluid.viscosity_mut() {
+            Some(field) => field.set_centres(&grid, &iv.centre, EdgeAverage::Harmonic),
+            None => Err(BuildError::invalid(
+                "viscosity",
+                "the fluid lost its viscosity field",
+            )),
+        }
+        .map_err(|e| CouplingError::State(e.to_string()))
     }
 
     /// The fluid solver.

@@ -21,6 +21,10 @@
 //!    `A = 3/2 Nⁿ − 1/2 Nⁿ⁻¹` (Adams–Bashforth 2; its first step uses `Nⁿ`).
 //!    Each component is one Helmholtz solve; the wall values enter as the lift
 //!    `(Δtν/2)(8/3) U_w / h²` at the cells next to the wall (see [`crate::ops::axis`]).
+//!    With a viscosity field ([`FluidSolver::set_viscosity`], `m = μ/μ_out`) the term is
+//!    `ν ∇·[m(∇u + ∇uᵀ)]` in both places and the solve is one preconditioned GMRES over the
+//!    three coupled components ([`crate::fluid::viscosity`]); the walls enter through the
+//!    ghosts of the operator instead of the lift. Without one the step is unchanged bit for bit.
 //! 2. Pressure increment: `L φ = D u# / Δt` at cell centres, homogeneous Neumann at walls
 //!    (the Neumann `L` equals `D G` exactly, so step 3 leaves `D u* = 0` to round-off).
 //! 3. Correction: `u* = u# − Δt G φ` and `pⁿ⁺¹ = pⁿ + φ` (standard) or
@@ -36,6 +40,7 @@
 use crate::error::{BuildError, SolveError};
 use crate::field::{Field, MacVector};
 use crate::fluid::bc::{fill_ghosts_center, fill_ghosts_velocity, FluidBoundaries};
+use crate::fluid::viscosity::{ViscosityField, ViscousSolve, ViscousSolveOptions};
 use crate::grid::{Axis, Center, Grid, Location, Side, Topology};
 use crate::ops::axis::{OperatorSpec, DIRICHLET_CELL_WALL_WEIGHT};
 use crate::ops::stencil::{add_gradient, advection, divergence, par_rows};
@@ -167,7 +172,8 @@ pub struct StepStats {
     pub max_velocity: Real,
     /// Kinetic energy `½ Σ |u|² h³` (per unit density).
     pub kinetic_energy: Real,
-    /// Iterations of the three Helmholtz solves (summed).
+    /// Iterations of the three Helmholtz solves (summed), or of the variable-viscosity
+    /// GMRES when a viscosity field is set ([`FluidSolver::set_viscosity`]).
     pub helmholtz_iterations: usize,
     /// Iterations of the Poisson solve.
     pub poisson_iterations: usize,
@@ -190,6 +196,17 @@ pub struct FluidSolver {
     buf_x: Vec<Real>,
     /// The same walls at rest: the boundary conditions of [`FluidSolver::linear_response`].
     bc_rest: FluidBoundaries,
+    /// A viscosity field: the viscous stage is then the variable-coefficient solve of
+    /// [`crate::fluid::viscosity`] instead of the three Helmholtz solves.
+    viscosity: Option<Box<VariableViscosity>>,
+}
+
+/// The variable-viscosity stage's data: the field, the solve's workspace and a scratch
+/// vector for the explicit half of Crank–Nicolson.
+struct VariableViscosity {
+    field: ViscosityField,
+    solve: ViscousSolve,
+    au: MacVector,
 }
 
 impl std::fmt::Debug for FluidSolver {
@@ -266,6 +283,7 @@ impl FluidSolver {
             buf_r: vec![0.0; maxlen],
             buf_x: vec![0.0; maxlen],
             bc_rest: FluidBoundaries::no_slip(&grid),
+            viscosity: None,
             grid,
             bc,
             params,
@@ -287,6 +305,54 @@ impl FluidSolver {
     /// The parameters.
     pub fn params(&self) -> &FluidParams {
         &self.params
+    }
+
+    /// Sets (or, with `None`, removes) the viscosity field `m = μ/μ_out`: the viscous term
+    /// becomes `ν ∇·[m(∇u + ∇uᵀ)]`, solved by preconditioned GMRES
+    /// ([`crate::fluid::viscosity`]); without a field it is `ν ∇²u` and three direct
+    /// Helmholtz solves, bit for bit as before. Call again whenever the field changes
+    /// (cells move); the workspace is kept.
+    ///
+    /// Errors: a field built for another grid, or the rotational pressure update (its
+    /// `−ν D u#` correction holds only for a uniform viscosity).
+    pub fn set_viscosity(&mut self, field: Option<ViscosityField>) -> Result<(), BuildError> {
+        let Some(field) = field else {
+            self.viscosity = None;
+            return Ok(());
+        };
+        if !field.fits(&self.grid) {
+            return Err(BuildError::invalid(
+                "viscosity",
+                "the viscosity field was built for another grid",
+            ));
+        }
+        if self.params.pressure == PressureUpdate::Rotational {
+            return Err(BuildError::invalid(
+                "fluid.pressure",
+                "the rotational pressure update assumes a uniform viscosity; use the standard one with a viscosity contrast",
+            ));
+        }
+        match &mut self.viscosity {
+            Some(v) => v.field = field,
+            None => {
+                self.viscosity = Some(Box::new(VariableViscosity {
+                    field,
+                    solve: ViscousSolve::new(&self.grid, ViscousSolveOptions::default()),
+                    au: MacVector::zeros(&self.grid),
+                }))
+            }
+        }
+        Ok(())
+    }
+
+    /// The viscosity field, if one is set.
+    pub fn viscosity(&self) -> Option<&ViscosityField> {
+        self.viscosity.as_ref().map(|v| &v.field)
+    }
+
+    /// The viscosity field for an update in place ([`ViscosityField::set_centres`]).
+    pub fn viscosity_mut(&mut self) -> Option<&mut ViscosityField> {
+        self.viscosity.as_mut().map(|v| &mut v.field)
     }
 
     /// Fills the ghosts of `state.u` and `state.p` (call after setting an initial condition).
@@ -334,7 +400,13 @@ impl FluidSolver {
             (AdvectionScheme::AdamsBashforth2, true) => (1.5, -0.5),
         };
 
-        // Predictor right-hand side: u + αLu − Δt A − Δt G p + Δt (g + λ).
+        // Predictor right-hand side: u + αLu − Δt A − Δt G p + Δt (g + λ). With a viscosity
+        // field the explicit viscous half is added below as α_e ∇·[m(∇u + ∇uᵀ)].
+        let alpha_e_lap = if self.viscosity.is_some() {
+            0.0
+        } else {
+            alpha_e
+        };
         let g = self.params.body_force;
         predictor_rhs(
             grid,
@@ -344,7 +416,7 @@ impl FluidSolver {
             &state.advection_prev.x,
             forcing.map(|f| &f.x),
             (&state.p, 0),
-            [alpha_e, dt, wn, wp, g.x],
+            [alpha_e_lap, dt, wn, wp, g.x],
         );
         predictor_rhs(
             grid,
@@ -354,7 +426,7 @@ impl FluidSolver {
             &state.advection_prev.y,
             forcing.map(|f| &f.y),
             (&state.p, 1),
-            [alpha_e, dt, wn, wp, g.y],
+            [alpha_e_lap, dt, wn, wp, g.y],
         );
         predictor_rhs(
             grid,
@@ -364,22 +436,40 @@ impl FluidSolver {
             &state.advection_prev.z,
             forcing.map(|f| &f.z),
             (&state.p, 2),
-            [alpha_e, dt, wn, wp, g.z],
+            [alpha_e_lap, dt, wn, wp, g.z],
         );
-        add_wall_lift(grid, &self.bc, 0, alpha, &mut self.rhs.x);
-        add_wall_lift(grid, &self.bc, 1, alpha, &mut self.rhs.y);
-        add_wall_lift(grid, &self.bc, 2, alpha, &mut self.rhs.z);
-
-        // Helmholtz solves: (I − αL) u# = rhs.
-        let hit = solve_helmholtz(
-            &mut self.helmholtz,
-            &self.specs,
-            alpha,
-            &self.rhs,
-            &mut state.u,
-            &mut self.buf_r,
-            &mut self.buf_x,
-        )?;
+        // The viscous stage: (I − αL) u# = rhs (three Helmholtz solves, the walls' lift on
+        // the right-hand side), or (I − α ∇·m(∇ + ∇ᵀ)) u# = rhs with a viscosity field.
+        let hit = if let Some(v) = &mut self.viscosity {
+            if alpha_e != 0.0 {
+                v.solve.apply(grid, &v.field, &state.u, &mut v.au);
+                add_scaled(&mut self.rhs, alpha_e, &v.au);
+            }
+            v.solve
+                .solve(
+                    grid,
+                    &self.bc,
+                    &v.field,
+                    alpha,
+                    &mut self.helmholtz,
+                    &self.rhs,
+                    &mut state.u,
+                )?
+                .iterations
+        } else {
+            add_wall_lift(grid, &self.bc, 0, alpha, &mut self.rhs.x);
+            add_wall_lift(grid, &self.bc, 1, alpha, &mut self.rhs.y);
+            add_wall_lift(grid, &self.bc, 2, alpha, &mut self.rhs.z);
+            solve_helmholtz(
+                &mut self.helmholtz,
+                &self.specs,
+                alpha,
+                &self.rhs,
+                &mut state.u,
+                &mut self.buf_r,
+                &mut self.buf_x,
+            )?
+        };
         fill_ghosts_velocity(grid, &self.bc, &mut state.u);
 
         // Pressure increment: L φ = D u# / Δt.
@@ -477,15 +567,27 @@ impl FluidSolver {
                 .for_each(|(r, s)| *r = dt * s);
         }
         du.clear();
-        solve_helmholtz(
-            &mut self.helmholtz,
-            &self.specs,
-            alpha,
-            &self.rhs,
-            du,
-            &mut self.buf_r,
-            &mut self.buf_x,
-        )?;
+        if let Some(v) = &mut self.viscosity {
+            v.solve.solve(
+                grid,
+                &self.bc_rest,
+                &v.field,
+                alpha,
+                &mut self.helmholtz,
+                &self.rhs,
+                du,
+            )?;
+        } else {
+            solve_helmholtz(
+                &mut self.helmholtz,
+                &self.specs,
+                alpha,
+                &self.rhs,
+                du,
+                &mut self.buf_r,
+                &mut self.buf_x,
+            )?;
+        }
         fill_ghosts_velocity(grid, &self.bc_rest, du);
         pressure_increment(
             grid,
@@ -603,6 +705,20 @@ fn add_wall_lift<L: Location>(
                 }
             }
         }
+    }
+}
+
+/// `y += c x` on every stored value of the three components (ghosts included; `x` is
+/// zero outside the unknowns where it comes from `ViscousSolve::apply`).
+fn add_scaled(y: &mut MacVector, c: Real, x: &MacVector) {
+    for (y, x) in [
+        (y.x.data_mut(), x.x.data()),
+        (y.y.data_mut(), x.y.data()),
+        (y.z.data_mut(), x.z.data()),
+    ] {
+        y.par_iter_mut()
+            .zip(x.par_iter())
+            .for_each(|(y, x)| *y += c * x);
     }
 }
 

@@ -3,6 +3,7 @@
 //!
 //! | stage | function | what it does |
 //! |---|---|---|
+//! | 0 | [`CoupledSolver::update_viscosity`] | with interior viscosities: the cells' viscosity-ratio field at `Xⁿ` (indicator: spread `−(λ − 1) n dA`, one Poisson solve), handed to the fluid's viscous stage |
 //! | 1 | [`CoupledSolver::predict`] | contact at `Xⁿ`; per cell the predictor nodal force (IB: `F(Xⁿ) + F^a + F^c`; DLM: `Λ*`), kernel weights at `Xⁿ`, active point forces; all spread onto the face force |
 //! | 1b | [`CoupledSolver::predict_rigid`] | rigid cells: pose and constraint points at `Xⁿ`, their kernel weights; the multiplier's first guess `Λ_g` (extrapolated from the state's `Λⁿ`, `Λⁿ⁻¹`) spread onto the face force |
 //! | 2 | [`CoupledSolver::advance_fluid`] | the projection step with that force → `u*`, `pⁿ⁺¹`; the force field cleared where written |
@@ -87,6 +88,7 @@ impl CoupledSolver {
         }
         let mut stats = CoupledStepStats::default();
         let t0 = Instant::now();
+        self.update_viscosity(state)?;
         self.predict(state, &mut stats)?;
         self.predict_rigid(state, dt)?;
         let t_predict = t0.elapsed().as_secs_f64();

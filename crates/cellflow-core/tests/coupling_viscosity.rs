@@ -1,0 +1,78 @@
+//! Cells with an interior viscosity (`CoupledSolver::set_interior_viscosity`): a ratio of 1
+//! leaves the step bit for bit, the field follows the cell, a viscous interior slows a
+//! capsule's relaxation and a thin one speeds it, and set-ups that cannot work are refused.
+
+mod coupling_common;
+
+use cellflow_core::coupling::CouplingParams;
+use cellflow_core::real::{Real, Vec3};
+use coupling_common::{capsule, Setup};
+
+/// The capsule's deformation `(L − B)/(L + B)` from its extent along x and y.
+fn deformation(s: &Setup) -> Real {
+    let x = &s.state.cells[0].x;
+    let c = x.iter().copied().sum::<Vec3>() / x.len() as Real;
+    let (mut lx, mut ly) = (0.0 as Real, 0.0 as Real);
+    for p in x {
+        lx = lx.max((p.x - c.x).abs());
+        ly = ly.max((p.y - c.y).abs());
+    }
+    (lx - ly) / (lx + ly)
+}
+
+fn relax(ratio: Option<Real>, steps: usize) -> (Setup, Real) {
+    let mut s = capsule(CouplingParams::ib(), 24, 500, 1.0);
+    if let Some(r) = ratio {
+        s.solver.set_interior_viscosity(&[r]).unwrap();
+    }
+    for _ in 0..steps {
+        s.solver.step(&mut s.state, 0.01).unwrap();
+    }
+    let d = deformation(&s);
+    (s, d)
+}
+
+/// `λ = 1` is the fluid's own viscosity: no field is built and the step is unchanged.
+#[test]
+fn an_interior_viscosity_ratio_of_one_leaves_the_step_bit_for_bit() {
+    let (a, _) = relax(None, 5);
+    let (b, _) = relax(Some(1.0), 5);
+    assert!(b.solver.interior_viscosity().is_none());
+    assert_eq!(a.state.fluid.u, b.state.fluid.u);
+    assert_eq!(a.state.cells[0].x, b.state.cells[0].x);
+}
+
+/// An ellipsoidal capsule relaxing towards its spherical rest shape: a viscous interior
+/// (λ = 10) dissipates more and relaxes slower, a thin one (λ = 0.1) faster, than λ = 1
+/// (measured at 24³, radius 6h, after 2 time units: deformation 0.082 / 0.086 / 0.111
+/// from 0.136; the interface is spread over the kernel's 4h, so the interior is only
+/// partly at λ and the effect is weaker than for a resolved capsule); the fluid's field
+/// spans [1, λ] (its largest value 9.91: the spread interface reaches the centre).
+#[test]
+fn interior_viscosity_sets_how_fast_a_capsule_relaxes() {
+    let steps = 200;
+    let (_, d1) = relax(None, steps);
+    let (thick, d10) = relax(Some(10.0), steps);
+    let (_, d01) = relax(Some(0.1), steps);
+    eprintln!("deformation after {steps} steps: λ = 0.1: {d01:.4}, 1: {d1:.4}, 10: {d10:.4}");
+    assert!(d10 > d1 * 1.1, "λ = 10 relaxes no slower: {d10} vs {d1}");
+    assert!(d01 < d1 * 0.98, "λ = 0.1 relaxes no faster: {d01} vs {d1}");
+    let (lo, hi) = thick.solver.fluid().viscosity().unwrap().range();
+    assert!(
+        (lo - 1.0).abs() < 1e-12 && hi > 9.5 && hi <= 10.0,
+        "range {lo} … {hi}"
+    );
+}
+
+/// Set-ups that cannot work are refused, naming the cell and the key.
+#[test]
+fn interior_viscosities_that_cannot_work_are_refused() {
+    let mut s = capsule(CouplingParams::ib(), 8, 162, 1.0);
+    let e = s.solver.set_interior_viscosity(&[2.0, 3.0]).unwrap_err();
+    assert!(e.to_string().contains("2 ratios for 1 cells"), "{e}");
+    let e = s.solver.set_interior_viscosity(&[-1.0]).unwrap_err();
+    assert!(e.to_string().contains("cells[0].viscosity_ratio"), "{e}");
+    let e = s.solver.set_interior_viscosity(&[Real::NAN]).unwrap_err();
+    assert!(e.to_string().contains("positive"), "{e}");
+    assert!(s.solver.interior_viscosity().is_none());
+}

@@ -1,0 +1,672 @@
+//! The variable-viscosity operator `∇·[m(∇u + ∇uᵀ)]` and its implicit solve
+//! (`fluid::viscosity`): its identity at uniform viscosity, symmetry and dissipation,
+//! second-order convergence of manufactured solutions in 2D and 3D with walls and periodic
+//! axes, the exact two-viscosity Couette layer, and the preconditioned iteration counts.
+
+use cellflow_core::field::{Field, MacVector};
+use cellflow_core::fluid::bc::{fill_ghosts_center, fill_ghosts_velocity, FluidBoundaries};
+use cellflow_core::fluid::viscosity::{
+    face_specs, stress_divergence, EdgeAverage, ViscosityField, ViscousSolve, ViscousSolveOptions,
+};
+use cellflow_core::grid::{Axis, Center, Grid, Location, Side, Topology};
+use cellflow_core::ops::stencil::divergence;
+use cellflow_core::poisson::direct::DirectSolver;
+use cellflow_core::poisson::EllipticSolver;
+use cellflow_core::real::{Real, Vec3};
+
+use Topology::{Bounded as B, Flat as F, Periodic as P};
+
+fn grid(n: usize, topo: [Topology; 3]) -> Grid {
+    let nn = std::array::from_fn(|a| if topo[a] == F { 1 } else { n });
+    Grid::new(nn, [1.0; 3], [0.0; 3], topo).unwrap()
+}
+
+/// A deterministic pseudo-random number in [−1, 1).
+fn noise(seed: u64) -> Real {
+    let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0xD1B5_4A32_D192_ED03;
+    x ^= x >> 31;
+    x = x.wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    x ^= x >> 29;
+    (x >> 11) as Real / (1u64 << 52) as Real - 1.0
+}
+
+fn random_field<L: Location>(f: &mut Field<L>, seed: u64) {
+    let s = f.shape();
+    for k in 0..s[2] {
+        for j in 0..s[1] {
+            for i in 0..s[0] {
+                f.set(i, j, k, noise(seed + (i + 97 * j + 9973 * k) as u64));
+            }
+        }
+    }
+}
+
+fn random_velocity(g: &Grid, bc: &FluidBoundaries, seed: u64) -> MacVector {
+    let mut u = MacVector::zeros(g);
+    random_field(&mut u.x, seed);
+    random_field(&mut u.y, seed + 1_000_003);
+    random_field(&mut u.z, seed + 2_000_003);
+    fill_ghosts_velocity(g, bc, &mut u);
+    u
+}
+
+/// Walls moving tangentially on every bounded axis (so the wall closure is exercised).
+fn moving_walls(g: &Grid) -> FluidBoundaries {
+    let mut bc = FluidBoundaries::no_slip(g);
+    for a in 0..3 {
+        if g.topology()[a] == B {
+            let mut v = Vec3::new(0.3, -0.2, 0.5);
+            v[a] = 0.0;
+            bc.set_wall_velocity(Axis::from_index(a), Side::High, v)
+                .unwrap();
+            bc.set_wall_velocity(Axis::from_index(a), Side::Low, -0.5 * v)
+                .unwrap();
+        }
+    }
+    bc
+}
+
+/// `⟨a, b⟩` over the unknown faces.
+fn dot(g: &Grid, a: &MacVector, b: &MacVector) -> Real {
+    let specs = face_specs(g);
+    let mut s = 0.0;
+    let (mut x, mut y) = (Vec::new(), Vec::new());
+    for (c, spec) in specs.iter().enumerate() {
+        x.resize(spec.len(), 0.0);
+        y.resize(spec.len(), 0.0);
+        match c {
+            0 => {
+                a.x.gather_box(spec.start(), spec.dims(), &mut x);
+                b.x.gather_box(spec.start(), spec.dims(), &mut y);
+            }
+            1 => {
+                a.y.gather_box(spec.start(), spec.dims(), &mut x);
+                b.y.gather_box(spec.start(), spec.dims(), &mut y);
+            }
+            _ => {
+                a.z.gather_box(spec.start(), spec.dims(), &mut x);
+                b.z.gather_box(spec.start(), spec.dims(), &mut y);
+            }
+        }
+        s += x.iter().zip(&y).map(|(p, q)| p * q).sum::<Real>();
+    }
+    s
+}
+
+/// The seven-point Laplacian through the ghosts plus the gradient of the divergence, at
+/// the unknown faces of component `c`: the reference of the uniform-viscosity identity.
+fn laplacian_plus_grad_div<L: Location>(
+    g: &Grid,
+    f: &Field<L>,
+    div: &Field<Center>,
+    c: usize,
+    out: &mut Field<L>,
+) {
+    let spec = face_specs(g)[c];
+    let (st, dims) = (spec.start(), spec.dims());
+    let h = g.h();
+    let d = f.data();
+    for k in 0..dims[2] {
+        for j in 0..dims[1] {
+            for i in 0..dims[0] {
+                let p = [
+                    (i + st[0]) as isize,
+                    (j + st[1]) as isize,
+                    (k + st[2]) as isize,
+                ];
+                let at = |q: [isize; 3]| d[f.index(q[0], q[1], q[2])];
+                let mut lap = 0.0;
+                for a in 0..3 {
+                    let (mut lo, mut hi) = (p, p);
+                    lo[a] -= 1;
+                    hi[a] += 1;
+                    lap += (at(hi) - 2.0 * at(p) + at(lo)) / (h[a] * h[a]);
+                }
+                let mut lo = p;
+                lo[c] -= 1;
+                let dv = |q: [isize; 3]| div.data()[div.index(q[0], q[1], q[2])];
+                let gd = (dv(p) - dv(lo)) / h[c];
+                let idx = out.index(p[0], p[1], p[2]);
+                out.data_mut()[idx] = lap + gd;
+            }
+        }
+    }
+}
+
+/// With `m ≡ 1` the stress divergence is `L u + G D u` exactly, on every topology, walls
+/// moving: the operator reduces to the constant-coefficient one and its wall closure.
+#[test]
+fn uniform_viscosity_stress_divergence_is_the_laplacian_plus_grad_div() {
+    for topo in [[P, P, P], [P, B, P], [B, B, F], [B, B, B], [B, P, F]] {
+        let g = grid(6, topo);
+        let bc = moving_walls(&g);
+        let u = random_velocity(&g, &bc, 11);
+        let m = ViscosityField::uniform(&g, 1.0).unwrap();
+        let mut a = MacVector::zeros(&g);
+        stress_divergence(&g, &m, &u, &mut a);
+        let mut div = Field::<Center>::zeros(&g);
+        divergence(&g, &u, &mut div);
+        fill_ghosts_center(&g, &mut div);
+        let mut r = MacVector::zeros(&g);
+        laplacian_plus_grad_div(&g, &u.x, &div, 0, &mut r.x);
+        laplacian_plus_grad_div(&g, &u.y, &div, 1, &mut r.y);
+        laplacian_plus_grad_div(&g, &u.z, &div, 2, &mut r.z);
+        let scale = r.max_abs();
+        let mut diff = r.clone();
+        for (d, x) in [
+            (diff.x.data_mut(), a.x.data()),
+            (diff.y.data_mut(), a.y.data()),
+            (diff.z.data_mut(), a.z.data()),
+        ] {
+            d.iter_mut().zip(x).for_each(|(d, x)| *d -= x);
+        }
+        assert!(
+            diff.max_abs() <= 1e-12 * scale,
+            "{topo:?}: |A u − (L + GD) u| = {:.2e} of {scale:.2e}",
+            diff.max_abs()
+        );
+    }
+}
+
+/// On a periodic box the operator with any positive viscosity is symmetric and
+/// dissipative: `⟨A u, v⟩ = ⟨u, A v⟩`, `⟨A u, u⟩ < 0` (the discrete `−Σ τ : ∇u h³`).
+#[test]
+fn periodic_stress_operator_is_symmetric_and_dissipative() {
+    for topo in [[P, P, P], [P, P, F]] {
+        let g = grid(8, topo);
+        let bc = FluidBoundaries::no_slip(&g);
+        let mut mc = Field::<Center>::zeros(&g);
+        random_field(&mut mc, 5);
+        mc.data_mut().iter_mut().for_each(|v| *v += 1.2); // in (0.2, 2.2)
+        for avg in [EdgeAverage::Arithmetic, EdgeAverage::Harmonic] {
+            let m = ViscosityField::from_centres(&g, &mc, avg).unwrap();
+            let u = random_velocity(&g, &bc, 21);
+            let v = random_velocity(&g, &bc, 31);
+            let (mut au, mut av) = (MacVector::zeros(&g), MacVector::zeros(&g));
+            stress_divergence(&g, &m, &u, &mut au);
+            stress_divergence(&g, &m, &v, &mut av);
+            let (l, r) = (dot(&g, &au, &v), dot(&g, &u, &av));
+            assert!(
+                (l - r).abs() <= 1e-12 * l.abs().max(r.abs()),
+                "{topo:?} {avg:?}: ⟨Au,v⟩ = {l}, ⟨u,Av⟩ = {r}"
+            );
+            assert!(dot(&g, &au, &u) < 0.0, "{topo:?} {avg:?}: not dissipative");
+        }
+    }
+}
+
+/// `sin²(πs)`: zero with zero slope at both walls of [0, 1], periodic with period 1.
+fn bump(s: Real) -> Real {
+    (std::f64::consts::PI * s).sin().powi(2)
+}
+
+/// The manufactured velocity: each component vanishes on the walls of the bounded axes
+/// (normal component by `sin 2πx_a`, tangential ones by `bump`), plus a Couette part `U y`
+/// along x when y is bounded and x periodic (the y-high wall moves at `U`).
+fn exact_u(topo: [Topology; 3], couette: Real) -> impl Fn(Vec3) -> Vec3 {
+    use std::f64::consts::PI;
+    move |x: Vec3| {
+        let w = |b: usize| match topo[b] {
+            B => bump(x[b]),
+            P => 1.0 + 0.5 * (2.0 * PI * x[b] + b as Real).cos(),
+            F => 1.0,
+        };
+        let mut u = Vec3::ZERO;
+        for a in 0..3 {
+            if topo[a] == F {
+                continue;
+            }
+            let mut v = (2.0 * PI * x[a] + 0.4).sin() * if topo[a] == B { 0.0 } else { 1.0 }
+                + if topo[a] == B {
+                    (2.0 * PI * x[a]).sin()
+                } else {
+                    0.0
+                };
+            for b in 0..3 {
+                if b != a {
+                    v *= w(b);
+                }
+            }
+            u[a] = v;
+        }
+        if topo[1] == B && topo[0] == P {
+            u[0] += couette * x[1];
+        }
+        u
+    }
+}
+
+fn exact_m(x: Vec3) -> Real {
+    use std::f64::consts::PI;
+    1.0 + 0.5
+        * (2.0 * PI * x[0] + 0.3).sin()
+        * (2.0 * PI * x[1] + 0.7).sin()
+        * (1.0 + 0.3 * (2.0 * PI * x[2]).sin())
+}
+
+/// Fourth-order central difference of `f` along `axis` at `x`.
+fn d4(f: &dyn Fn(Vec3) -> Real, x: Vec3, axis: usize) -> Real {
+    let dlt = 1e-3;
+    let at = |s: Real| {
+        let mut y = x;
+        y[axis] += s;
+        f(y)
+    };
+    (-at(2.0 * dlt) + 8.0 * at(dlt) - 8.0 * at(-dlt) + at(-2.0 * dlt)) / (12.0 * dlt)
+}
+
+/// `(∇·[m(∇u + ∇uᵀ)])_a` of the continuous fields, by nested differences.
+fn exact_stress_div(u: &dyn Fn(Vec3) -> Vec3, m: &dyn Fn(Vec3) -> Real, x: Vec3, a: usize) -> Real {
+    (0..3)
+        .map(|b| {
+            let tau = |y: Vec3| {
+                let ua = |z: Vec3| u(z)[a];
+                let ub = |z: Vec3| u(z)[b];
+                m(y) * (d4(&ua, y, b) + d4(&ub, y, a))
+            };
+            d4(&tau, x, b)
+        })
+        .sum()
+}
+
+fn direct_solvers(g: &Grid) -> [Box<dyn EllipticSolver>; 3] {
+    face_specs(g).map(|s| Box::new(DirectSolver::new(s).unwrap()) as Box<dyn EllipticSolver>)
+}
+
+/// Solves `(I − αA)u = f` for the manufactured `u` on `n` cells a side; returns the max
+/// error over the unknowns and the GMRES iterations.
+fn mms_error(n: usize, topo: [Topology; 3], alpha: Real) -> (Real, usize) {
+    let g = grid(n, topo);
+    let couette = 0.7;
+    let ue = exact_u(topo, couette);
+    let mut bc = FluidBoundaries::no_slip(&g);
+    if topo[1] == B && topo[0] == P {
+        bc.set_wall_velocity(Axis::Y, Side::High, Vec3::new(couette, 0.0, 0.0))
+            .unwrap();
+    }
+    let m = ViscosityField::from_fn(&g, exact_m).unwrap();
+    let mut rhs = MacVector::zeros(&g);
+    let f = |x: Vec3, a: usize| ue(x)[a] - alpha * exact_stress_div(&ue, &exact_m, x, a);
+    rhs.x.fill_with(&g, |x| f(x, 0));
+    rhs.y.fill_with(&g, |x| f(x, 1));
+    rhs.z.fill_with(&g, |x| f(x, 2));
+    let mut u = MacVector::zeros(&g);
+    let mut solve = ViscousSolve::new(&g, ViscousSolveOptions::default());
+    let mut hz = direct_solvers(&g);
+    let stats = solve
+        .solve(&g, &bc, &m, alpha, &mut hz, &rhs, &mut u)
+        .unwrap();
+    let mut err: Real = 0.0;
+    let specs = face_specs(&g);
+    for (c, spec) in specs.iter().enumerate() {
+        let (st, d) = (spec.start(), spec.dims());
+        for k in 0..d[2] {
+            for j in 0..d[1] {
+                for i in 0..d[0] {
+                    let (ii, jj, kk) = (i + st[0], j + st[1], k + st[2]);
+                    let (num, x) = match c {
+                        0 => (
+                            u.x.get(ii, jj, kk),
+                            g.position::<cellflow_core::grid::FaceX>(ii, jj, kk),
+                        ),
+                        1 => (
+                            u.y.get(ii, jj, kk),
+                            g.position::<cellflow_core::grid::FaceY>(ii, jj, kk),
+                        ),
+                        _ => (
+                            u.z.get(ii, jj, kk),
+                            g.position::<cellflow_core::grid::FaceZ>(ii, jj, kk),
+                        ),
+                    };
+                    err = err.max((num - ue(x)[c]).abs());
+                }
+            }
+        }
+    }
+    (err, stats.iterations)
+}
+
+fn assert_second_order(topo: [Topology; 3], ns: [usize; 3], alpha: Real) {
+    let runs: Vec<(Real, usize)> = ns.iter().map(|&n| mms_error(n, topo, alpha)).collect();
+    let h: Vec<Real> = ns.iter().map(|&n| 1.0 / n as Real).collect();
+    let e: Vec<Real> = runs.iter().map(|r| r.0).collect();
+    // Least-squares slope of log e against log h.
+    let lx: Vec<Real> = h.iter().map(|v| v.ln()).collect();
+    let ly: Vec<Real> = e.iter().map(|v| v.ln()).collect();
+    let (mx, my) = (lx.iter().sum::<Real>() / 3.0, ly.iter().sum::<Real>() / 3.0);
+    let p = lx
+        .iter()
+        .zip(&ly)
+        .map(|(x, y)| (x - mx) * (y - my))
+        .sum::<Real>()
+        / lx.iter().map(|x| (x - mx).powi(2)).sum::<Real>();
+    eprintln!(
+        "{topo:?}: errors {e:?}, order {p:.3}, iterations {:?}",
+        runs.iter().map(|r| r.1).collect::<Vec<_>>()
+    );
+    assert!(
+        p > 1.85 && p < 2.3,
+        "{topo:?}: observed order {p:.3}, errors {e:?}"
+    );
+}
+
+/// Manufactured solutions with a smooth 3:1 viscosity, 2D: periodic × walls (the upper
+/// one moving) and walls × walls; second order in the max norm over three grids.
+#[test]
+fn manufactured_variable_viscosity_converges_at_second_order_in_2d() {
+    assert_second_order([P, B, F], [16, 32, 64], 0.05);
+    assert_second_order([B, B, F], [16, 32, 64], 0.05);
+}
+
+/// The same in 3D: fully periodic, and walls in y with x and z periodic.
+#[test]
+fn manufactured_variable_viscosity_converges_at_second_order_in_3d() {
+    assert_second_order([P, P, P], [8, 16, 32], 0.05);
+    assert_second_order([P, B, P], [8, 16, 32], 0.05);
+}
+
+/// Plane Couette flow through two layers of viscosity `m₁` (y < ½) and `m₂` (y > ½), the
+/// interface on an edge row and the edges harmonically averaged: the discrete steady
+/// profile is the exact piecewise-linear one to round-off (the shear stress is continuous).
+#[test]
+fn two_viscosity_couette_layer_is_exact_with_harmonic_edges() {
+    let (m1, m2) = (5.0, 0.2);
+    let g = grid(16, [P, B, F]);
+    let mut mc = Field::<Center>::zeros(&g);
+    mc.fill_with(&g, |x| if x[1] < 0.5 { m1 } else { m2 });
+    let m = ViscosityField::from_centres(&g, &mc, EdgeAverage::Harmonic).unwrap();
+    let mut bc = FluidBoundaries::no_slip(&g);
+    bc.set_wall_velocity(Axis::Y, Side::High, Vec3::new(1.0, 0.0, 0.0))
+        .unwrap();
+    // Steady: τ = m u' constant, u(0) = 0, u(1) = 1.
+    let tau = 1.0 / (0.5 / m1 + 0.5 / m2);
+    let exact = |y: Real| {
+        if y < 0.5 {
+            tau * y / m1
+        } else {
+            tau * 0.5 / m1 + tau * (y - 0.5) / m2
+        }
+    };
+    // (I − αA)u = 0 with α huge: the steady Stokes profile, up to 1/α.
+    let alpha = 1e10;
+    let rhs = MacVector::zeros(&g);
+    let mut u = MacVector::zeros(&g);
+    let mut solve = ViscousSolve::new(
+        &g,
+        ViscousSolveOptions {
+            rtol: 1e-13,
+            ..Default::default()
+        },
+    );
+    let mut hz = direct_solvers(&g);
+    solve
+        .solve(&g, &bc, &m, alpha, &mut hz, &rhs, &mut u)
+        .unwrap();
+    let profile_error = |u: &MacVector| {
+        let mut worst: Real = 0.0;
+        u.x.for_each_interior(|i, j, k, v| {
+            let y = g.position::<cellflow_core::grid::FaceX>(i, j, k)[1];
+            worst = worst.max((v - exact(y)).abs());
+        });
+        worst
+    };
+    let worst = profile_error(&u);
+    assert!(
+        worst < 1e-8,
+        "largest deviation from the exact profile {worst:.2e}"
+    );
+    // The arithmetic mean at the interface edge is not exact (an O(1) error in the
+    // interface cell's slope): the harmonic mean is what the exactness rests on.
+    let ma = ViscosityField::from_centres(&g, &mc, EdgeAverage::Arithmetic).unwrap();
+    let mut ua = MacVector::zeros(&g);
+    solve
+        .solve(&g, &bc, &ma, alpha, &mut hz, &rhs, &mut ua)
+        .unwrap();
+    let worst_a = profile_error(&ua);
+    assert!(worst_a > 1e-3, "arithmetic edges {worst_a:.2e}");
+}
+
+/// The preconditioned solve's iterations depend on the contrast, not on the grid: a cell
+/// of ratio λ (a ball of radius 0.25, smoothed over two cells) in the Stokes regime (large
+/// α) at two resolutions.
+#[test]
+fn viscous_solve_iterations_follow_the_contrast_not_the_grid() {
+    for lambda in [0.1, 5.0] {
+        let mut its = Vec::new();
+        for n in [16, 32] {
+            let g = grid(n, [P, B, P]);
+            let h = 1.0 / n as Real;
+            let m = ViscosityField::from_fn(&g, |x| {
+                let r = (x - Vec3::splat(0.5)).length();
+                let s = 0.5 * (1.0 - ((r - 0.25) / h).tanh());
+                1.0 + (lambda - 1.0) * s
+            })
+            .unwrap();
+            let mut bc = FluidBoundaries::no_slip(&g);
+            bc.set_wall_velocity(Axis::Y, Side::High, Vec3::new(1.0, 0.0, 0.0))
+                .unwrap();
+            let alpha = 1e3 * h * h; // viscous number 1000, as the tank-treading case
+            let rhs = MacVector::zeros(&g);
+            let mut u = MacVector::zeros(&g);
+            let mut solve = ViscousSolve::new(&g, ViscousSolveOptions::default());
+            let mut hz = direct_solvers(&g);
+            let st = solve
+                .solve(&g, &bc, &m, alpha, &mut hz, &rhs, &mut u)
+                .unwrap();
+            its.push(st.iterations);
+        }
+        eprintln!("λ = {lambda}: iterations {its:?}");
+        assert!(its.iter().all(|&i| i <= 60), "λ = {lambda}: {its:?}");
+        assert!(
+            its[1] <= its[0] + its[0] / 2 + 2,
+            "λ = {lambda}: iterations grow with the grid {its:?}"
+        );
+    }
+}
+
+/// A viscosity that is not positive is refused, naming where.
+#[test]
+fn non_positive_viscosity_is_refused() {
+    let g = grid(4, [P, P, P]);
+    let e = ViscosityField::from_fn(&g, |x| if x[0] > 0.5 { -1.0 } else { 1.0 }).unwrap_err();
+    assert!(e.to_string().contains("positive"), "{e}");
+    let mut mc = Field::<Center>::zeros(&g);
+    mc.fill(1.0);
+    mc.set(1, 2, 3, Real::NAN);
+    let e = ViscosityField::from_centres(&g, &mc, EdgeAverage::Harmonic).unwrap_err();
+    assert!(e.to_string().contains("cell (1, 2, 3)"), "{e}");
+}
+
+use cellflow_core::fluid::{
+    AdvectionScheme, FluidParams, FluidSolver, FluidState, PressureUpdate, ViscousScheme,
+};
+
+/// Stokes Taylor–Green on a periodic box: a uniform field `m = 2` at Reynolds number `Re`
+/// is the constant-viscosity step at `Re/2` (the divergence-free mode never sees the
+/// `∇uᵀ` part), to the GMRES tolerance, for both viscous schemes.
+#[test]
+fn a_uniform_viscosity_ratio_is_a_viscosity_in_the_fluid_step() {
+    use std::f64::consts::PI;
+    for viscous in [ViscousScheme::CrankNicolson, ViscousScheme::BackwardEuler] {
+        let g = grid(16, [P, P, F]);
+        let params = |re: Real| FluidParams {
+            reynolds: re,
+            viscous,
+            advection: AdvectionScheme::Stokes,
+            ..Default::default()
+        };
+        let bc = FluidBoundaries::no_slip(&g);
+        let mut var = FluidSolver::new(g.clone(), bc.clone(), params(10.0)).unwrap();
+        var.set_viscosity(Some(ViscosityField::uniform(&g, 2.0).unwrap()))
+            .unwrap();
+        let mut cst = FluidSolver::new(g.clone(), bc, params(5.0)).unwrap();
+        let mut s = FluidState::at_rest(&g);
+        s.u.x
+            .fill_with(&g, |p| (2.0 * PI * p.x).sin() * (2.0 * PI * p.y).cos());
+        s.u.y
+            .fill_with(&g, |p| -(2.0 * PI * p.x).cos() * (2.0 * PI * p.y).sin());
+        let (mut a, mut b) = (s.clone(), s);
+        var.prepare(&mut a);
+        cst.prepare(&mut b);
+        for _ in 0..5 {
+            var.step(&mut a, None, 0.01).unwrap();
+            cst.step(&mut b, None, 0.01).unwrap();
+        }
+        let mut d: Real = 0.0;
+        for (x, y) in a.u.x.data().iter().zip(b.u.x.data()) {
+            d = d.max((x - y).abs());
+        }
+        let decay = b.u.x.max_abs();
+        assert!(decay < 0.9, "{viscous:?}: the mode did not decay ({decay})");
+        assert!(
+            d < 1e-9,
+            "{viscous:?}: variable m = 2 vs constant at Re/2: {d:.2e}"
+        );
+    }
+}
+
+/// The full fluid step (projection included) carries a two-layer Couette flow to its exact
+/// piecewise-linear profile.
+#[test]
+fn two_layer_couette_flow_is_exact_through_the_fluid_step() {
+    let (m1, m2) = (0.2, 5.0);
+    let g = grid(16, [P, B, P]);
+    let mut mc = Field::<Center>::zeros(&g);
+    mc.fill_with(&g, |x| if x[1] < 0.5 { m1 } else { m2 });
+    let mut bc = FluidBoundaries::no_slip(&g);
+    bc.set_wall_velocity(Axis::Y, Side::High, Vec3::new(1.0, 0.0, 0.0))
+        .unwrap();
+    let mut solver = FluidSolver::new(
+        g.clone(),
+        bc,
+        FluidParams {
+            reynolds: 1.0,
+            viscous: ViscousScheme::BackwardEuler,
+            advection: AdvectionScheme::AdamsBashforth2,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    solver
+        .set_viscosity(Some(
+            ViscosityField::from_centres(&g, &mc, EdgeAverage::Harmonic).unwrap(),
+        ))
+        .unwrap();
+    let mut s = FluidState::at_rest(&g);
+    solver.prepare(&mut s);
+    for _ in 0..20 {
+        solver.step(&mut s, None, 10.0).unwrap();
+    }
+    let tau = 1.0 / (0.5 / m1 + 0.5 / m2);
+    let exact = |y: Real| {
+        if y < 0.5 {
+            tau * y / m1
+        } else {
+            tau * 0.5 / m1 + tau * (y - 0.5) / m2
+        }
+    };
+    let mut worst: Real = 0.0;
+    s.u.x.for_each_interior(|i, j, k, v| {
+        let y = g.position::<cellflow_core::grid::FaceX>(i, j, k)[1];
+        worst = worst.max((v - exact(y)).abs());
+    });
+    // Exact to the solve's tolerance (the step's GMRES stops at rtol 1e-8: 2e-6 measured;
+    // the standalone solve above, at 1e-13, is exact to 1e-8); the arithmetic edge mean
+    // would be off by ~1e-2.
+    assert!(worst < 1e-5, "largest deviation {worst:.2e}");
+    assert!(s.u.y.max_abs() < 1e-10 && s.u.z.max_abs() < 1e-10);
+}
+
+/// With a viscosity field the step stays affine in its force:
+/// `step(s, f₀ + f) − step(s, f₀) = linear_response(f)` (what the rigid constraint and the
+/// monolithic coupling rely on), walls moving, both viscous schemes.
+#[test]
+fn linear_response_with_a_viscosity_field_is_the_steps_dependence_on_its_force() {
+    for (topo, viscous) in [
+        ([P, B, P], ViscousScheme::BackwardEuler),
+        ([B, B, P], ViscousScheme::CrankNicolson),
+    ] {
+        let g = grid(10, topo);
+        let bc = moving_walls(&g);
+        let mut solver = FluidSolver::new(
+            g.clone(),
+            bc.clone(),
+            FluidParams {
+                reynolds: 5.0,
+                viscous,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        solver
+            .set_viscosity(Some(ViscosityField::from_fn(&g, exact_m).unwrap()))
+            .unwrap();
+        let mut s = FluidState::at_rest(&g);
+        s.u = random_velocity(&g, &bc, 41);
+        solver.prepare(&mut s);
+        let f0 = random_velocity(&g, &FluidBoundaries::no_slip(&g), 51);
+        let f = random_velocity(&g, &FluidBoundaries::no_slip(&g), 61);
+        let mut sum = f0.clone();
+        for (a, b) in [
+            (sum.x.data_mut(), f.x.data()),
+            (sum.y.data_mut(), f.y.data()),
+            (sum.z.data_mut(), f.z.data()),
+        ] {
+            a.iter_mut().zip(b).for_each(|(a, b)| *a += b);
+        }
+        let (mut a, mut b) = (s.clone(), s);
+        solver.step(&mut a, Some(&f0), 0.02).unwrap();
+        solver.step(&mut b, Some(&sum), 0.02).unwrap();
+        let mut du = MacVector::zeros(&g);
+        let mut dp = Field::<Center>::zeros(&g);
+        solver.linear_response(&f, 0.02, &mut du, &mut dp).unwrap();
+        let (mut err, mut scale) = (0.0_f64, 0.0_f64);
+        for (x, (y, z)) in [
+            (a.u.x.data(), (b.u.x.data(), du.x.data())),
+            (a.u.y.data(), (b.u.y.data(), du.y.data())),
+            (a.u.z.data(), (b.u.z.data(), du.z.data())),
+        ] {
+            for ((x, y), z) in x.iter().zip(y).zip(z) {
+                err = err.max((y - x - z).abs());
+                scale = scale.max(z.abs());
+            }
+        }
+        assert!(scale > 1e-4, "{topo:?}: no response");
+        // The two steps' GMRES solves each stop at rtol 1e-8 (1.1e-8 of the scale measured).
+        assert!(
+            err <= 1e-7 * scale,
+            "{topo:?} {viscous:?}: |step difference − response| = {err:.2e} of {scale:.2e}"
+        );
+    }
+}
+
+/// A viscosity field for another grid, or with the rotational pressure update, is refused.
+#[test]
+fn a_viscosity_field_the_step_cannot_use_is_refused() {
+    let g = grid(8, [P, B, P]);
+    let other = grid(6, [P, B, P]);
+    let mut solver = FluidSolver::new(
+        g.clone(),
+        FluidBoundaries::no_slip(&g),
+        FluidParams::default(),
+    )
+    .unwrap();
+    let e = solver
+        .set_viscosity(Some(ViscosityField::uniform(&other, 2.0).unwrap()))
+        .unwrap_err();
+    assert!(e.to_string().contains("another grid"), "{e}");
+    let mut rot = FluidSolver::new(
+        g.clone(),
+        FluidBoundaries::no_slip(&g),
+        FluidParams {
+            pressure: PressureUpdate::Rotational,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let e = rot
+        .set_viscosity(Some(ViscosityField::uniform(&g, 2.0).unwrap()))
+        .unwrap_err();
+    assert!(e.to_string().contains("rotational"), "{e}");
+    assert!(solver.viscosity().is_none() && rot.viscosity().is_none());
+}
