@@ -151,8 +151,12 @@ pub fn print_cells(rc: &ResolvedCase) {
                     cell.length_unit, cell.force_unit
                 );
                 if cell.viscosity_ratio != 1.0 {
+                    let how = match rc.file.fluid.contrast {
+                        cellflow_core::fluid::viscosity::ContrastScheme::Gmres => "fluid.contrast = gmres: the viscous stage is a GMRES solve preconditioned by the direct solver (15–30 iterations of three Helmholtz solves a step, about 20× the λ = 1 step; no time-step bound of its own)",
+                        cellflow_core::fluid::viscosity::ContrastScheme::SemiImplicit => "fluid.contrast = semi-implicit: m_max ∇² implicit, the rest explicit (about 2× the λ = 1 step; unconditionally stable; lags by about m_max/m_min − 1 steps of the flow's change)",
+                    };
                     println!(
-                        "#   interior       viscosity ratio λ = {:.4}: the viscous stage is a GMRES solve preconditioned by the direct solver (≈ 25–40 iterations of three Helmholtz solves a step; no time-step bound of its own)",
+                        "#   interior       viscosity ratio λ = {:.4}; {how}",
                         cell.viscosity_ratio
                     );
                 }

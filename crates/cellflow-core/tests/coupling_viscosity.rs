@@ -76,3 +76,24 @@ fn interior_viscosities_that_cannot_work_are_refused() {
     assert!(e.to_string().contains("positive"), "{e}");
     assert!(s.solver.interior_viscosity().is_none());
 }
+
+/// The semi-implicit contrast scheme relaxes the λ = 10 capsule as the GMRES one does: the
+/// deformation after 2 time units within 1 % (its lag, about m_max/m_min − 1 steps of the
+/// shape's change, is small at this step).
+#[test]
+fn semi_implicit_contrast_relaxes_a_capsule_as_the_full_solve() {
+    use cellflow_core::fluid::viscosity::ContrastScheme;
+    let (_, full) = relax(Some(10.0), 200);
+    let mut s = capsule(CouplingParams::ib(), 24, 500, 1.0);
+    s.solver.set_contrast_scheme(ContrastScheme::SemiImplicit);
+    s.solver.set_interior_viscosity(&[10.0]).unwrap();
+    for _ in 0..200 {
+        s.solver.step(&mut s.state, 0.01).unwrap();
+    }
+    let semi = deformation(&s);
+    eprintln!("λ = 10 after 200 steps: GMRES {full:.5}, semi-implicit {semi:.5}");
+    assert!(
+        (semi - full).abs() < 0.01 * full,
+        "GMRES {full}, semi-implicit {semi}"
+    );
+}

@@ -670,3 +670,94 @@ fn a_viscosity_field_the_step_cannot_use_is_refused() {
     assert!(e.to_string().contains("rotational"), "{e}");
     assert!(solver.viscosity().is_none() && rot.viscosity().is_none());
 }
+
+/// The semi-implicit contrast scheme (`ContrastScheme::SemiImplicit`): its fixed point is
+/// the exact two-layer Couette profile, and in the Stokes regime (viscous number 1000) a
+/// viscous or thin ball neither grows nor oscillates: the kinetic energy of a free decay
+/// falls every step.
+#[test]
+fn semi_implicit_contrast_is_exact_at_steady_state_and_stable_in_the_stokes_regime() {
+    use cellflow_core::fluid::viscosity::ContrastScheme;
+    let (m1, m2) = (0.5, 2.0);
+    let g = grid(16, [P, B, P]);
+    let mut mc = Field::<Center>::zeros(&g);
+    mc.fill_with(&g, |x| if x[1] < 0.5 { m1 } else { m2 });
+    let mut bc = FluidBoundaries::no_slip(&g);
+    bc.set_wall_velocity(Axis::Y, Side::High, Vec3::new(1.0, 0.0, 0.0))
+        .unwrap();
+    let params = FluidParams {
+        reynolds: 1.0,
+        viscous: ViscousScheme::BackwardEuler,
+        advection: AdvectionScheme::Stokes,
+        ..Default::default()
+    };
+    let mut solver = FluidSolver::new(g.clone(), bc, params.clone()).unwrap();
+    solver.set_contrast_scheme(ContrastScheme::SemiImplicit);
+    solver
+        .set_viscosity(Some(
+            ViscosityField::from_centres(&g, &mc, EdgeAverage::Harmonic).unwrap(),
+        ))
+        .unwrap();
+    let mut s = FluidState::at_rest(&g);
+    solver.prepare(&mut s);
+    // Contraction 1 − m_min/m_max = 0.75 a step in the Stokes limit.
+    for _ in 0..120 {
+        solver.step(&mut s, None, 10.0).unwrap();
+    }
+    let tau = 1.0 / (0.5 / m1 + 0.5 / m2);
+    let exact = |y: Real| {
+        if y < 0.5 {
+            tau * y / m1
+        } else {
+            tau * 0.5 / m1 + tau * (y - 0.5) / m2
+        }
+    };
+    let mut worst: Real = 0.0;
+    s.u.x.for_each_interior(|i, j, k, v| {
+        let y = g.position::<cellflow_core::grid::FaceX>(i, j, k)[1];
+        worst = worst.max((v - exact(y)).abs());
+    });
+    assert!(
+        worst < 1e-9,
+        "semi-implicit steady profile off by {worst:.2e}"
+    );
+
+    for lambda in [0.1, 10.0] {
+        let g = grid(16, [P, B, P]);
+        let h = 1.0 / 16.0;
+        let m = ViscosityField::from_fn(&g, |x| {
+            let r = (x - Vec3::splat(0.5)).length();
+            1.0 + (lambda - 1.0) * 0.5 * (1.0 - ((r - 0.25) / h).tanh())
+        })
+        .unwrap();
+        for viscous in [ViscousScheme::BackwardEuler, ViscousScheme::CrankNicolson] {
+            let bc = FluidBoundaries::no_slip(&g);
+            let mut solver = FluidSolver::new(
+                g.clone(),
+                bc.clone(),
+                FluidParams {
+                    viscous,
+                    ..params.clone()
+                },
+            )
+            .unwrap();
+            solver.set_contrast_scheme(ContrastScheme::SemiImplicit);
+            solver.set_viscosity(Some(m.clone())).unwrap();
+            let mut s = FluidState::at_rest(&g);
+            s.u = random_velocity(&g, &bc, 77);
+            solver.prepare(&mut s);
+            let dt = 1000.0 * h * h; // viscous number 1000 at Re = 1
+            let mut e_prev = Real::INFINITY;
+            for n in 0..60 {
+                let st = solver.step(&mut s, None, dt).unwrap();
+                assert!(
+                    st.kinetic_energy <= e_prev * (1.0 + 1e-12),
+                    "λ = {lambda} {viscous:?}: energy rose at step {n}: {e_prev:.3e} → {:.3e}",
+                    st.kinetic_energy
+                );
+                e_prev = st.kinetic_energy;
+            }
+            assert!(e_prev.is_finite());
+        }
+    }
+}

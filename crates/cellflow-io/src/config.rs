@@ -187,6 +187,10 @@ pub struct FluidSection {
     /// Elliptic solver: `direct` (default) or `multigrid`.
     #[serde(default)]
     pub solver: SolverKind,
+    /// How the viscous stage solves the cells' interior viscosities: `gmres` (default) or
+    /// `semi-implicit`.
+    #[serde(default)]
+    pub contrast: cellflow_core::fluid::viscosity::ContrastScheme,
 }
 
 /// `[walls]`: velocity of each wall of a bounded axis, e.g. `y_low = ["-1 mm/s", "0 mm/s", "0 mm/s"]`.
@@ -1218,6 +1222,12 @@ fn core_reference() -> Vec<(&'static str, &'static str, &'static str, &'static s
             "adams-bashforth2 | euler | stokes",
             "adams-bashforth2",
             "explicit advection; euler is the paper's first-order choice",
+        ),
+        (
+            "fluid.contrast",
+            "gmres | semi-implicit",
+            "gmres",
+            "with cells of viscosity_ratio ≠ 1: gmres solves the variable-viscosity stage to rtol 1e-8 (15–30 iterations of three Helmholtz solves a step); semi-implicit keeps m_max ∇² implicit and the rest explicit (one stress evaluation a step; exact at steady state, unconditionally stable, lags by about m_max/m_min − 1 steps of the flow's change in the Stokes limit)",
         ),
         (
             "fluid.viscous",

@@ -75,6 +75,7 @@ pub fn build_coupled_solver(rc: &ResolvedCase) -> Result<CoupledSolver, String> 
     }
     let ratios: Vec<f64> = rc.cells.iter().map(|c| c.viscosity_ratio).collect();
     if ratios.iter().any(|&r| r != 1.0) {
+        solver.set_contrast_scheme(rc.file.fluid.contrast);
         solver
             .set_interior_viscosity(&ratios)
             .map_err(|e| e.to_string())?;

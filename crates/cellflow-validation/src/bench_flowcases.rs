@@ -3,7 +3,8 @@
 //! The shipped `cases/tank-treading.toml` at the paper's resolution (80³ cells, h = 0.25 µm,
 //! one 1000-vertex RBC), explicit IB, with each bending model (`julicher`, `level-set`,
 //! `off`), and with Jülicher's at the experiments' viscosity ratio (10 cP cytoplasm in the
-//! 35 cP medium, λ = 0.29: the interior-viscosity field and the variable-viscosity stage). After 3 warm-up steps, `reps` steps are timed: the whole step, its fluid part, and
+//! 35 cP medium, λ = 0.29: the interior-viscosity field and the variable-viscosity stage, by
+//! GMRES and semi-implicitly). After 3 warm-up steps, `reps` steps are timed: the whole step, its fluid part, and
 //! the rest (membrane forces + spreading + interpolation and the vertex update); the membrane
 //! forces alone are timed separately on the same positions (`reps` evaluations), so the rest
 //! splits into forces and transfer. Bending cost = forces − forces with bending off.
@@ -26,7 +27,16 @@ pub fn bench_tank_treading(reps: usize) -> Result<Table, String> {
         ("julicher", "julicher", None),
         ("level-set", "level-set", None),
         ("off", "off", None),
-        ("julicher, λ = 0.29", "julicher", Some("10 cP")),
+        (
+            "julicher, λ = 0.29, gmres",
+            "julicher",
+            Some(("10 cP", "gmres")),
+        ),
+        (
+            "julicher, λ = 0.29, semi-implicit",
+            "julicher",
+            Some(("10 cP", "semi-implicit")),
+        ),
     ] {
         let mut overrides = vec![
             "domain.cells=[80, 80, 80]".to_string(),
@@ -34,8 +44,9 @@ pub fn bench_tank_treading(reps: usize) -> Result<Table, String> {
             "time.dt=\"5e-5 s\"".to_string(),
             format!("cells.0.membrane.bending=\"{bending}\""),
         ];
-        if let Some(mu) = interior {
+        if let Some((mu, scheme)) = interior {
             overrides.push(format!("cells.0.interior_viscosity=\"{mu}\""));
+            overrides.push(format!("fluid.contrast=\"{scheme}\""));
         }
         let rc = parse_case_in(CASE, "cases/tank-treading.toml", &overrides, None)
             .map_err(|e| e.to_string())?;

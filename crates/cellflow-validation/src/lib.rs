@@ -16,6 +16,7 @@ pub mod bending_models;
 pub mod channel;
 pub mod coupling;
 pub mod ellipsoid_curvature;
+pub mod grid_convergence;
 pub mod jeffery;
 pub mod keller_skalak;
 pub mod report;

@@ -812,6 +812,12 @@ impl CoupledSolver {
         Ok(())
     }
 
+    /// How the fluid step solves the interior viscosities' field
+    /// ([`crate::fluid::viscosity::ContrastScheme`]).
+    pub fn set_contrast_scheme(&mut self, scheme: crate::fluid::viscosity::ContrastScheme) {
+        self.fluid.set_contrast_scheme(scheme);
+    }
+
     /// The cells' interior viscosity ratios, if any differs from 1.
     pub fn interior_viscosity(&self) -> Option<&[Real]> {
         self.interior.as_ref().map(|i| &i.ratios[..])

@@ -40,7 +40,7 @@
 use crate::error::{BuildError, SolveError};
 use crate::field::{Field, MacVector};
 use crate::fluid::bc::{fill_ghosts_center, fill_ghosts_velocity, FluidBoundaries};
-use crate::fluid::viscosity::{ViscosityField, ViscousSolve, ViscousSolveOptions};
+use crate::fluid::viscosity::{ContrastScheme, ViscosityField, ViscousSolve, ViscousSolveOptions};
 use crate::grid::{Axis, Center, Grid, Location, Side, Topology};
 use crate::ops::axis::{OperatorSpec, DIRICHLET_CELL_WALL_WEIGHT};
 use crate::ops::stencil::{add_gradient, advection, divergence, par_rows};
@@ -199,6 +199,8 @@ pub struct FluidSolver {
     /// A viscosity field: the viscous stage is then the variable-coefficient solve of
     /// [`crate::fluid::viscosity`] instead of the three Helmholtz solves.
     viscosity: Option<Box<VariableViscosity>>,
+    /// The scheme a viscosity field is solved by.
+    contrast_scheme: ContrastScheme,
 }
 
 /// The variable-viscosity stage's data: the field, the solve's workspace and a scratch
@@ -207,6 +209,7 @@ struct VariableViscosity {
     field: ViscosityField,
     solve: ViscousSolve,
     au: MacVector,
+    scheme: ContrastScheme,
 }
 
 impl std::fmt::Debug for FluidSolver {
@@ -284,6 +287,7 @@ impl FluidSolver {
             buf_x: vec![0.0; maxlen],
             bc_rest: FluidBoundaries::no_slip(&grid),
             viscosity: None,
+            contrast_scheme: ContrastScheme::default(),
             grid,
             bc,
             params,
@@ -339,10 +343,20 @@ impl FluidSolver {
                     field,
                     solve: ViscousSolve::new(&self.grid, ViscousSolveOptions::default()),
                     au: MacVector::zeros(&self.grid),
+                    scheme: self.contrast_scheme,
                 }))
             }
         }
         Ok(())
+    }
+
+    /// How a viscosity field is solved ([`ContrastScheme`]; default GMRES). Kept for
+    /// fields set later.
+    pub fn set_contrast_scheme(&mut self, scheme: ContrastScheme) {
+        self.contrast_scheme = scheme;
+        if let Some(v) = &mut self.viscosity {
+            v.scheme = scheme;
+        }
     }
 
     /// The viscosity field, if one is set.
@@ -402,10 +416,17 @@ impl FluidSolver {
 
         // Predictor right-hand side: u + αLu − Δt A − Δt G p + Δt (g + λ). With a viscosity
         // field the explicit viscous half is added below as α_e ∇·[m(∇u + ∇uᵀ)].
-        let alpha_e_lap = if self.viscosity.is_some() {
-            0.0
-        } else {
-            alpha_e
+        // Semi-implicit contrast: the explicit remainder −α m̄ L uⁿ enters here (and
+        // (α_e + α) A uⁿ below), the implicit part is α m̄ L.
+        let mbar = self
+            .viscosity
+            .as_ref()
+            .map(|v| v.field.range().1)
+            .unwrap_or(1.0);
+        let alpha_e_lap = match self.viscosity.as_ref().map(|v| v.scheme) {
+            None => alpha_e,
+            Some(ContrastScheme::Gmres) => 0.0,
+            Some(ContrastScheme::SemiImplicit) => -alpha * mbar,
         };
         let g = self.params.body_force;
         predictor_rhs(
@@ -440,7 +461,27 @@ impl FluidSolver {
         );
         // The viscous stage: (I − αL) u# = rhs (three Helmholtz solves, the walls' lift on
         // the right-hand side), or (I − α ∇·m(∇ + ∇ᵀ)) u# = rhs with a viscosity field.
-        let hit = if let Some(v) = &mut self.viscosity {
+        let semi = self
+            .viscosity
+            .as_ref()
+            .is_some_and(|v| v.scheme == ContrastScheme::SemiImplicit);
+        let hit = if let (Some(v), true) = (&mut self.viscosity, semi) {
+            v.solve.apply(grid, &v.field, &state.u, &mut v.au);
+            add_scaled(&mut self.rhs, alpha_e + alpha, &v.au);
+            let am = alpha * mbar;
+            add_wall_lift(grid, &self.bc, 0, am, &mut self.rhs.x);
+            add_wall_lift(grid, &self.bc, 1, am, &mut self.rhs.y);
+            add_wall_lift(grid, &self.bc, 2, am, &mut self.rhs.z);
+            solve_helmholtz(
+                &mut self.helmholtz,
+                &self.specs,
+                am,
+                &self.rhs,
+                &mut state.u,
+                &mut self.buf_r,
+                &mut self.buf_x,
+            )?
+        } else if let Some(v) = &mut self.viscosity {
             if alpha_e != 0.0 {
                 v.solve.apply(grid, &v.field, &state.u, &mut v.au);
                 add_scaled(&mut self.rhs, alpha_e, &v.au);
@@ -567,7 +608,23 @@ impl FluidSolver {
                 .for_each(|(r, s)| *r = dt * s);
         }
         du.clear();
-        if let Some(v) = &mut self.viscosity {
+        let semi_mbar = self
+            .viscosity
+            .as_ref()
+            .filter(|v| v.scheme == ContrastScheme::SemiImplicit)
+            .map(|v| v.field.range().1);
+        if let Some(mbar) = semi_mbar {
+            // Semi-implicit: the force enters only through the implicit α m̄ L part.
+            solve_helmholtz(
+                &mut self.helmholtz,
+                &self.specs,
+                alpha * mbar,
+                &self.rhs,
+                du,
+                &mut self.buf_r,
+                &mut self.buf_x,
+            )?;
+        } else if let Some(v) = &mut self.viscosity {
             v.solve.solve(
                 grid,
                 &self.bc_rest,

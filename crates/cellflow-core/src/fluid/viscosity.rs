@@ -72,6 +72,25 @@ use crate::ops::axis::OperatorSpec;
 use crate::poisson::EllipticSolver;
 use crate::real::{Real, Vec3};
 
+/// How the fluid step's viscous stage treats a viscosity field.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
+pub enum ContrastScheme {
+    /// The whole variable operator implicit: GMRES with the constant-coefficient
+    /// preconditioner ([`ViscousSolve`]), to its tolerance every step.
+    #[default]
+    Gmres,
+    /// The constant part `m̄ L` implicit with `m̄ = m_max`, the remainder `A − m̄ L` explicit
+    /// at `uⁿ`: one application of `A` and the three direct solves a step. Exact at steady
+    /// state; unconditionally stable for `m̄ ≥ m_max` (a divergence-free mode of ratio `m` is
+    /// multiplied by `(1 + α|l|(m̄ − m))/(1 + α|l|m̄) ∈ (0, 1)`, a gradient mode by the same
+    /// with `2m`, in `(−1, 1)`); in the Stokes limit the remainder's error contracts by
+    /// `1 − m_min/m_max` a step, so the velocity lags the implicit one by about
+    /// `(m_max/m_min − 1)` steps of its change.
+    SemiImplicit,
+}
+
 /// How edge values are formed from cell-centred ones.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum EdgeAverage {
@@ -185,7 +204,7 @@ impl ViscosityField {
         }
         self.centre.copy_from(centre);
         crate::fluid::bc::fill_ghosts_center(grid, &mut self.centre);
-        let c = &self.centre;
+        let c = View::of(&self.centre);
         for (cax, e) in self.edge.iter_mut().enumerate() {
             let d = e.dims;
             let (a, b) = match cax {
@@ -193,26 +212,29 @@ impl ViscosityField {
                 1 => (0, 2),
                 _ => (0, 1),
             };
-            for k in 0..d[2] {
-                for j in 0..d[1] {
-                    for i in 0..d[0] {
-                        let q = [i as isize, j as isize, k as isize];
-                        let mut vals = [0.0; 4];
-                        for (s, v) in vals.iter_mut().enumerate() {
-                            let mut p = q;
-                            p[a] -= (s & 1) as isize;
-                            p[b] -= (s >> 1) as isize;
-                            *v = c.data()[c.index(p[0], p[1], p[2])];
-                        }
-                        e.data[i + d[0] * (j + d[1] * k)] = match average {
-                            EdgeAverage::Arithmetic => 0.25 * vals.iter().sum::<Real>(),
-                            EdgeAverage::Harmonic => {
-                                4.0 / vals.iter().map(|v| 1.0 / v).sum::<Real>()
+            e.data
+                .par_chunks_mut(d[0] * d[1])
+                .enumerate()
+                .for_each(|(k, plane)| {
+                    for j in 0..d[1] {
+                        for i in 0..d[0] {
+                            let q = [i as isize, j as isize, k as isize];
+                            let mut vals = [0.0; 4];
+                            for (s, v) in vals.iter_mut().enumerate() {
+                                let mut p = q;
+                                p[a] -= (s & 1) as isize;
+                                p[b] -= (s >> 1) as isize;
+                                *v = c.at(p);
                             }
-                        };
+                            plane[i + d[0] * j] = match average {
+                                EdgeAverage::Arithmetic => 0.25 * vals.iter().sum::<Real>(),
+                                EdgeAverage::Harmonic => {
+                                    4.0 / vals.iter().map(|v| 1.0 / v).sum::<Real>()
+                                }
+                            };
+                        }
                     }
-                }
-            }
+                });
         }
         self.validate()
     }
