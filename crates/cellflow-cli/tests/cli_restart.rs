@@ -450,6 +450,49 @@ fn full_fluid_response_restart_is_bit_identical() {
     let _ = std::fs::remove_dir_all(a.parent().unwrap());
 }
 
+/// A cell with its own interior viscosity restarts bit for bit with either contrast scheme:
+/// the viscosity field is rebuilt from the positions every step, so the checkpoint needs
+/// nothing new; the GMRES stage iterates (its count is in diagnostics.csv).
+#[test]
+fn interior_viscosity_restart_is_bit_identical() {
+    for scheme in ["gmres", "semi-implicit"] {
+        let contrast = format!("fluid.contrast=\"{scheme}\"");
+        let a = restart_round_trip(
+            &format!("viscosity-{scheme}"),
+            "tank-treading.toml",
+            &[
+                "domain.cells=[24, 24, 24]",
+                "cells.0.vertices=300",
+                "cells.0.interior_viscosity=\"10 cP\"",
+                &contrast,
+            ],
+            "4e-4 s",
+            "8e-4 s",
+        );
+        let rows = std::fs::read_to_string(a.join("diagnostics.csv")).unwrap();
+        let header: Vec<&str> = rows.lines().next().unwrap().split(',').collect();
+        let col = header
+            .iter()
+            .position(|h| *h == "helmholtz_iterations")
+            .unwrap();
+        let its: usize = rows
+            .lines()
+            .last()
+            .unwrap()
+            .split(',')
+            .nth(col)
+            .unwrap()
+            .parse()
+            .unwrap();
+        if scheme == "gmres" {
+            assert!(its > 3, "{scheme}: {its} iterations: {rows}");
+        } else {
+            assert_eq!(its, 3, "{scheme}: the three direct solves: {rows}");
+        }
+        let _ = std::fs::remove_dir_all(a.parent().unwrap());
+    }
+}
+
 /// Runs shipped case `case` with `sets` (plus diagnostics every step, checkpoints every 4)
 /// to `full` in one go and to `half` then restarted to `full`; asserts the same state and
 /// the same cells.csv and coupling.csv (timings aside). Returns the one-go run directory.
