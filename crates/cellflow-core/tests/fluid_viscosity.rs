@@ -525,17 +525,44 @@ fn a_uniform_viscosity_ratio_is_a_viscosity_in_the_fluid_step() {
     }
 }
 
+/// Plane Couette flow through two layers, `m₁` below y = ½ and `m₂` above (harmonic
+/// edges), on 16³ with y bounded and its upper wall moving at 1.
+fn layered_couette(m1: Real, m2: Real) -> (Grid, ViscosityField, FluidBoundaries) {
+    let g = grid(16, [P, B, P]);
+    let mut mc = Field::<Center>::zeros(&g);
+    mc.fill_with(&g, |x| if x[1] < 0.5 { m1 } else { m2 });
+    let field = ViscosityField::from_centres(&g, &mc, EdgeAverage::Harmonic).unwrap();
+    let mut bc = FluidBoundaries::no_slip(&g);
+    bc.set_wall_velocity(Axis::Y, Side::High, Vec3::new(1.0, 0.0, 0.0))
+        .unwrap();
+    (g, field, bc)
+}
+
+/// The largest deviation of `u`'s x-component from the exact two-layer profile
+/// (`τ = m u'` continuous, `u(0) = 0`, `u(1) = 1`).
+fn layered_profile_error(g: &Grid, m1: Real, m2: Real, u: &MacVector) -> Real {
+    let tau = 1.0 / (0.5 / m1 + 0.5 / m2);
+    let exact = |y: Real| {
+        if y < 0.5 {
+            tau * y / m1
+        } else {
+            tau * 0.5 / m1 + tau * (y - 0.5) / m2
+        }
+    };
+    let mut worst: Real = 0.0;
+    u.x.for_each_interior(|i, j, k, v| {
+        let y = g.position::<cellflow_core::grid::FaceX>(i, j, k)[1];
+        worst = worst.max((v - exact(y)).abs());
+    });
+    worst
+}
+
 /// The full fluid step (projection included) carries a two-layer Couette flow to its exact
 /// piecewise-linear profile.
 #[test]
 fn two_layer_couette_flow_is_exact_through_the_fluid_step() {
     let (m1, m2) = (0.2, 5.0);
-    let g = grid(16, [P, B, P]);
-    let mut mc = Field::<Center>::zeros(&g);
-    mc.fill_with(&g, |x| if x[1] < 0.5 { m1 } else { m2 });
-    let mut bc = FluidBoundaries::no_slip(&g);
-    bc.set_wall_velocity(Axis::Y, Side::High, Vec3::new(1.0, 0.0, 0.0))
-        .unwrap();
+    let (g, field, bc) = layered_couette(m1, m2);
     let mut solver = FluidSolver::new(
         g.clone(),
         bc,
@@ -547,29 +574,13 @@ fn two_layer_couette_flow_is_exact_through_the_fluid_step() {
         },
     )
     .unwrap();
-    solver
-        .set_viscosity(Some(
-            ViscosityField::from_centres(&g, &mc, EdgeAverage::Harmonic).unwrap(),
-        ))
-        .unwrap();
+    solver.set_viscosity(Some(field.clone())).unwrap();
     let mut s = FluidState::at_rest(&g);
     solver.prepare(&mut s);
     for _ in 0..20 {
         solver.step(&mut s, None, 10.0).unwrap();
     }
-    let tau = 1.0 / (0.5 / m1 + 0.5 / m2);
-    let exact = |y: Real| {
-        if y < 0.5 {
-            tau * y / m1
-        } else {
-            tau * 0.5 / m1 + tau * (y - 0.5) / m2
-        }
-    };
-    let mut worst: Real = 0.0;
-    s.u.x.for_each_interior(|i, j, k, v| {
-        let y = g.position::<cellflow_core::grid::FaceX>(i, j, k)[1];
-        worst = worst.max((v - exact(y)).abs());
-    });
+    let worst = layered_profile_error(&g, m1, m2, &s.u);
     // Exact to the solve's tolerance (the step's GMRES stops at rtol 1e-8: 2e-6 measured;
     // the standalone solve above, at 1e-13, is exact to 1e-8); the arithmetic edge mean
     // would be off by ~1e-2.
@@ -679,12 +690,7 @@ fn a_viscosity_field_the_step_cannot_use_is_refused() {
 fn semi_implicit_contrast_is_exact_at_steady_state_and_stable_in_the_stokes_regime() {
     use cellflow_core::fluid::viscosity::ContrastScheme;
     let (m1, m2) = (0.5, 2.0);
-    let g = grid(16, [P, B, P]);
-    let mut mc = Field::<Center>::zeros(&g);
-    mc.fill_with(&g, |x| if x[1] < 0.5 { m1 } else { m2 });
-    let mut bc = FluidBoundaries::no_slip(&g);
-    bc.set_wall_velocity(Axis::Y, Side::High, Vec3::new(1.0, 0.0, 0.0))
-        .unwrap();
+    let (g, field, bc) = layered_couette(m1, m2);
     let params = FluidParams {
         reynolds: 1.0,
         viscous: ViscousScheme::BackwardEuler,
@@ -693,30 +699,14 @@ fn semi_implicit_contrast_is_exact_at_steady_state_and_stable_in_the_stokes_regi
     };
     let mut solver = FluidSolver::new(g.clone(), bc, params.clone()).unwrap();
     solver.set_contrast_scheme(ContrastScheme::SemiImplicit);
-    solver
-        .set_viscosity(Some(
-            ViscosityField::from_centres(&g, &mc, EdgeAverage::Harmonic).unwrap(),
-        ))
-        .unwrap();
+    solver.set_viscosity(Some(field.clone())).unwrap();
     let mut s = FluidState::at_rest(&g);
     solver.prepare(&mut s);
     // Contraction 1 − m_min/m_max = 0.75 a step in the Stokes limit.
     for _ in 0..120 {
         solver.step(&mut s, None, 10.0).unwrap();
     }
-    let tau = 1.0 / (0.5 / m1 + 0.5 / m2);
-    let exact = |y: Real| {
-        if y < 0.5 {
-            tau * y / m1
-        } else {
-            tau * 0.5 / m1 + tau * (y - 0.5) / m2
-        }
-    };
-    let mut worst: Real = 0.0;
-    s.u.x.for_each_interior(|i, j, k, v| {
-        let y = g.position::<cellflow_core::grid::FaceX>(i, j, k)[1];
-        worst = worst.max((v - exact(y)).abs());
-    });
+    let worst = layered_profile_error(&g, m1, m2, &s.u);
     assert!(
         worst < 1e-9,
         "semi-implicit steady profile off by {worst:.2e}"

@@ -482,13 +482,8 @@ impl ViscousSolve {
     /// `out = A u = ∇·[m(∇u + ∇uᵀ)]` at the unknown faces, as [`stress_divergence`] but
     /// in this workspace's buffers (no allocation). `u` needs its ghosts.
     pub fn apply(&mut self, grid: &Grid, m: &ViscosityField, u: &MacVector, out: &mut MacVector) {
-        self.tau
-            .compute(grid, m, [View::of(&u.x), View::of(&u.y), View::of(&u.z)]);
         let off = self.offsets;
-        for a in 0..3 {
-            self.tau
-                .divergence(grid, a, &self.specs[a], &mut self.b[off[a]..off[a + 1]]);
-        }
+        apply_flat(&mut self.tau, grid, m, u, &self.specs, &off, &mut self.b);
         out.clear();
         scatter(&self.specs, &off, &self.b, out);
     }
@@ -563,14 +558,7 @@ impl ViscousSolve {
         // b = rhs + α A(walls): the operator on a field that is zero but for its walls.
         work.clear();
         fill_ghosts_velocity(grid, bc, work);
-        tau.compute(
-            grid,
-            m,
-            [View::of(&work.x), View::of(&work.y), View::of(&work.z)],
-        );
-        for a in 0..3 {
-            tau.divergence(grid, a, &specs[a], &mut b[off[a]..off[a + 1]]);
-        }
+        apply_flat(tau, grid, m, work, specs, &off, b);
         gather(specs, &off, rhs, x);
         b.par_iter_mut()
             .zip(x.par_iter())
@@ -590,14 +578,7 @@ impl ViscousSolve {
             let mut op = |v: &[Real], out: &mut [Real]| -> Result<(), SolveError> {
                 scatter(specs_ref, &off, v, work);
                 fill_ghosts_velocity(grid, rest, work);
-                tau.compute(
-                    grid,
-                    m,
-                    [View::of(&work.x), View::of(&work.y), View::of(&work.z)],
-                );
-                for a in 0..3 {
-                    tau.divergence(grid, a, &specs_ref[a], &mut out[off[a]..off[a + 1]]);
-                }
+                apply_flat(tau, grid, m, work, specs_ref, &off, out);
                 out.par_iter_mut()
                     .zip(v.par_iter())
                     .for_each(|(o, v)| *o = v - alpha * *o);
@@ -634,6 +615,22 @@ impl ViscousSolve {
         }
         scatter(specs, &off, x, u);
         Ok(stats)
+    }
+}
+
+/// `out = A u` on the unknowns of all three components (the flat layout of `off`).
+fn apply_flat(
+    tau: &mut Stresses,
+    grid: &Grid,
+    m: &ViscosityField,
+    u: &MacVector,
+    specs: &[OperatorSpec; 3],
+    off: &[usize; 4],
+    out: &mut [Real],
+) {
+    tau.compute(grid, m, [View::of(&u.x), View::of(&u.y), View::of(&u.z)]);
+    for a in 0..3 {
+        tau.divergence(grid, a, &specs[a], &mut out[off[a]..off[a + 1]]);
     }
 }
 
