@@ -254,8 +254,34 @@ impl ViscosityField {
         Ok(f)
     }
 
-    /// Checks every value is positive and finite, and records the range.
+    /// Checks every value is positive and finite, and records the range. The range is a
+    /// parallel min/max (exact, so independent of the thread count); only a field with a
+    /// bad value is scanned again in order, to name the first.
     fn validate(&mut self) -> Result<(), BuildError> {
+        let minmax = |d: &[Real]| {
+            d.par_chunks(1 << 14)
+                .map(|c| {
+                    c.iter().fold(
+                        (Real::INFINITY, Real::NEG_INFINITY, true),
+                        |(lo, hi, ok), &v| (lo.min(v), hi.max(v), ok && v.is_finite() && v > 0.0),
+                    )
+                })
+                .reduce(
+                    || (Real::INFINITY, Real::NEG_INFINITY, true),
+                    |a, b| (a.0.min(b.0), a.1.max(b.1), a.2 && b.2),
+                )
+        };
+        // The centre field's ghosts are copies of interior values (periodic, even walls), so
+        // its whole storage has the interior's range.
+        let mut all = minmax(self.centre.data());
+        for e in &self.edge {
+            let r = minmax(&e.data);
+            all = (all.0.min(r.0), all.1.max(r.1), all.2 && r.2);
+        }
+        if all.2 {
+            self.range = (all.0, all.1);
+            return Ok(());
+        }
         let mut range = (Real::INFINITY, Real::NEG_INFINITY);
         let mut bad = None;
         self.centre.for_each_interior(|i, j, k, v| {
