@@ -59,6 +59,7 @@ fn a_sphere_interior_takes_its_viscosity_ratio() {
                 triangles: mesh.triangles(),
                 x: &x,
                 ratio: lambda,
+                stencils: None,
             }],
             &mut m,
         )
@@ -115,11 +116,13 @@ fn two_cells_keep_their_own_ratios() {
                 triangles: mesh.triangles(),
                 x: &xa,
                 ratio: 4.0,
+                stencils: None,
             },
             InteriorCell {
                 triangles: mesh.triangles(),
                 x: &xb,
                 ratio: 0.25,
+                stencils: None,
             },
         ],
         &mut m,
@@ -159,6 +162,7 @@ fn the_interface_converges_with_the_grid() {
                 triangles: mesh.triangles(),
                 x: &x,
                 ratio: 3.0,
+                stencils: None,
             }],
             &mut m,
         )

@@ -371,22 +371,7 @@ fn manufactured_variable_viscosity_converges_at_second_order_in_3d() {
 #[test]
 fn two_viscosity_couette_layer_is_exact_with_harmonic_edges() {
     let (m1, m2) = (5.0, 0.2);
-    let g = grid(16, [P, B, F]);
-    let mut mc = Field::<Center>::zeros(&g);
-    mc.fill_with(&g, |x| if x[1] < 0.5 { m1 } else { m2 });
-    let m = ViscosityField::from_centres(&g, &mc, EdgeAverage::Harmonic).unwrap();
-    let mut bc = FluidBoundaries::no_slip(&g);
-    bc.set_wall_velocity(Axis::Y, Side::High, Vec3::new(1.0, 0.0, 0.0))
-        .unwrap();
-    // Steady: τ = m u' constant, u(0) = 0, u(1) = 1.
-    let tau = 1.0 / (0.5 / m1 + 0.5 / m2);
-    let exact = |y: Real| {
-        if y < 0.5 {
-            tau * y / m1
-        } else {
-            tau * 0.5 / m1 + tau * (y - 0.5) / m2
-        }
-    };
+    let (g, m, bc) = layered_couette(m1, m2, [P, B, F], EdgeAverage::Harmonic);
     // (I − αA)u = 0 with α huge: the steady Stokes profile, up to 1/α.
     let alpha = 1e10;
     let rhs = MacVector::zeros(&g);
@@ -402,27 +387,19 @@ fn two_viscosity_couette_layer_is_exact_with_harmonic_edges() {
     solve
         .solve(&g, &bc, &m, alpha, &mut hz, &rhs, &mut u)
         .unwrap();
-    let profile_error = |u: &MacVector| {
-        let mut worst: Real = 0.0;
-        u.x.for_each_interior(|i, j, k, v| {
-            let y = g.position::<cellflow_core::grid::FaceX>(i, j, k)[1];
-            worst = worst.max((v - exact(y)).abs());
-        });
-        worst
-    };
-    let worst = profile_error(&u);
+    let worst = layered_profile_error(&g, m1, m2, &u);
     assert!(
         worst < 1e-8,
         "largest deviation from the exact profile {worst:.2e}"
     );
     // The arithmetic mean at the interface edge is not exact (an O(1) error in the
     // interface cell's slope): the harmonic mean is what the exactness rests on.
-    let ma = ViscosityField::from_centres(&g, &mc, EdgeAverage::Arithmetic).unwrap();
+    let (_, ma, _) = layered_couette(m1, m2, [P, B, F], EdgeAverage::Arithmetic);
     let mut ua = MacVector::zeros(&g);
     solve
         .solve(&g, &bc, &ma, alpha, &mut hz, &rhs, &mut ua)
         .unwrap();
-    let worst_a = profile_error(&ua);
+    let worst_a = layered_profile_error(&g, m1, m2, &ua);
     assert!(worst_a > 1e-3, "arithmetic edges {worst_a:.2e}");
 }
 
@@ -525,13 +502,18 @@ fn a_uniform_viscosity_ratio_is_a_viscosity_in_the_fluid_step() {
     }
 }
 
-/// Plane Couette flow through two layers, `m₁` below y = ½ and `m₂` above (harmonic
-/// edges), on 16³ with y bounded and its upper wall moving at 1.
-fn layered_couette(m1: Real, m2: Real) -> (Grid, ViscosityField, FluidBoundaries) {
-    let g = grid(16, [P, B, P]);
+/// Plane Couette flow through two layers, `m₁` below y = ½ and `m₂` above (edges by
+/// `average`), 16 cells a side on `topo` (y bounded), the upper wall moving at 1.
+fn layered_couette(
+    m1: Real,
+    m2: Real,
+    topo: [Topology; 3],
+    average: EdgeAverage,
+) -> (Grid, ViscosityField, FluidBoundaries) {
+    let g = grid(16, topo);
     let mut mc = Field::<Center>::zeros(&g);
     mc.fill_with(&g, |x| if x[1] < 0.5 { m1 } else { m2 });
-    let field = ViscosityField::from_centres(&g, &mc, EdgeAverage::Harmonic).unwrap();
+    let field = ViscosityField::from_centres(&g, &mc, average).unwrap();
     let mut bc = FluidBoundaries::no_slip(&g);
     bc.set_wall_velocity(Axis::Y, Side::High, Vec3::new(1.0, 0.0, 0.0))
         .unwrap();
@@ -562,7 +544,7 @@ fn layered_profile_error(g: &Grid, m1: Real, m2: Real, u: &MacVector) -> Real {
 #[test]
 fn two_layer_couette_flow_is_exact_through_the_fluid_step() {
     let (m1, m2) = (0.2, 5.0);
-    let (g, field, bc) = layered_couette(m1, m2);
+    let (g, field, bc) = layered_couette(m1, m2, [P, B, P], EdgeAverage::Harmonic);
     let mut solver = FluidSolver::new(
         g.clone(),
         bc,
@@ -690,7 +672,7 @@ fn a_viscosity_field_the_step_cannot_use_is_refused() {
 fn semi_implicit_contrast_is_exact_at_steady_state_and_stable_in_the_stokes_regime() {
     use cellflow_core::fluid::viscosity::ContrastScheme;
     let (m1, m2) = (0.5, 2.0);
-    let (g, field, bc) = layered_couette(m1, m2);
+    let (g, field, bc) = layered_couette(m1, m2, [P, B, P], EdgeAverage::Harmonic);
     let params = FluidParams {
         reynolds: 1.0,
         viscous: ViscousScheme::BackwardEuler,

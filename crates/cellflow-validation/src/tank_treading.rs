@@ -119,6 +119,11 @@ pub const PHYSICAL_RE: [&str; 4] = [
     "cells.0.membrane.volume_modulus=\"5.81e4 Pa\"",
 ];
 
+/// Why the bending-model comparison rows are informational.
+const BENDING_ROWS: &str =
+    "the paper's bending model stated against the resolution error; the two \
+                            models share the limit, not their discretisation errors";
+
 /// The paper's own bending model, run beside Jülicher's at the main point (γ̇ = 30 1/s on
 /// the validation grid) with everything else the same.
 pub const LEVEL_SET: [&str; 1] = ["cells.0.membrane.bending=\"level-set\""];
@@ -483,20 +488,14 @@ fn bending_comparison(
         jul.frequency,
         f_err,
     );
-    report.last_informational(
-        "the paper's bending model stated against the resolution error; the two models share \
-         the limit, not their discretisation errors",
-    );
+    report.last_informational(BENDING_ROWS);
     report.check_abs(
         format!("{tag}: θ̄ vs Jülicher's, deg (bound: the 60³ resolution error of θ̄)"),
         ls.theta_mean,
         jul.theta_mean,
         theta_err,
     );
-    report.last_informational(
-        "the paper's bending model stated against the resolution error; the two models share \
-         the limit, not their discretisation errors",
-    );
+    report.last_informational(BENDING_ROWS);
     let row = |name: &str, r: &RateResult| {
         let mut cells = vec![name.to_string()];
         cells.extend(run_cells(r));

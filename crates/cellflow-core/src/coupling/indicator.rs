@@ -33,6 +33,7 @@
 //! Cells must keep two kernel widths from a wall (the spread is clipped there), as the
 //! coupling already requires.
 
+use crate::coupling::cell::enclosed_volume;
 use crate::coupling::transfer::{Stencils, Transfer};
 use crate::error::{BuildError, SolveError};
 use crate::field::{Field, MacVector};
@@ -53,6 +54,9 @@ pub struct InteriorCell<'a> {
     pub x: &'a [Vec3],
     /// Interior-to-exterior viscosity ratio `λ`.
     pub ratio: Real,
+    /// The kernel weights of `x` when the caller has them (the coupled step located `Xⁿ`
+    /// in stage 1); `None`: the indicator locates the vertices itself.
+    pub stencils: Option<&'a Stencils>,
 }
 
 /// Workspace of the indicator construction (module docs); built once per grid.
@@ -113,7 +117,7 @@ impl Indicator {
         &mut self,
         transfer: &Transfer,
         count: usize,
-        cell: impl Fn(usize) -> Option<InteriorCell<'a>>,
+        cell: impl Fn(usize) -> Option<InteriorCell<'a>> + Sync,
         out: &mut Field<Center>,
     ) -> Result<(), SolveError> {
         let grid = transfer.grid();
@@ -127,23 +131,23 @@ impl Indicator {
                 self.normals[c].clear();
                 continue;
             };
-            transfer
-                .locate(cell.x, &mut self.stencils[c])
-                .map_err(|e| SolveError::Size(format!("cell {c}: {e}")))?;
+            if cell.stencils.is_none() {
+                transfer
+                    .locate(cell.x, &mut self.stencils[c])
+                    .map_err(|e| SolveError::Size(format!("cell {c}: {e}")))?;
+            }
             let w = -(cell.ratio - 1.0) / 6.0;
             let n = &mut self.normals[c];
             n.clear();
             n.resize(cell.x.len(), Vec3::ZERO);
-            let mut vol = 0.0;
             for &[a, b, t] in cell.triangles {
                 let (a, b, t) = (a as usize, b as usize, t as usize);
                 let s = w * (cell.x[b] - cell.x[a]).cross(cell.x[t] - cell.x[a]);
                 n[a] += s;
                 n[b] += s;
                 n[t] += s;
-                vol += cell.x[a].dot(cell.x[b].cross(cell.x[t])) / 6.0;
             }
-            mean += (cell.ratio - 1.0) * vol;
+            mean += (cell.ratio - 1.0) * enclosed_volume(cell.triangles, cell.x);
             lo = lo.min(cell.ratio);
             hi = hi.max(cell.ratio);
         }
@@ -151,7 +155,8 @@ impl Indicator {
         mean /= l[0] * l[1] * l[2];
         self.g.clear();
         let (st, nm) = (&self.stencils, &self.normals);
-        transfer.spread_sets(count, |c| (&st[c], &nm[c][..]), &mut self.g);
+        let stencils = |c: usize| cell(c).and_then(|ic| ic.stencils).unwrap_or(&st[c]);
+        transfer.spread_sets(count, |c| (stencils(c), &nm[c][..]), &mut self.g);
         fill_ghosts_velocity(grid, &self.walls, &mut self.g);
         divergence(grid, &self.g, &mut self.div);
         let n = self.spec.len();

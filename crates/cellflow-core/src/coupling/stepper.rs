@@ -646,7 +646,7 @@ pub struct CoupledSolver {
 }
 
 /// The cells' interior viscosity ([`CoupledSolver::set_interior_viscosity`]): one ratio per
-/// cell, the indicator's workspace and the centre field it writes each step (stage 0).
+/// cell, the indicator's workspace and the centre field it writes each step (stage 1c).
 #[derive(Debug)]
 struct InteriorViscosity {
     ratios: Vec<Real>,
@@ -759,7 +759,7 @@ impl CoupledSolver {
     }
 
     /// Sets each cell's interior-to-exterior viscosity ratio `λ` (one per cell; 1 is the
-    /// fluid's own). With any `λ ≠ 1`, every step starts by building the viscosity-ratio
+    /// fluid's own). With any `λ ≠ 1`, every step, before its fluid stage, builds the viscosity-ratio
     /// field of the cells at `Xⁿ` ([`crate::coupling::indicator`], harmonic edge means) and
     /// the fluid step solves the variable-viscosity viscous stage
     /// ([`FluidSolver::set_viscosity`]); with all `λ = 1` the step is unchanged bit for bit.
@@ -823,13 +823,13 @@ impl CoupledSolver {
         self.interior.as_ref().map(|i| &i.ratios[..])
     }
 
-    /// Stage 0: the viscosity-ratio field of the cells at `Xⁿ` handed to the fluid (nothing
-    /// without interior viscosities).
+    /// Stage 1c: the viscosity-ratio field of the cells at `Xⁿ` handed to the fluid
+    /// (nothing without interior viscosities), on the kernel weights stage 1 located.
     fn update_viscosity(&mut self, state: &CoupledState) -> Result<(), CouplingError> {
         let Some(iv) = self.interior.as_deref_mut() else {
             return Ok(());
         };
-        let (cells, ratios) = (&self.cells, &iv.ratios);
+        let (cells, ratios, work) = (&self.cells, &iv.ratios, &self.work);
         iv.indicator.viscosity_ratio_of(
             &self.transfer,
             cells.len(),
@@ -839,6 +839,7 @@ impl CoupledSolver {
                     triangles,
                     x: &state.cells[c].x,
                     ratio: ratios[c],
+                    stencils: Some(&work[c].st_old),
                 })
             },
             &mut iv.centre,

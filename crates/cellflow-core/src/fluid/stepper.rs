@@ -414,20 +414,10 @@ impl FluidSolver {
             (AdvectionScheme::AdamsBashforth2, true) => (1.5, -0.5),
         };
 
-        // Predictor right-hand side: u + αLu − Δt A − Δt G p + Δt (g + λ). With a viscosity
-        // field the explicit viscous half is added below as α_e ∇·[m(∇u + ∇uᵀ)].
-        // Semi-implicit contrast: the explicit remainder −α m̄ L uⁿ enters here (and
-        // (α_e + α) A uⁿ below), the implicit part is α m̄ L.
-        let mbar = self
-            .viscosity
-            .as_ref()
-            .map(|v| v.field.range().1)
-            .unwrap_or(1.0);
-        let alpha_e_lap = match self.viscosity.as_ref().map(|v| v.scheme) {
-            None => alpha_e,
-            Some(ContrastScheme::Gmres) => 0.0,
-            Some(ContrastScheme::SemiImplicit) => -alpha * mbar,
-        };
+        // Predictor right-hand side: u + w_L L u − Δt A − Δt G p + Δt (g + λ), then
+        // + w_A ∇·[m(∇u + ∇uᵀ)] with a viscosity field (the weights of `ViscousPlan`).
+        let plan = self.viscous_plan(alpha_e, alpha);
+        let alpha_e_lap = plan.lap;
         let g = self.params.body_force;
         predictor_rhs(
             grid,
@@ -459,58 +449,15 @@ impl FluidSolver {
             (&state.p, 2),
             [alpha_e_lap, dt, wn, wp, g.z],
         );
-        // The viscous stage: (I − αL) u# = rhs (three Helmholtz solves, the walls' lift on
-        // the right-hand side), or (I − α ∇·m(∇ + ∇ᵀ)) u# = rhs with a viscosity field.
-        let semi = self
-            .viscosity
-            .as_ref()
-            .is_some_and(|v| v.scheme == ContrastScheme::SemiImplicit);
-        let hit = if let (Some(v), true) = (&mut self.viscosity, semi) {
-            v.solve.apply(grid, &v.field, &state.u, &mut v.au);
-            add_scaled(&mut self.rhs, alpha_e + alpha, &v.au);
-            let am = alpha * mbar;
-            add_wall_lift(grid, &self.bc, 0, am, &mut self.rhs.x);
-            add_wall_lift(grid, &self.bc, 1, am, &mut self.rhs.y);
-            add_wall_lift(grid, &self.bc, 2, am, &mut self.rhs.z);
-            solve_helmholtz(
-                &mut self.helmholtz,
-                &self.specs,
-                am,
-                &self.rhs,
-                &mut state.u,
-                &mut self.buf_r,
-                &mut self.buf_x,
-            )?
-        } else if let Some(v) = &mut self.viscosity {
-            if alpha_e != 0.0 {
+        if plan.stress != 0.0 {
+            if let Some(v) = &mut self.viscosity {
                 v.solve.apply(grid, &v.field, &state.u, &mut v.au);
-                add_scaled(&mut self.rhs, alpha_e, &v.au);
+                add_scaled(&mut self.rhs, plan.stress, &v.au);
             }
-            v.solve
-                .solve(
-                    grid,
-                    &self.bc,
-                    &v.field,
-                    alpha,
-                    &mut self.helmholtz,
-                    &self.rhs,
-                    &mut state.u,
-                )?
-                .iterations
-        } else {
-            add_wall_lift(grid, &self.bc, 0, alpha, &mut self.rhs.x);
-            add_wall_lift(grid, &self.bc, 1, alpha, &mut self.rhs.y);
-            add_wall_lift(grid, &self.bc, 2, alpha, &mut self.rhs.z);
-            solve_helmholtz(
-                &mut self.helmholtz,
-                &self.specs,
-                alpha,
-                &self.rhs,
-                &mut state.u,
-                &mut self.buf_r,
-                &mut self.buf_x,
-            )?
-        };
+        }
+        // The viscous stage: the implicit solve of the plan into u#.
+        let hit = self.viscous_solve(plan.implicit, false, &mut state.u)?;
+        let grid = &self.grid;
         fill_ghosts_velocity(grid, &self.bc, &mut state.u);
 
         // Pressure increment: L φ = D u# / Δt.
@@ -592,7 +539,6 @@ impl FluidSolver {
         du: &mut MacVector,
         dp: &mut Field<Center>,
     ) -> Result<(), SolveError> {
-        let grid = &self.grid;
         let nu = 1.0 / self.params.reynolds;
         let alpha = match self.params.viscous {
             ViscousScheme::CrankNicolson => 0.5 * dt * nu,
@@ -608,43 +554,11 @@ impl FluidSolver {
                 .for_each(|(r, s)| *r = dt * s);
         }
         du.clear();
-        let semi_mbar = self
-            .viscosity
-            .as_ref()
-            .filter(|v| v.scheme == ContrastScheme::SemiImplicit)
-            .map(|v| v.field.range().1);
-        if let Some(mbar) = semi_mbar {
-            // Semi-implicit: the force enters only through the implicit α m̄ L part.
-            solve_helmholtz(
-                &mut self.helmholtz,
-                &self.specs,
-                alpha * mbar,
-                &self.rhs,
-                du,
-                &mut self.buf_r,
-                &mut self.buf_x,
-            )?;
-        } else if let Some(v) = &mut self.viscosity {
-            v.solve.solve(
-                grid,
-                &self.bc_rest,
-                &v.field,
-                alpha,
-                &mut self.helmholtz,
-                &self.rhs,
-                du,
-            )?;
-        } else {
-            solve_helmholtz(
-                &mut self.helmholtz,
-                &self.specs,
-                alpha,
-                &self.rhs,
-                du,
-                &mut self.buf_r,
-                &mut self.buf_x,
-            )?;
-        }
+        // The force enters only through the plan's implicit part (the explicit terms act
+        // on uⁿ), with the walls at rest.
+        let plan = self.viscous_plan(0.0, alpha);
+        self.viscous_solve(plan.implicit, true, du)?;
+        let grid = &self.grid;
         fill_ghosts_velocity(grid, &self.bc_rest, du);
         pressure_increment(
             grid,
@@ -760,6 +674,94 @@ fn add_wall_lift<L: Location>(
                         rhs.data_mut()[idx] += lift;
                     }
                 }
+            }
+        }
+    }
+}
+
+/// How one step's viscous stage is carried out, derived once from the viscosity field and
+/// its scheme: the weights of `L uⁿ` (`lap`) and of `A uⁿ = ∇·[m(∇uⁿ + ∇uⁿᵀ)]` (`stress`)
+/// on the right-hand side, and the implicit solve.
+#[derive(Debug, Clone, Copy)]
+struct ViscousPlan {
+    lap: Real,
+    stress: Real,
+    implicit: Implicit,
+}
+
+/// The implicit part of the viscous stage.
+#[derive(Debug, Clone, Copy)]
+enum Implicit {
+    /// `(I − c L) u = rhs + lift`: the three direct (or multigrid) Helmholtz solves.
+    Helmholtz(Real),
+    /// `(I − α A) u = rhs + α A(walls)`: the variable-viscosity GMRES.
+    Gmres(Real),
+}
+
+impl FluidSolver {
+    /// The plan for explicit and implicit weights `α_e`, `α` of the viscous term:
+    /// constant viscosity `(α_e, 0, Helmholtz(α))`; GMRES `(0, α_e, Gmres(α))`;
+    /// semi-implicit `(−α m_max, α_e + α, Helmholtz(α m_max))`.
+    fn viscous_plan(&self, alpha_e: Real, alpha: Real) -> ViscousPlan {
+        match self
+            .viscosity
+            .as_ref()
+            .map(|v| (v.scheme, v.field.range().1))
+        {
+            None => ViscousPlan {
+                lap: alpha_e,
+                stress: 0.0,
+                implicit: Implicit::Helmholtz(alpha),
+            },
+            Some((ContrastScheme::Gmres, _)) => ViscousPlan {
+                lap: 0.0,
+                stress: alpha_e,
+                implicit: Implicit::Gmres(alpha),
+            },
+            Some((ContrastScheme::SemiImplicit, m_max)) => ViscousPlan {
+                lap: -alpha * m_max,
+                stress: alpha_e + alpha,
+                implicit: Implicit::Helmholtz(alpha * m_max),
+            },
+        }
+    }
+
+    /// The implicit solve of the viscous stage from `self.rhs` into the unknowns of `u`
+    /// (its ghosts are not filled), with the walls of the step or, `at_rest`, of
+    /// [`FluidSolver::linear_response`]. Returns the solver iterations.
+    fn viscous_solve(
+        &mut self,
+        implicit: Implicit,
+        at_rest: bool,
+        u: &mut MacVector,
+    ) -> Result<usize, SolveError> {
+        let bc = if at_rest { &self.bc_rest } else { &self.bc };
+        match (implicit, &mut self.viscosity) {
+            (Implicit::Gmres(alpha), Some(v)) => Ok(v
+                .solve
+                .solve(
+                    &self.grid,
+                    bc,
+                    &v.field,
+                    alpha,
+                    &mut self.helmholtz,
+                    &self.rhs,
+                    u,
+                )?
+                .iterations),
+            (Implicit::Helmholtz(c), _) | (Implicit::Gmres(c), None) => {
+                add_wall_lift(&self.grid, bc, 0, c, &mut self.rhs.x);
+                add_wall_lift(&self.grid, bc, 1, c, &mut self.rhs.y);
+                add_wall_lift(&self.grid, bc, 2, c, &mut self.rhs.z);
+                solve_helmholtz(
+                    &mut self.helmholtz,
+                    &self.specs,
+                    c,
+                    &self.rhs,
+                    u,
+                    &mut self.buf_r,
+                    &mut self.buf_x,
+                )
             }
         }
     }

@@ -122,6 +122,30 @@ impl EdgeArray {
     fn at(&self, q: [isize; 3]) -> Real {
         self.data[q[0] as usize + self.dims[0] * (q[1] as usize + self.dims[1] * q[2] as usize)]
     }
+
+    /// Sets every value to `f(q)` of its index `q`, in parallel over the planes of z.
+    fn fill(&mut self, f: impl Fn([isize; 3]) -> Real + Sync) {
+        let d = self.dims;
+        self.data
+            .par_chunks_mut(d[0] * d[1])
+            .enumerate()
+            .for_each(|(k, plane)| {
+                for j in 0..d[1] {
+                    for i in 0..d[0] {
+                        plane[i + d[0] * j] = f([i as isize, j as isize, k as isize]);
+                    }
+                }
+            });
+    }
+}
+
+/// The two nodal axes `(a, b)`, `a < b`, of the edge family centred along `c`.
+fn nodal_axes(c: usize) -> (usize, usize) {
+    match c {
+        0 => (1, 2),
+        1 => (0, 2),
+        _ => (0, 1),
+    }
 }
 
 /// The viscosity ratio `m` at the cell centres and the three edge families (module docs).
@@ -137,30 +161,29 @@ impl ViscosityField {
     /// `m` sampled from `f` at the cell centres and the edges.
     ///
     /// Errors: a value that is not positive and finite (the error names the point).
-    pub fn from_fn(grid: &Grid, f: impl Fn(Vec3) -> Real) -> Result<Self, BuildError> {
+    pub fn from_fn(grid: &Grid, f: impl Fn(Vec3) -> Real + Sync) -> Result<Self, BuildError> {
         let mut centre = Field::<Center>::zeros(grid);
         centre.fill_with(grid, &f);
-        let h = grid.h();
-        let o = grid.origin();
+        crate::fluid::bc::fill_ghosts_center(grid, &mut centre);
+        let (h, o) = (grid.h(), grid.origin());
         let edge = std::array::from_fn(|c| {
             let mut e = EdgeArray::new(grid, c);
-            let d = e.dims;
-            for k in 0..d[2] {
-                for j in 0..d[1] {
-                    for i in 0..d[0] {
-                        let idx = [i, j, k];
-                        let p = Vec3::new(
-                            o[0] + (idx[0] as Real + if c == 0 { 0.5 } else { 0.0 }) * h[0],
-                            o[1] + (idx[1] as Real + if c == 1 { 0.5 } else { 0.0 }) * h[1],
-                            o[2] + (idx[2] as Real + if c == 2 { 0.5 } else { 0.0 }) * h[2],
-                        );
-                        e.data[i + d[0] * (j + d[1] * k)] = f(p);
-                    }
-                }
-            }
+            e.fill(|q| {
+                let at = |a: usize| {
+                    let off = if a == c { 0.5 } else { 0.0 };
+                    o[a] + (q[a] as Real + off) * h[a]
+                };
+                f(Vec3::new(at(0), at(1), at(2)))
+            });
             e
         });
-        Self::finish(grid, centre, edge)
+        let mut field = ViscosityField {
+            centre,
+            edge,
+            range: (1.0, 1.0),
+        };
+        field.validate()?;
+        Ok(field)
     }
 
     /// `m` given at the cell centres (interior values of `centre`), the edges averaged from
@@ -206,52 +229,22 @@ impl ViscosityField {
         crate::fluid::bc::fill_ghosts_center(grid, &mut self.centre);
         let c = View::of(&self.centre);
         for (cax, e) in self.edge.iter_mut().enumerate() {
-            let d = e.dims;
-            let (a, b) = match cax {
-                0 => (1, 2),
-                1 => (0, 2),
-                _ => (0, 1),
-            };
-            e.data
-                .par_chunks_mut(d[0] * d[1])
-                .enumerate()
-                .for_each(|(k, plane)| {
-                    for j in 0..d[1] {
-                        for i in 0..d[0] {
-                            let q = [i as isize, j as isize, k as isize];
-                            let mut vals = [0.0; 4];
-                            for (s, v) in vals.iter_mut().enumerate() {
-                                let mut p = q;
-                                p[a] -= (s & 1) as isize;
-                                p[b] -= (s >> 1) as isize;
-                                *v = c.at(p);
-                            }
-                            plane[i + d[0] * j] = match average {
-                                EdgeAverage::Arithmetic => 0.25 * vals.iter().sum::<Real>(),
-                                EdgeAverage::Harmonic => {
-                                    4.0 / vals.iter().map(|v| 1.0 / v).sum::<Real>()
-                                }
-                            };
-                        }
-                    }
-                });
+            let (a, b) = nodal_axes(cax);
+            e.fill(|q| {
+                let mut vals = [0.0; 4];
+                for (s, v) in vals.iter_mut().enumerate() {
+                    let mut p = q;
+                    p[a] -= (s & 1) as isize;
+                    p[b] -= (s >> 1) as isize;
+                    *v = c.at(p);
+                }
+                match average {
+                    EdgeAverage::Arithmetic => 0.25 * vals.iter().sum::<Real>(),
+                    EdgeAverage::Harmonic => 4.0 / vals.iter().map(|v| 1.0 / v).sum::<Real>(),
+                }
+            });
         }
         self.validate()
-    }
-
-    fn finish(
-        grid: &Grid,
-        mut centre: Field<Center>,
-        edge: [EdgeArray; 3],
-    ) -> Result<Self, BuildError> {
-        crate::fluid::bc::fill_ghosts_center(grid, &mut centre);
-        let mut f = ViscosityField {
-            centre,
-            edge,
-            range: (1.0, 1.0),
-        };
-        f.validate()?;
-        Ok(f)
     }
 
     /// Checks every value is positive and finite, and records the range. The range is a
@@ -282,30 +275,27 @@ impl ViscosityField {
             self.range = (all.0, all.1);
             return Ok(());
         }
-        let mut range = (Real::INFINITY, Real::NEG_INFINITY);
+        let good = |v: Real| v.is_finite() && v > 0.0;
         let mut bad = None;
         self.centre.for_each_interior(|i, j, k, v| {
-            if !(v.is_finite() && v > 0.0) && bad.is_none() {
+            if !good(v) && bad.is_none() {
                 bad = Some(format!("cell ({i}, {j}, {k}): {v}"));
             }
-            range = (range.0.min(v), range.1.max(v));
         });
         for (c, e) in self.edge.iter().enumerate() {
-            for (n, &v) in e.data.iter().enumerate() {
-                if !(v.is_finite() && v > 0.0) && bad.is_none() {
-                    bad = Some(format!("edge {n} of the family centred along {c}: {v}"));
-                }
-                range = (range.0.min(v), range.1.max(v));
+            if let (None, Some(n)) = (&bad, e.data.iter().position(|&v| !good(v))) {
+                bad = Some(format!(
+                    "edge {n} of the family centred along {c}: {}",
+                    e.data[n]
+                ));
             }
         }
-        if let Some(what) = bad {
-            return Err(BuildError::invalid(
-                "viscosity",
-                format!("the viscosity ratio must be positive and finite, got {what}"),
-            ));
-        }
-        self.range = range;
-        Ok(())
+        // The ghosts copy interior values, so a bad value is always found above.
+        let what = bad.unwrap_or_else(|| "a ghost value".into());
+        Err(BuildError::invalid(
+            "viscosity",
+            format!("the viscosity ratio must be positive and finite, got {what}"),
+        ))
     }
 
     /// The uniform ratio `m` (no contrast).
@@ -400,28 +390,14 @@ impl Stresses {
             crate::fluid::bc::fill_ghosts_center(grid, f);
         }
         for (c, e) in self.shear.iter_mut().enumerate() {
-            let (a, b) = match c {
-                0 => (1, 2),
-                1 => (0, 2),
-                _ => (0, 1),
-            };
+            let (a, b) = nodal_axes(c);
             let me = &m.edge[c];
-            let d = e.dims;
             let (ua, ub) = (u[a], u[b]);
-            e.data
-                .par_chunks_mut(d[0] * d[1])
-                .enumerate()
-                .for_each(|(k, plane)| {
-                    for j in 0..d[1] {
-                        for i in 0..d[0] {
-                            let q = [i as isize, j as isize, k as isize];
-                            let dua = (ua.at(q) - ua.at(shift(q, b, -1))) / h[b];
-                            let dub = (ub.at(q) - ub.at(shift(q, a, -1))) / h[a];
-                            let idx = i + d[0] * j;
-                            plane[idx] = me.data[idx + d[0] * d[1] * k] * (dua + dub);
-                        }
-                    }
-                });
+            e.fill(|q| {
+                let dua = (ua.at(q) - ua.at(shift(q, b, -1))) / h[b];
+                let dub = (ub.at(q) - ub.at(shift(q, a, -1))) / h[a];
+                me.at(q) * (dua + dub)
+            });
         }
     }
 

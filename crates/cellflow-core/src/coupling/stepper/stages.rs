@@ -3,9 +3,9 @@
 //!
 //! | stage | function | what it does |
 //! |---|---|---|
-//! | 0 | [`CoupledSolver::update_viscosity`] | with interior viscosities: the cells' viscosity-ratio field at `Xⁿ` (indicator: spread `−(λ − 1) n dA`, one Poisson solve), handed to the fluid's viscous stage |
 //! | 1 | [`CoupledSolver::predict`] | contact at `Xⁿ`; per cell the predictor nodal force (IB: `F(Xⁿ) + F^a + F^c`; DLM: `Λ*`), kernel weights at `Xⁿ`, active point forces; all spread onto the face force |
 //! | 1b | [`CoupledSolver::predict_rigid`] | rigid cells: pose and constraint points at `Xⁿ`, their kernel weights; the multiplier's first guess `Λ_g` (extrapolated from the state's `Λⁿ`, `Λⁿ⁻¹`) spread onto the face force |
+//! | 1c | [`CoupledSolver::update_viscosity`] | with interior viscosities: the cells' viscosity-ratio field at `Xⁿ` on stage 1's kernel weights (indicator: spread `−(λ − 1) n dA`, one Poisson solve), handed to the fluid's viscous stage |
 //! | 2 | [`CoupledSolver::advance_fluid`] | the projection step with that force → `u*`, `pⁿ⁺¹`; the force field cleared where written |
 //! | 2b | [`CoupledSolver::constrain_rigid`] | rigid cells: `ΔΛ = Λⁿ⁺¹ − Λ_g`, `(U, ω)` from the rigid-body constraint, `u ← u* + A S ΔΛ`, `Xⁿ⁺¹` rigidly (`rigid_constraint.rs`) |
 //! | 3 | [`CoupledSolver::solve_solid`] | `Xⁿ⁺¹` and `Λⁿ⁺¹`: IB moves with `I(Xⁿ)u*`, DLM solves `G(X) = 0` by Newton–Krylov |
@@ -88,9 +88,9 @@ impl CoupledSolver {
         }
         let mut stats = CoupledStepStats::default();
         let t0 = Instant::now();
-        self.update_viscosity(state)?;
         self.predict(state, &mut stats)?;
         self.predict_rigid(state, dt)?;
+        self.update_viscosity(state)?;
         let t_predict = t0.elapsed().as_secs_f64();
         let t_clear = self.advance_fluid(state, dt, &mut stats)?;
         let t2 = Instant::now();
