@@ -153,7 +153,7 @@ pub fn print_cells(rc: &ResolvedCase) {
                 if cell.viscosity_ratio != 1.0 {
                     let how = match rc.file.fluid.contrast {
                         cellflow_core::fluid::viscosity::ContrastScheme::Gmres => "fluid.contrast = gmres: the viscous stage is a GMRES solve preconditioned by the direct solver (15–30 iterations of three Helmholtz solves a step, about 20× the λ = 1 step; no time-step bound of its own)",
-                        cellflow_core::fluid::viscosity::ContrastScheme::SemiImplicit => "fluid.contrast = semi-implicit: m_max ∇² implicit, the rest explicit (about 2× the λ = 1 step; unconditionally stable; lags by about m_max/m_min − 1 steps of the flow's change)",
+                        cellflow_core::fluid::viscosity::ContrastScheme::SemiImplicit => "fluid.contrast = semi-implicit (default): m_max ∇² implicit, the rest explicit (about 1.3× the λ = 1 step; unconditionally stable, no time-step bound; lags by about m_max/m_min − 1 steps of the flow's change)",
                     };
                     println!(
                         "#   interior       viscosity ratio λ = {:.4}; {how}",

@@ -182,3 +182,72 @@ fn the_interface_converges_with_the_grid() {
     eprintln!("relative volume error of the m = (1 + λ)/2 level: {errs:?}");
     assert!(errs[2] < 0.5 * errs[0] && errs[2] < 0.02, "{errs:?}");
 }
+
+/// Each cell's indicator is solved on a box around it: the field is exactly 1 beyond the
+/// box (a few cells past the kernel's reach), and a cell carried across the periodic
+/// boundary by a whole number of cells gives the same field shifted (to round-off), with
+/// the same interior volume.
+#[test]
+fn a_cell_across_the_periodic_boundary_is_the_same_cell_shifted() {
+    let n = 32;
+    let g = box_grid(n);
+    let h = 1.0 / n as Real;
+    let mesh = sphere(600, 0.2).unwrap();
+    let transfer = Transfer::new(&g, Kernel::default());
+    let mut ind = Indicator::new(&g).unwrap();
+    let field_at = |ind: &mut Indicator, centre: Vec3| {
+        let x: Vec<Vec3> = mesh.vertices().iter().map(|v| *v + centre).collect();
+        let mut m = Field::<Center>::zeros(&g);
+        let cell = InteriorCell {
+            triangles: mesh.triangles(),
+            x: &x,
+            ratio: 0.25,
+            stencils: None,
+        };
+        ind.viscosity_ratio(&transfer, &[cell], &mut m).unwrap();
+        m
+    };
+    let c0 = Vec3::new(0.5 + 0.3 * h, 0.5 - 0.2 * h, 0.5 + 0.1 * h);
+    let a = field_at(&mut ind, c0);
+    // 14 cells along +x and 10 along −z: the sphere now straddles two periodic faces.
+    let (sx, sz) = (14usize, 10usize);
+    let b = field_at(
+        &mut ind,
+        c0 + Vec3::new(sx as Real * h, 0.0, -(sz as Real) * h),
+    );
+    let (mut worst, mut ones, mut sum_a, mut sum_b): (Real, usize, Real, Real) = (0.0, 0, 0.0, 0.0);
+    for k in 0..n {
+        for j in 0..n {
+            for i in 0..n {
+                let va = a.get(i, j, k);
+                let vb = b.get((i + sx) % n, j, (k + n - sz) % n);
+                worst = worst.max((va - vb).abs());
+                sum_a += va - 1.0;
+                sum_b += vb - 1.0;
+                // Centres farther than 0.2 + 7h from the centre (radius + kernel half-width
+                // + margin + half the rounding) are outside the box.
+                let d = Vec3::new(
+                    (i as Real + 0.5) * h - c0.x,
+                    (j as Real + 0.5) * h - c0.y,
+                    (k as Real + 0.5) * h - c0.z,
+                );
+                if d.x.abs().max(d.y.abs()).max(d.z.abs()) > 0.2 + 7.0 * h {
+                    assert_eq!(va, 1.0, "({i}, {j}, {k}) outside the box");
+                    ones += 1;
+                }
+            }
+        }
+    }
+    assert!(
+        ones > n * n * n / 4,
+        "{ones} centres checked outside the box"
+    );
+    assert!(worst < 1e-12, "shifted field differs by {worst:e}");
+    let v = (sum_a * h * h * h) / (0.25 - 1.0);
+    let exact = 4.0 / 3.0 * std::f64::consts::PI * 0.2f64.powi(3);
+    assert!(
+        (v / exact - 1.0).abs() < 0.03,
+        "interior volume {v} against {exact}"
+    );
+    assert!((sum_a - sum_b).abs() < 1e-9 * sum_a.abs());
+}

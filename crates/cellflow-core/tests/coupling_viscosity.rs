@@ -22,6 +22,8 @@ fn deformation(s: &Setup) -> Real {
 
 fn relax(ratio: Option<Real>, steps: usize) -> (Setup, Real) {
     let mut s = capsule(CouplingParams::ib(), 24, 500, 1.0);
+    s.solver
+        .set_contrast_scheme(cellflow_core::fluid::viscosity::ContrastScheme::Gmres);
     if let Some(r) = ratio {
         s.solver.set_interior_viscosity(&[r]).unwrap();
     }

@@ -556,6 +556,9 @@ fn two_layer_couette_flow_is_exact_through_the_fluid_step() {
         },
     )
     .unwrap();
+    // The fully implicit scheme (the default semi-implicit one converges to the same
+    // profile more slowly: its remainder contracts by 1 − m_min/m_max = 0.96 a step here).
+    solver.set_contrast_scheme(cellflow_core::fluid::viscosity::ContrastScheme::Gmres);
     solver.set_viscosity(Some(field.clone())).unwrap();
     let mut s = FluidState::at_rest(&g);
     solver.prepare(&mut s);
@@ -731,5 +734,119 @@ fn semi_implicit_contrast_is_exact_at_steady_state_and_stable_in_the_stokes_regi
             }
             assert!(e_prev.is_finite());
         }
+    }
+}
+
+/// A blob of ratio `r` of radius 0.2 at `c` in the unit box (smooth, compact): `m = 1`
+/// exactly farther than 0.2 from `c` (periodic images on periodic axes), so the field
+/// differs from 1 on a few tiles only.
+fn blob_centres(g: &Grid, c: Vec3, r: Real) -> Field<Center> {
+    let mut f = Field::<Center>::zeros(g);
+    let topo = g.topology();
+    f.fill_with(g, |x| {
+        let mut d2 = 0.0;
+        for a in 0..3 {
+            if topo[a] == F {
+                continue;
+            }
+            let mut d = x[a] - c[a];
+            if topo[a] == P {
+                d -= d.round();
+            }
+            d2 += d * d;
+        }
+        let s = (1.0 - d2 / 0.04).max(0.0);
+        1.0 + (r - 1.0) * s * s
+    });
+    fill_ghosts_center(g, &mut f);
+    f
+}
+
+/// The excess operator `E u = ∇·[(m − 1)(∇u + ∇uᵀ)]` on the excess tiles is the full
+/// operator less its uniform part, `A(m) u − A(1) u`, at every unknown face (it is linear
+/// in `m`, and exactly zero where `m ≡ 1`), with walls and periodic axes, in 2D and 3D;
+/// and the excess tiles are a small part of the grid.
+#[test]
+fn excess_divergence_is_the_operator_less_its_uniform_part() {
+    for topo in [[P, B, P], [B, B, F], [P, P, P], [B, P, B]] {
+        let g = grid(32, topo);
+        let bc = moving_walls(&g);
+        let u = random_velocity(&g, &bc, 5);
+        for (c, r) in [
+            (Vec3::new(0.5, 0.45, 0.5), 0.3),
+            (Vec3::new(0.05, 0.5, 0.9), 5.0),
+        ] {
+            let m =
+                ViscosityField::from_centres(&g, &blob_centres(&g, c, r), EdgeAverage::Harmonic)
+                    .unwrap();
+            let one = ViscosityField::uniform(&g, 1.0).unwrap();
+            let (mut am, mut a1) = (MacVector::zeros(&g), MacVector::zeros(&g));
+            stress_divergence(&g, &m, &u, &mut am);
+            stress_divergence(&g, &one, &u, &mut a1);
+            let mut e = MacVector::zeros(&g);
+            m.add_excess_divergence(&g, &u, 2.0, &mut e);
+            let scale = am.max_abs();
+            let mut worst: Real = 0.0;
+            for (e, am, a1) in [
+                (e.x.data(), am.x.data(), a1.x.data()),
+                (e.y.data(), am.y.data(), a1.y.data()),
+                (e.z.data(), am.z.data(), a1.z.data()),
+            ] {
+                for ((e, am), a1) in e.iter().zip(am).zip(a1) {
+                    worst = worst.max((e - 2.0 * (am - a1)).abs());
+                }
+            }
+            assert!(
+                worst <= 1e-12 * scale,
+                "{topo:?}, ratio {r}: |E u − (A(m) − A(1)) u| = {worst:.2e} of {scale:.2e}"
+            );
+            let tiles = m.excess_tiles();
+            let t = tiles.tiles();
+            let share = tiles.iter().count() as Real / (t[0] * t[1] * t[2]) as Real;
+            assert!(share < 0.35, "{topo:?}: excess on {share:.2} of the tiles");
+        }
+    }
+}
+
+/// Refreshing the field on the tiles where its centres changed gives the field rebuilt
+/// from scratch: the same operator bit for bit, the same range and excess tiles.
+#[test]
+fn a_refresh_on_changed_tiles_is_a_full_rebuild() {
+    use cellflow_core::fluid::tiles::TileMask;
+    for topo in [[P, B, P], [B, B, F]] {
+        let g = grid(32, topo);
+        let bc = moving_walls(&g);
+        let u = random_velocity(&g, &bc, 9);
+        let (c1, c2) = (Vec3::new(0.5, 0.5, 0.5), Vec3::new(0.58, 0.47, 0.5));
+        let mut m =
+            ViscosityField::from_centres(&g, &blob_centres(&g, c1, 0.3), EdgeAverage::Harmonic)
+                .unwrap();
+        // The blobs' supports: centres within 0.2 of c1 or c2, i.e. within 7 cells.
+        let mut changed = TileMask::none(&g);
+        for c in [c1, c2] {
+            let lo = std::array::from_fn(|a| {
+                if topo[a] == F {
+                    0
+                } else {
+                    ((c[a] - 0.2) * 32.0).floor() as isize - 1
+                }
+            });
+            let ext = std::array::from_fn(|a| if topo[a] == F { 1 } else { 16 });
+            changed.add_box(lo, ext);
+        }
+        let new = blob_centres(&g, c2, 0.3);
+        m.set_centres_in(&g, &new, EdgeAverage::Harmonic, &changed)
+            .unwrap();
+        let full = ViscosityField::from_centres(&g, &new, EdgeAverage::Harmonic).unwrap();
+        let (mut a, mut b) = (MacVector::zeros(&g), MacVector::zeros(&g));
+        stress_divergence(&g, &m, &u, &mut a);
+        stress_divergence(&g, &full, &u, &mut b);
+        assert_eq!(a, b, "{topo:?}: the refreshed operator differs");
+        assert_eq!(m.range(), full.range());
+        assert_eq!(m.excess_tiles(), full.excess_tiles());
+        let (mut ea, mut eb) = (MacVector::zeros(&g), MacVector::zeros(&g));
+        m.add_excess_divergence(&g, &u, 1.0, &mut ea);
+        full.add_excess_divergence(&g, &u, 1.0, &mut eb);
+        assert_eq!(ea, eb);
     }
 }

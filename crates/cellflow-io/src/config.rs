@@ -187,8 +187,9 @@ pub struct FluidSection {
     /// Elliptic solver: `direct` (default) or `multigrid`.
     #[serde(default)]
     pub solver: SolverKind,
-    /// How the viscous stage solves the cells' interior viscosities: `gmres` (default) or
-    /// `semi-implicit`.
+    /// How the viscous stage solves the cells' interior viscosities: `semi-implicit`
+    /// (default: the constant part implicit, the rest explicit, ≈ 1.3× the λ = 1 step) or
+    /// `gmres` (the whole operator implicit, ≈ 20×).
     #[serde(default)]
     pub contrast: cellflow_core::fluid::viscosity::ContrastScheme,
 }
@@ -1225,9 +1226,9 @@ fn core_reference() -> Vec<(&'static str, &'static str, &'static str, &'static s
         ),
         (
             "fluid.contrast",
-            "gmres | semi-implicit",
-            "gmres",
-            "with cells of viscosity_ratio ≠ 1: gmres solves the variable-viscosity stage to rtol 1e-8 (15–30 iterations of three Helmholtz solves a step); semi-implicit keeps m_max ∇² implicit and the rest explicit (one stress evaluation a step; exact at steady state, unconditionally stable, lags by about m_max/m_min − 1 steps of the flow's change in the Stokes limit)",
+            "semi-implicit | gmres",
+            "semi-implicit",
+            "with cells of viscosity_ratio ≠ 1: semi-implicit keeps m_max ∇² implicit and the rest explicit on the tiles the cells occupy (about 1.3× the λ = 1 step; exact at steady state, unconditionally stable, first order in time: lags by about m_max/m_min − 1 steps of the flow's change in the Stokes limit); gmres solves the whole variable-viscosity stage to rtol 1e-8 (15–30 iterations of three Helmholtz solves a step, about 20×; keeps the viscous step's order)",
         ),
         (
             "fluid.viscous",

@@ -933,7 +933,7 @@ fn shear_studies(report: &mut Report, quick: bool) -> Result<(), String> {
 
 /// Taylor deformation `(L − B)/(L + B)` of the equivalent ellipsoid's in-plane section and
 /// the inclination of its major axis in the x–y plane.
-fn taylor_deformation(x: &[Vec3], c: Vec3) -> (Real, Real) {
+pub(crate) fn taylor_deformation(x: &[Vec3], c: Vec3) -> (Real, Real) {
     let mut m = [[0.0; 3]; 3];
     for p in x {
         let r = (*p - c).to_array();

@@ -29,6 +29,7 @@ pub mod stretching;
 pub mod swimming;
 pub mod tank_treading;
 pub mod taylor_green;
+pub mod viscosity_contrast;
 
 /// A named validation: `(name, description, runner)`.
 pub type Validation = (
@@ -109,6 +110,11 @@ pub fn registry() -> Vec<Validation> {
             "swimming",
             "bacterial swimming: force- and torque-free swimmer, speed vs Stokes drag, helical path (§4.6)",
             swimming::swimming,
+        ),
+        (
+            "viscosity-contrast",
+            "interior viscosity: manufactured solutions (space and time orders), a sharp two-viscosity layer, a capsule at λ = 0.2, 1, 5, the red cell at λ = 0.29 vs Tran-Son-Tay and Keller–Skalak, the transition to tumbling",
+            viscosity_contrast::viscosity_contrast,
         ),
     ]
 }
@@ -220,6 +226,15 @@ mod tests {
     #[test]
     fn sedimentation_quick_passes() {
         let r = crate::sedimentation::sedimentation(true).unwrap();
+        assert!(r.passed(), "{}", r.markdown());
+    }
+
+    /// The quick viscosity-contrast run (manufactured solutions at second order in 2D and
+    /// 3D, the orders in time of both contrast schemes, the exact and the first-order sharp
+    /// layer, a capsule at λ = 0.2 and 5 held steady): the report's verdict.
+    #[test]
+    fn viscosity_contrast_quick_passes() {
+        let r = crate::viscosity_contrast::viscosity_contrast(true).unwrap();
         assert!(r.passed(), "{}", r.markdown());
     }
 

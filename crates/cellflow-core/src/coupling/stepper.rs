@@ -85,10 +85,10 @@ use super::newton::{NewtonFailure, NewtonKrylov, NewtonOptions};
 use super::precond::StiffnessPreconditioner;
 use super::transfer::{PlacementError, Stencils, Transfer};
 use crate::error::{BuildError, SolveError};
-use crate::field::{Field, MacVector};
+use crate::field::MacVector;
 use crate::fluid::stepper::{FluidSolver, FluidState, StepStats, ViscousScheme};
 use crate::fluid::viscosity::{EdgeAverage, ViscosityField};
-use crate::grid::{Center, Topology};
+use crate::grid::Topology;
 use crate::real::{Real, Vec3};
 
 /// Which coupling scheme.
@@ -646,12 +646,12 @@ pub struct CoupledSolver {
 }
 
 /// The cells' interior viscosity ([`CoupledSolver::set_interior_viscosity`]): one ratio per
-/// cell, the indicator's workspace and the centre field it writes each step (stage 1c).
+/// cell and the indicator's workspace, which keeps the centre field it builds each step
+/// (stage 1c).
 #[derive(Debug)]
 struct InteriorViscosity {
     ratios: Vec<Real>,
     indicator: Indicator,
-    centre: Field<Center>,
 }
 
 impl Work {
@@ -807,7 +807,6 @@ impl CoupledSolver {
         self.interior = Some(Box::new(InteriorViscosity {
             ratios: ratios.to_vec(),
             indicator: Indicator::new(&grid)?,
-            centre: Field::zeros(&grid),
         }));
         Ok(())
     }
@@ -830,10 +829,8 @@ impl CoupledSolver {
             return Ok(());
         };
         let (cells, ratios, work) = (&self.cells, &iv.ratios, &self.work);
-        iv.indicator.viscosity_ratio_of(
-            &self.transfer,
-            cells.len(),
-            |c| {
+        iv.indicator
+            .viscosity_ratio_of(&self.transfer, cells.len(), |c| {
                 let triangles = cells[c].triangles()?;
                 (ratios[c] != 1.0).then_some(InteriorCell {
                     triangles,
@@ -841,12 +838,15 @@ impl CoupledSolver {
                     ratio: ratios[c],
                     stencils: Some(&work[c].st_old),
                 })
-            },
-            &mut iv.centre,
-        )?;
+            })?;
         let grid = self.fluid.grid().clone();
         match self.fluid.viscosity_mut() {
-            Some(field) => field.set_centres(&grid, &iv.centre, EdgeAverage::Harmonic),
+            Some(field) => field.set_centres_in(
+                &grid,
+                iv.indicator.ratio(),
+                EdgeAverage::Harmonic,
+                iv.indicator.changed(),
+            ),
             None => Err(BuildError::invalid(
                 "viscosity",
                 "the fluid lost its viscosity field",

@@ -2,6 +2,7 @@
 
 pub mod bc;
 pub mod stepper;
+pub mod tiles;
 pub mod viscosity;
 
 pub use bc::FluidBoundaries;

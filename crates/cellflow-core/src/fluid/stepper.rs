@@ -203,12 +203,10 @@ pub struct FluidSolver {
     contrast_scheme: ContrastScheme,
 }
 
-/// The variable-viscosity stage's data: the field, the solve's workspace and a scratch
-/// vector for the explicit half of Crank–Nicolson.
+/// The variable-viscosity stage's data: the field, the GMRES workspace and the scheme.
 struct VariableViscosity {
     field: ViscosityField,
     solve: ViscousSolve,
-    au: MacVector,
     scheme: ContrastScheme,
 }
 
@@ -342,7 +340,6 @@ impl FluidSolver {
                 self.viscosity = Some(Box::new(VariableViscosity {
                     field,
                     solve: ViscousSolve::new(&self.grid, ViscousSolveOptions::default()),
-                    au: MacVector::zeros(&self.grid),
                     scheme: self.contrast_scheme,
                 }))
             }
@@ -415,7 +412,7 @@ impl FluidSolver {
         };
 
         // Predictor right-hand side: u + w_L L u − Δt A − Δt G p + Δt (g + λ), then
-        // + w_A ∇·[m(∇u + ∇uᵀ)] with a viscosity field (the weights of `ViscousPlan`).
+        // + w_E ∇·[(m − 1)(∇u + ∇uᵀ)] with a viscosity field (the weights of `ViscousPlan`).
         let plan = self.viscous_plan(alpha_e, alpha);
         let alpha_e_lap = plan.lap;
         let g = self.params.body_force;
@@ -449,10 +446,10 @@ impl FluidSolver {
             (&state.p, 2),
             [alpha_e_lap, dt, wn, wp, g.z],
         );
-        if plan.stress != 0.0 {
-            if let Some(v) = &mut self.viscosity {
-                v.solve.apply(grid, &v.field, &state.u, &mut v.au);
-                add_scaled(&mut self.rhs, plan.stress, &v.au);
+        if plan.excess != 0.0 {
+            if let Some(v) = &self.viscosity {
+                v.field
+                    .add_excess_divergence(grid, &state.u, plan.excess, &mut self.rhs);
             }
         }
         // The viscous stage: the implicit solve of the plan into u#.
@@ -680,12 +677,15 @@ fn add_wall_lift<L: Location>(
 }
 
 /// How one step's viscous stage is carried out, derived once from the viscosity field and
-/// its scheme: the weights of `L uⁿ` (`lap`) and of `A uⁿ = ∇·[m(∇uⁿ + ∇uⁿᵀ)]` (`stress`)
-/// on the right-hand side, and the implicit solve.
+/// its scheme: the weights of `L uⁿ` (`lap`) and of the excess `E uⁿ = ∇·[(m − 1)(∇uⁿ +
+/// ∇uⁿᵀ)]` (`excess`, [`ViscosityField::add_excess_divergence`]) on the right-hand side,
+/// and the implicit solve. `A = L + G D + E` and `D uⁿ = 0` (the previous projection), so
+/// `A uⁿ = L uⁿ + E uⁿ`: the explicit terms cost one Laplacian (which the constant step
+/// has anyway) and the excess on the tiles the cells occupy.
 #[derive(Debug, Clone, Copy)]
 struct ViscousPlan {
     lap: Real,
-    stress: Real,
+    excess: Real,
     implicit: Implicit,
 }
 
@@ -700,8 +700,9 @@ enum Implicit {
 
 impl FluidSolver {
     /// The plan for explicit and implicit weights `α_e`, `α` of the viscous term:
-    /// constant viscosity `(α_e, 0, Helmholtz(α))`; GMRES `(0, α_e, Gmres(α))`;
-    /// semi-implicit `(−α m_max, α_e + α, Helmholtz(α m_max))`.
+    /// constant viscosity `(α_e, 0, Helmholtz(α))`; GMRES `α_e A uⁿ` explicit:
+    /// `(α_e, α_e, Gmres(α))`; semi-implicit, `α_e A uⁿ + α (A − m_max L) uⁿ` explicit:
+    /// `(α_e + α(1 − m_max), α_e + α, Helmholtz(α m_max))`.
     fn viscous_plan(&self, alpha_e: Real, alpha: Real) -> ViscousPlan {
         match self
             .viscosity
@@ -710,17 +711,17 @@ impl FluidSolver {
         {
             None => ViscousPlan {
                 lap: alpha_e,
-                stress: 0.0,
+                excess: 0.0,
                 implicit: Implicit::Helmholtz(alpha),
             },
             Some((ContrastScheme::Gmres, _)) => ViscousPlan {
-                lap: 0.0,
-                stress: alpha_e,
+                lap: alpha_e,
+                excess: alpha_e,
                 implicit: Implicit::Gmres(alpha),
             },
             Some((ContrastScheme::SemiImplicit, m_max)) => ViscousPlan {
-                lap: -alpha * m_max,
-                stress: alpha_e + alpha,
+                lap: alpha_e + alpha * (1.0 - m_max),
+                excess: alpha_e + alpha,
                 implicit: Implicit::Helmholtz(alpha * m_max),
             },
         }
@@ -764,20 +765,6 @@ impl FluidSolver {
                 )
             }
         }
-    }
-}
-
-/// `y += c x` on every stored value of the three components (ghosts included; `x` is
-/// zero outside the unknowns where it comes from `ViscousSolve::apply`).
-fn add_scaled(y: &mut MacVector, c: Real, x: &MacVector) {
-    for (y, x) in [
-        (y.x.data_mut(), x.x.data()),
-        (y.y.data_mut(), x.y.data()),
-        (y.z.data_mut(), x.z.data()),
-    ] {
-        y.par_iter_mut()
-            .zip(x.par_iter())
-            .for_each(|(y, x)| *y += c * x);
     }
 }
 

@@ -57,6 +57,20 @@
 //! constant-coefficient one (backward Euler: L-stable; no time-step bound from the
 //! viscosity, since the whole operator is implicit).
 //!
+//! # The excess and the default (semi-implicit) stage
+//!
+//! `A = L + G D + E` with the excess `E u = ∇·[(m − 1)(∇u + ∇uᵀ)]` (linear in `m`; exactly
+//! zero wherever `m ≡ 1` within a face's stencil). After a projection `D uⁿ = 0`, so the
+//! explicit part of any viscous stage is `L uⁿ` (the constant step's own) plus `E uⁿ`,
+//! evaluated only on the tiles ([`crate::fluid::tiles`]) within one index of a value
+//! `≠ 1` ([`ViscosityField::add_excess_divergence`]; tested equal to `A(m)u − A(1)u` at
+//! every face). The field keeps, per tile, the range and the index box of its values
+//! `≠ 1`, and [`ViscosityField::set_centres_in`] refreshes only the tiles whose centres
+//! changed (the cells' boxes before and after) and the edges they reach, so the per-step
+//! cost of a contrast follows the cells' volume, not the grid's (`ContrastScheme::
+//! SemiImplicit`, the default: the tank-treading RBC at λ = 0.29 on 80³ costs about 1.3×
+//! the λ = 1 step, BENCHMARKS.md).
+//!
 //! Units: dimensionless (lengths in `L_c`, `m` a ratio). Reference for the staggered stress
 //! discretisation: Harlow & Welch (1965); for the variable-coefficient form on the MAC grid,
 //! e.g. Fai et al. (2013) §2.2.
@@ -67,6 +81,7 @@ use crate::coupling::gmres::{Gmres, GmresOptions, GmresStats};
 use crate::error::{BuildError, SolveError};
 use crate::field::{Field, MacVector};
 use crate::fluid::bc::{fill_ghosts_velocity, FluidBoundaries};
+use crate::fluid::tiles::TileMask;
 use crate::grid::{Center, Grid, Location};
 use crate::ops::axis::OperatorSpec;
 use crate::poisson::EllipticSolver;
@@ -78,16 +93,20 @@ use crate::real::{Real, Vec3};
 #[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
 pub enum ContrastScheme {
     /// The whole variable operator implicit: GMRES with the constant-coefficient
-    /// preconditioner ([`ViscousSolve`]), to its tolerance every step.
-    #[default]
+    /// preconditioner ([`ViscousSolve`]), to its tolerance every step (15–30 iterations of
+    /// three direct solves: about 20× the constant step).
     Gmres,
-    /// The constant part `m̄ L` implicit with `m̄ = m_max`, the remainder `A − m̄ L` explicit
-    /// at `uⁿ`: one application of `A` and the three direct solves a step. Exact at steady
-    /// state; unconditionally stable for `m̄ ≥ m_max` (a divergence-free mode of ratio `m` is
-    /// multiplied by `(1 + α|l|(m̄ − m))/(1 + α|l|m̄) ∈ (0, 1)`, a gradient mode by the same
-    /// with `2m`, in `(−1, 1)`); in the Stokes limit the remainder's error contracts by
-    /// `1 − m_min/m_max` a step, so the velocity lags the implicit one by about
-    /// `(m_max/m_min − 1)` steps of its change.
+    /// The default. The constant part `m̄ L` implicit with `m̄ = m_max`, the remainder
+    /// `A − m̄ L` explicit at `uⁿ`, as `(1 − m̄) L uⁿ` and the excess `∇·[(m − 1)(∇uⁿ +
+    /// ∇uⁿᵀ)]` on the tiles the cells occupy ([`ViscosityField::add_excess_divergence`];
+    /// `G D uⁿ = 0` after the previous projection): the three direct solves of the
+    /// constant step and a few per cent of a stress evaluation. Exact at steady state;
+    /// unconditionally stable for `m̄ ≥ m_max` (a divergence-free mode of ratio `m` is
+    /// multiplied by `(1 + α|l|(m̄ − m))/(1 + α|l|m̄) ∈ (0, 1)`); in the Stokes limit the
+    /// remainder's error contracts by `1 − m_min/m_max` a step, so the velocity lags the
+    /// implicit one by about `(m_max/m_min − 1)` steps of its change (first order in time:
+    /// `cellflow validate viscosity-contrast` measures it).
+    #[default]
     SemiImplicit,
 }
 
@@ -139,6 +158,60 @@ impl EdgeArray {
     }
 }
 
+impl EdgeArray {
+    /// The index range `[lo, hi)` along axis `d` of the edges tile `t` owns: the tile's
+    /// centres, and on the last tile of a nodal axis also node `n`.
+    #[inline(always)]
+    fn span(&self, mask: &TileMask, t: usize, d: usize) -> (usize, usize) {
+        let (lo, hi) = mask.span(t, d);
+        (
+            lo,
+            if t + 1 == mask.tiles()[d] {
+                self.dims[d]
+            } else {
+                hi
+            },
+        )
+    }
+
+    /// As [`EdgeArray::fill`] on the edges owned by the tiles of `mask` only.
+    fn fill_tiles(&mut self, mask: &TileMask, f: impl Fn([isize; 3]) -> Real + Sync) {
+        let d = self.dims;
+        let this = EdgeArray {
+            dims: d,
+            data: Vec::new(),
+        };
+        self.data
+            .par_chunks_mut(d[0] * d[1])
+            .enumerate()
+            .for_each(|(k, plane)| {
+                let tz = mask.tile_of([0, 0, k])[2];
+                for (tx, ty) in mask.layer(tz) {
+                    let (x0, x1) = this.span(mask, tx, 0);
+                    for j in this.span(mask, ty, 1).0..this.span(mask, ty, 1).1 {
+                        for i in x0..x1 {
+                            plane[i + d[0] * j] = f([i as isize, j as isize, k as isize]);
+                        }
+                    }
+                }
+            });
+    }
+
+    /// Calls `f(index, value)` on each value owned by tile `t`.
+    fn for_tile(&self, mask: &TileMask, t: [usize; 3], mut f: impl FnMut([usize; 3], Real)) {
+        let d = self.dims;
+        let (x0, x1) = self.span(mask, t[0], 0);
+        for k in self.span(mask, t[2], 2).0..self.span(mask, t[2], 2).1 {
+            for j in self.span(mask, t[1], 1).0..self.span(mask, t[1], 1).1 {
+                let a = x0 + d[0] * (j + d[1] * k);
+                for (q, &v) in self.data[a..a + (x1 - x0)].iter().enumerate() {
+                    f([x0 + q, j, k], v);
+                }
+            }
+        }
+    }
+}
+
 /// The two nodal axes `(a, b)`, `a < b`, of the edge family centred along `c`.
 fn nodal_axes(c: usize) -> (usize, usize) {
     match c {
@@ -148,26 +221,90 @@ fn nodal_axes(c: usize) -> (usize, usize) {
     }
 }
 
-/// The viscosity ratio `m` at the cell centres and the three edge families (module docs).
+/// The viscosity ratio `m` at the cell centres and the three edge families (module docs),
+/// with the range of the values each tile owns ([`crate::fluid::tiles`]): a field that
+/// differs from 1 only near the cells is updated, and its excess over 1 applied, on the
+/// tiles it occupies.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ViscosityField {
     centre: Field<Center>,
     /// `edge[c]`: the edges centred along axis `c` (c = 2: the xy-edges of `τ_xy`).
     edge: [EdgeArray; 3],
     range: (Real, Real),
+    /// Per tile: what it owns ([`TileStat`]).
+    tile_stat: Vec<TileStat>,
+    /// The tiles within one index of a value `≠ 1`: the faces where
+    /// [`ViscosityField::add_excess_divergence`] can be non-zero.
+    excess: TileMask,
+    /// Scratch for the changed tiles grown by one (the edges they reach).
+    reach: TileMask,
+}
+
+/// The centre and edge values a tile owns: their smallest and largest, whether all are
+/// positive and finite, and the index box `[lo, hi]` of those that differ from 1 (`None`:
+/// all are 1).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct TileStat {
+    min: Real,
+    max: Real,
+    ok: bool,
+    off_one: Option<([usize; 3], [usize; 3])>,
+}
+
+impl TileStat {
+    const ONE: TileStat = TileStat {
+        min: 1.0,
+        max: 1.0,
+        ok: true,
+        off_one: None,
+    };
+    const EMPTY: TileStat = TileStat {
+        min: Real::INFINITY,
+        max: Real::NEG_INFINITY,
+        ok: true,
+        off_one: None,
+    };
+
+    #[inline(always)]
+    fn take(&mut self, q: [usize; 3], v: Real) {
+        self.min = self.min.min(v);
+        self.max = self.max.max(v);
+        self.ok &= v.is_finite() && v > 0.0;
+        if v != 1.0 {
+            self.off_one = Some(match self.off_one {
+                None => (q, q),
+                Some((lo, hi)) => (
+                    std::array::from_fn(|d| lo[d].min(q[d])),
+                    std::array::from_fn(|d| hi[d].max(q[d])),
+                ),
+            });
+        }
+    }
 }
 
 impl ViscosityField {
+    fn empty(grid: &Grid) -> Self {
+        let tiles = TileMask::none(grid);
+        let t = tiles.tiles();
+        ViscosityField {
+            centre: Field::zeros(grid),
+            edge: std::array::from_fn(|c| EdgeArray::new(grid, c)),
+            range: (1.0, 1.0),
+            tile_stat: vec![TileStat::ONE; t[0] * t[1] * t[2]],
+            excess: tiles.clone(),
+            reach: tiles,
+        }
+    }
+
     /// `m` sampled from `f` at the cell centres and the edges.
     ///
     /// Errors: a value that is not positive and finite (the error names the point).
     pub fn from_fn(grid: &Grid, f: impl Fn(Vec3) -> Real + Sync) -> Result<Self, BuildError> {
-        let mut centre = Field::<Center>::zeros(grid);
-        centre.fill_with(grid, &f);
-        crate::fluid::bc::fill_ghosts_center(grid, &mut centre);
+        let mut field = Self::empty(grid);
+        field.centre.fill_with(grid, &f);
+        crate::fluid::bc::fill_ghosts_center(grid, &mut field.centre);
         let (h, o) = (grid.h(), grid.origin());
-        let edge = std::array::from_fn(|c| {
-            let mut e = EdgeArray::new(grid, c);
+        for (c, e) in field.edge.iter_mut().enumerate() {
             e.fill(|q| {
                 let at = |a: usize| {
                     let off = if a == c { 0.5 } else { 0.0 };
@@ -175,14 +312,9 @@ impl ViscosityField {
                 };
                 f(Vec3::new(at(0), at(1), at(2)))
             });
-            e
-        });
-        let mut field = ViscosityField {
-            centre,
-            edge,
-            range: (1.0, 1.0),
-        };
-        field.validate()?;
+        }
+        field.reach.fill();
+        field.refresh()?;
         Ok(field)
     }
 
@@ -195,17 +327,12 @@ impl ViscosityField {
         centre: &Field<Center>,
         average: EdgeAverage,
     ) -> Result<Self, BuildError> {
-        let mut f = ViscosityField {
-            centre: Field::zeros(grid),
-            edge: std::array::from_fn(|c| EdgeArray::new(grid, c)),
-            range: (1.0, 1.0),
-        };
+        let mut f = Self::empty(grid);
         f.set_centres(grid, centre, average)?;
         Ok(f)
     }
 
-    /// Replaces the values by `centre` and its edge averages, in place (no allocation: the
-    /// coupled step refreshes the field every step as the cells move).
+    /// Replaces the values by `centre` and its edge averages, in place.
     ///
     /// Errors: as [`ViscosityField::from_centres`]; on error the field is unchanged only in
     /// its shape, and must not be used.
@@ -215,22 +342,52 @@ impl ViscosityField {
         centre: &Field<Center>,
         average: EdgeAverage,
     ) -> Result<(), BuildError> {
-        if centre.shape() != grid.shape::<Center>() || !self.fits(grid) {
+        self.set_centres_in(grid, centre, average, &TileMask::all(grid))
+    }
+
+    /// As [`ViscosityField::set_centres`] where `centre` may differ from the field only on
+    /// the tiles of `changed`: the centres of those tiles are copied, the edges they reach
+    /// (the tiles grown by one) averaged again, and the ranges of those tiles recomputed.
+    /// No allocation; the cost is that of the tiles (the coupled step refreshes the field
+    /// every step as the cells move, on the tiles the cells occupied before and after).
+    ///
+    /// Errors: as [`ViscosityField::from_centres`], or a mask of another grid.
+    pub fn set_centres_in(
+        &mut self,
+        grid: &Grid,
+        centre: &Field<Center>,
+        average: EdgeAverage,
+        changed: &TileMask,
+    ) -> Result<(), BuildError> {
+        if centre.shape() != grid.shape::<Center>()
+            || !self.fits(grid)
+            || changed.tiles() != self.excess.tiles()
+        {
             return Err(BuildError::invalid(
                 "viscosity",
                 format!(
-                    "a centre field of shape {:?} for a grid of {:?} cells",
+                    "a centre field of shape {:?} (tiles {:?}) for a grid of {:?} cells",
                     centre.shape(),
+                    changed.tiles(),
                     grid.n()
                 ),
             ));
         }
-        self.centre.copy_from(centre);
+        for t in changed.iter() {
+            let (x0, x1) = changed.span(t[0], 0);
+            for k in changed.span(t[2], 2).0..changed.span(t[2], 2).1 {
+                for j in changed.span(t[1], 1).0..changed.span(t[1], 1).1 {
+                    let (a, b) = (centre.idx(x0, j, k), centre.idx(x1 - 1, j, k) + 1);
+                    self.centre.data_mut()[a..b].copy_from_slice(&centre.data()[a..b]);
+                }
+            }
+        }
         crate::fluid::bc::fill_ghosts_center(grid, &mut self.centre);
+        changed.dilate_into(&mut self.reach);
         let c = View::of(&self.centre);
         for (cax, e) in self.edge.iter_mut().enumerate() {
             let (a, b) = nodal_axes(cax);
-            e.fill(|q| {
+            e.fill_tiles(&self.reach, |q| {
                 let mut vals = [0.0; 4];
                 for (s, v) in vals.iter_mut().enumerate() {
                     let mut p = q;
@@ -244,32 +401,49 @@ impl ViscosityField {
                 }
             });
         }
-        self.validate()
+        self.refresh()
     }
 
-    /// Checks every value is positive and finite, and records the range. The range is a
-    /// parallel min/max (exact, so independent of the thread count); only a field with a
-    /// bad value is scanned again in order, to name the first.
-    fn validate(&mut self) -> Result<(), BuildError> {
-        let minmax = |d: &[Real]| {
-            d.par_chunks(1 << 14)
-                .map(|c| {
-                    c.iter().fold(
-                        (Real::INFINITY, Real::NEG_INFINITY, true),
-                        |(lo, hi, ok), &v| (lo.min(v), hi.max(v), ok && v.is_finite() && v > 0.0),
-                    )
-                })
-                .reduce(
-                    || (Real::INFINITY, Real::NEG_INFINITY, true),
-                    |a, b| (a.0.min(b.0), a.1.max(b.1), a.2 && b.2),
-                )
-        };
-        // The centre field's ghosts are copies of interior values (periodic, even walls), so
-        // its whole storage has the interior's range.
-        let mut all = minmax(self.centre.data());
-        for e in &self.edge {
-            let r = minmax(&e.data);
-            all = (all.0.min(r.0), all.1.max(r.1), all.2 && r.2);
+    /// Recomputes the statistics of the tiles of `self.reach`, the whole range and the
+    /// excess tiles; checks every value is positive and finite (the error names the first
+    /// bad one). The range is an exact min/max, so independent of the thread count.
+    fn refresh(&mut self) -> Result<(), BuildError> {
+        let reach = &self.reach;
+        let (centre, edge) = (&self.centre, &self.edge);
+        self.tile_stat
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, r)| {
+                let t = reach.tile(i);
+                if !reach.contains(t) {
+                    return;
+                }
+                let mut acc = TileStat::EMPTY;
+                let (x0, x1) = reach.span(t[0], 0);
+                for k in reach.span(t[2], 2).0..reach.span(t[2], 2).1 {
+                    for j in reach.span(t[1], 1).0..reach.span(t[1], 1).1 {
+                        let a = centre.idx(x0, j, k);
+                        for (q, &v) in centre.data()[a..a + (x1 - x0)].iter().enumerate() {
+                            acc.take([x0 + q, j, k], v);
+                        }
+                    }
+                }
+                for e in edge {
+                    e.for_tile(reach, t, |q, v| acc.take(q, v));
+                }
+                *r = acc;
+            });
+        let mut all = (Real::INFINITY, Real::NEG_INFINITY, true);
+        self.excess.clear();
+        for r in &self.tile_stat {
+            all = (all.0.min(r.min), all.1.max(r.max), all.2 && r.ok);
+            // A face reads values at most one index away along each axis.
+            if let Some((lo, hi)) = r.off_one {
+                self.excess.add_box(
+                    std::array::from_fn(|d| lo[d] as isize - 1),
+                    std::array::from_fn(|d| hi[d] - lo[d] + 3),
+                );
+            }
         }
         if all.2 {
             self.range = (all.0, all.1);
@@ -316,6 +490,109 @@ impl ViscosityField {
     /// Whether the field was built for `grid`'s shape.
     pub fn fits(&self, grid: &Grid) -> bool {
         self.centre.shape() == grid.shape::<Center>()
+    }
+
+    /// The tiles where the excess `m − 1` (or a neighbouring tile's) is non-zero.
+    pub fn excess_tiles(&self) -> &TileMask {
+        &self.excess
+    }
+
+    /// `out += w ∇·[(m − 1)(∇u + ∇uᵀ)]` at the unknown faces of the excess tiles
+    /// ([`ViscosityField::excess_tiles`]); everywhere else the term is exactly zero. With
+    /// `∇·u = 0` this is `A u − L u` (module docs: `A = L + G D` where `m ≡ 1`), the part
+    /// of the operator a fluid step with constant-coefficient solvers must add. `u` needs
+    /// its ghosts filled. Each stress is evaluated where its face needs it (six a face),
+    /// in parallel over the planes of `out`; no allocation.
+    pub fn add_excess_divergence(&self, grid: &Grid, u: &MacVector, w: Real, out: &mut MacVector) {
+        let specs = face_specs(grid);
+        self.add_excess_component(grid, 0, &specs[0], u, w, &mut out.x);
+        self.add_excess_component(grid, 1, &specs[1], u, w, &mut out.y);
+        self.add_excess_component(grid, 2, &specs[2], u, w, &mut out.z);
+    }
+
+    /// Component `a` of [`ViscosityField::add_excess_divergence`] into `f`: along each row
+    /// of faces (x fastest) every array is read at a fixed offset from the row's base, so
+    /// the inner loop is a stream.
+    fn add_excess_component<L: Location>(
+        &self,
+        grid: &Grid,
+        a: usize,
+        spec: &OperatorSpec,
+        u: &MacVector,
+        w: Real,
+        f: &mut Field<L>,
+    ) {
+        let su = [u.x.stride(), u.y.stride(), u.z.stride()];
+        let u = [u.x.data(), u.y.data(), u.z.data()];
+        let h = grid.h();
+        let mc = self.centre.data();
+        let sc = self.centre.stride();
+        let ex = &self.excess;
+        let (b1, b2) = match a {
+            0 => (1, 2),
+            1 => (0, 2),
+            _ => (0, 1),
+        };
+        // The edge family nodal in a and b is the one centred along the third axis.
+        let fam = |b: usize| 3 - a - b;
+        let (e1, e2) = (&self.edge[fam(b1)], &self.edge[fam(b2)]);
+        let es = |e: &EdgeArray| [1, e.dims[0], e.dims[0] * e.dims[1]];
+        let (es1, es2) = (es(e1), es(e2));
+        let (start, dims) = (spec.start(), spec.dims());
+        let st = f.stride();
+        let (ua, sa) = (u[a], su[a]);
+        let ghost =
+            |s: [usize; 3], i: usize, j: usize, k: usize| (i + 1) + s[1] * (j + 1) + s[2] * (k + 1);
+        let c2a = 2.0 / (h[a] * h[a]);
+        f.data_mut()
+            .par_chunks_mut(st[2])
+            .enumerate()
+            .filter(|(kk, _)| *kk > start[2] && *kk <= start[2] + dims[2])
+            .for_each(|(kk, plane)| {
+                let k = kk - 1;
+                let tz = ex.tile_of([0, 0, k])[2];
+                for (tx, ty) in ex.layer(tz) {
+                    let (y0, y1) = ex.span(ty, 1);
+                    let (x0, x1) = ex.span(tx, 0);
+                    let (i0, i1) = (x0.max(start[0]), x1.min(start[0] + dims[0]));
+                    if i0 >= i1 {
+                        continue;
+                    }
+                    for j in y0.max(start[1])..y1.min(start[1] + dims[1]) {
+                        let c0 = ghost(sc, i0, j, k);
+                        let u0 = ghost(sa, i0, j, k);
+                        let o0 = i0 + 1 + st[1] * (j + 1);
+                        let row = &mut plane[o0..o0 + (i1 - i0)];
+                        let edge_base = |e: &EdgeArray| i0 + e.dims[0] * (j + e.dims[1] * k);
+                        let (eb1, eb2) = (edge_base(e1), edge_base(e2));
+                        let (ub1, sb1) = (u[b1], su[b1]);
+                        let (ub2, sb2) = (u[b2], su[b2]);
+                        let (v1, v2) = (ghost(sb1, i0, j, k), ghost(sb2, i0, j, k));
+                        for (q, o) in row.iter_mut().enumerate() {
+                            let (c, ui) = (c0 + q, u0 + q);
+                            // (τ_aa(p) − τ_aa(p − e_a)) / h_a
+                            let mut s = c2a
+                                * ((mc[c] - 1.0) * (ua[ui + sa[a]] - ua[ui])
+                                    - (mc[c - sc[a]] - 1.0) * (ua[ui] - ua[ui - sa[a]]));
+                            // (τ_ab(p + e_b) − τ_ab(p)) / h_b for the two other axes b.
+                            for (b, e, es, eb, ub, sb, v) in [
+                                (b1, e1, es1, eb1, ub1, sb1, v1),
+                                (b2, e2, es2, eb2, ub2, sb2, v2),
+                            ] {
+                                let (ei, vi) = (eb + q, v + q);
+                                let hi = (e.data[ei + es[b]] - 1.0)
+                                    * ((ua[ui + sa[b]] - ua[ui]) / h[b]
+                                        + (ub[vi + sb[b]] - ub[vi + sb[b] - sb[a]]) / h[a]);
+                                let lo = (e.data[ei] - 1.0)
+                                    * ((ua[ui] - ua[ui - sa[b]]) / h[b]
+                                        + (ub[vi] - ub[vi - sb[a]]) / h[a]);
+                                s += (hi - lo) / h[b];
+                            }
+                            *o += w * s;
+                        }
+                    }
+                }
+            });
     }
 }
 
