@@ -1,7 +1,8 @@
 //! The variable-viscosity operator `∇·[m(∇u + ∇uᵀ)]` and its implicit solve
-//! (`fluid::viscosity`): its identity at uniform viscosity, symmetry and dissipation,
+//! (`fluid::viscosity`): its identity at uniform viscosity, symmetry and dissipation, the
+//! exact two-viscosity Couette layer, and the preconditioned iteration counts (the
 //! second-order convergence of manufactured solutions in 2D and 3D with walls and periodic
-//! axes, the exact two-viscosity Couette layer, and the preconditioned iteration counts.
+//! axes is the viscosity-contrast validation's, asserted by its quick run).
 
 use cellflow_core::field::{Field, MacVector};
 use cellflow_core::fluid::bc::{fill_ghosts_center, fill_ghosts_velocity, FluidBoundaries};
@@ -195,47 +196,9 @@ fn periodic_stress_operator_is_symmetric_and_dissipative() {
     }
 }
 
-/// `sin²(πs)`: zero with zero slope at both walls of [0, 1], periodic with period 1.
-fn bump(s: Real) -> Real {
-    (std::f64::consts::PI * s).sin().powi(2)
-}
-
-/// The manufactured velocity: each component vanishes on the walls of the bounded axes
-/// (normal component by `sin 2πx_a`, tangential ones by `bump`), plus a Couette part `U y`
-/// along x when y is bounded and x periodic (the y-high wall moves at `U`).
-fn exact_u(topo: [Topology; 3], couette: Real) -> impl Fn(Vec3) -> Vec3 {
-    use std::f64::consts::PI;
-    move |x: Vec3| {
-        let w = |b: usize| match topo[b] {
-            B => bump(x[b]),
-            P => 1.0 + 0.5 * (2.0 * PI * x[b] + b as Real).cos(),
-            F => 1.0,
-        };
-        let mut u = Vec3::ZERO;
-        for a in 0..3 {
-            if topo[a] == F {
-                continue;
-            }
-            let mut v = (2.0 * PI * x[a] + 0.4).sin() * if topo[a] == B { 0.0 } else { 1.0 }
-                + if topo[a] == B {
-                    (2.0 * PI * x[a]).sin()
-                } else {
-                    0.0
-                };
-            for b in 0..3 {
-                if b != a {
-                    v *= w(b);
-                }
-            }
-            u[a] = v;
-        }
-        if topo[1] == B && topo[0] == P {
-            u[0] += couette * x[1];
-        }
-        u
-    }
-}
-
+/// A smooth 3:1 viscosity ratio, periodic on the unit box (the manufactured solutions'
+/// one; their second-order convergence is asserted by the viscosity-contrast validation's
+/// quick run, `cellflow-validation`).
 fn exact_m(x: Vec3) -> Real {
     use std::f64::consts::PI;
     1.0 + 0.5
@@ -244,125 +207,8 @@ fn exact_m(x: Vec3) -> Real {
         * (1.0 + 0.3 * (2.0 * PI * x[2]).sin())
 }
 
-/// Fourth-order central difference of `f` along `axis` at `x`.
-fn d4(f: &dyn Fn(Vec3) -> Real, x: Vec3, axis: usize) -> Real {
-    let dlt = 1e-3;
-    let at = |s: Real| {
-        let mut y = x;
-        y[axis] += s;
-        f(y)
-    };
-    (-at(2.0 * dlt) + 8.0 * at(dlt) - 8.0 * at(-dlt) + at(-2.0 * dlt)) / (12.0 * dlt)
-}
-
-/// `(∇·[m(∇u + ∇uᵀ)])_a` of the continuous fields, by nested differences.
-fn exact_stress_div(u: &dyn Fn(Vec3) -> Vec3, m: &dyn Fn(Vec3) -> Real, x: Vec3, a: usize) -> Real {
-    (0..3)
-        .map(|b| {
-            let tau = |y: Vec3| {
-                let ua = |z: Vec3| u(z)[a];
-                let ub = |z: Vec3| u(z)[b];
-                m(y) * (d4(&ua, y, b) + d4(&ub, y, a))
-            };
-            d4(&tau, x, b)
-        })
-        .sum()
-}
-
 fn direct_solvers(g: &Grid) -> [Box<dyn EllipticSolver>; 3] {
     face_specs(g).map(|s| Box::new(DirectSolver::new(s).unwrap()) as Box<dyn EllipticSolver>)
-}
-
-/// Solves `(I − αA)u = f` for the manufactured `u` on `n` cells a side; returns the max
-/// error over the unknowns and the GMRES iterations.
-fn mms_error(n: usize, topo: [Topology; 3], alpha: Real) -> (Real, usize) {
-    let g = grid(n, topo);
-    let couette = 0.7;
-    let ue = exact_u(topo, couette);
-    let mut bc = FluidBoundaries::no_slip(&g);
-    if topo[1] == B && topo[0] == P {
-        bc.set_wall_velocity(Axis::Y, Side::High, Vec3::new(couette, 0.0, 0.0))
-            .unwrap();
-    }
-    let m = ViscosityField::from_fn(&g, exact_m).unwrap();
-    let mut rhs = MacVector::zeros(&g);
-    let f = |x: Vec3, a: usize| ue(x)[a] - alpha * exact_stress_div(&ue, &exact_m, x, a);
-    rhs.x.fill_with(&g, |x| f(x, 0));
-    rhs.y.fill_with(&g, |x| f(x, 1));
-    rhs.z.fill_with(&g, |x| f(x, 2));
-    let mut u = MacVector::zeros(&g);
-    let mut solve = ViscousSolve::new(&g, ViscousSolveOptions::default());
-    let mut hz = direct_solvers(&g);
-    let stats = solve
-        .solve(&g, &bc, &m, alpha, &mut hz, &rhs, &mut u)
-        .unwrap();
-    let mut err: Real = 0.0;
-    let specs = face_specs(&g);
-    for (c, spec) in specs.iter().enumerate() {
-        let (st, d) = (spec.start(), spec.dims());
-        for k in 0..d[2] {
-            for j in 0..d[1] {
-                for i in 0..d[0] {
-                    let (ii, jj, kk) = (i + st[0], j + st[1], k + st[2]);
-                    let (num, x) = match c {
-                        0 => (
-                            u.x.get(ii, jj, kk),
-                            g.position::<cellflow_core::grid::FaceX>(ii, jj, kk),
-                        ),
-                        1 => (
-                            u.y.get(ii, jj, kk),
-                            g.position::<cellflow_core::grid::FaceY>(ii, jj, kk),
-                        ),
-                        _ => (
-                            u.z.get(ii, jj, kk),
-                            g.position::<cellflow_core::grid::FaceZ>(ii, jj, kk),
-                        ),
-                    };
-                    err = err.max((num - ue(x)[c]).abs());
-                }
-            }
-        }
-    }
-    (err, stats.iterations)
-}
-
-fn assert_second_order(topo: [Topology; 3], ns: [usize; 3], alpha: Real) {
-    let runs: Vec<(Real, usize)> = ns.iter().map(|&n| mms_error(n, topo, alpha)).collect();
-    let h: Vec<Real> = ns.iter().map(|&n| 1.0 / n as Real).collect();
-    let e: Vec<Real> = runs.iter().map(|r| r.0).collect();
-    // Least-squares slope of log e against log h.
-    let lx: Vec<Real> = h.iter().map(|v| v.ln()).collect();
-    let ly: Vec<Real> = e.iter().map(|v| v.ln()).collect();
-    let (mx, my) = (lx.iter().sum::<Real>() / 3.0, ly.iter().sum::<Real>() / 3.0);
-    let p = lx
-        .iter()
-        .zip(&ly)
-        .map(|(x, y)| (x - mx) * (y - my))
-        .sum::<Real>()
-        / lx.iter().map(|x| (x - mx).powi(2)).sum::<Real>();
-    eprintln!(
-        "{topo:?}: errors {e:?}, order {p:.3}, iterations {:?}",
-        runs.iter().map(|r| r.1).collect::<Vec<_>>()
-    );
-    assert!(
-        p > 1.85 && p < 2.3,
-        "{topo:?}: observed order {p:.3}, errors {e:?}"
-    );
-}
-
-/// Manufactured solutions with a smooth 3:1 viscosity, 2D: periodic × walls (the upper
-/// one moving) and walls × walls; second order in the max norm over three grids.
-#[test]
-fn manufactured_variable_viscosity_converges_at_second_order_in_2d() {
-    assert_second_order([P, B, F], [16, 32, 64], 0.05);
-    assert_second_order([B, B, F], [16, 32, 64], 0.05);
-}
-
-/// The same in 3D: fully periodic, and walls in y with x and z periodic.
-#[test]
-fn manufactured_variable_viscosity_converges_at_second_order_in_3d() {
-    assert_second_order([P, P, P], [8, 16, 32], 0.05);
-    assert_second_order([P, B, P], [8, 16, 32], 0.05);
 }
 
 /// Plane Couette flow through two layers of viscosity `m₁` (y < ½) and `m₂` (y > ½), the

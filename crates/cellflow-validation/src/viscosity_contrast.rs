@@ -44,8 +44,9 @@
 //!    the same criteria, set before any run of it.
 //! 6. *The transition to tumbling*: Keller–Skalak's critical ratio λ_c for the ellipsoid of
 //!    the λ = 0.29 run at 28.6 1/s (where `|A| = |B|` in `dθ/dt = A + B cos 2θ`); runs at
-//!    λ_c/2 and 2λ_c on the shipped case's grid (40³, 500 vertices): the first must
-//!    tank-tread (θ bounded, no half-turn in 1.2 s), the second tumble (θ falls by π). The
+//!    0.5, 0.8, 1.25 and 2 λ_c on the same grid (60³, 1000 vertices), 1.6 s each:
+//!    below λ_c the cell must tank-tread (θ falls by less than π/2), above it tumble (θ
+//!    falls by π or more). The
 //!    rheoscope thresholds of `tt_tb_threshold_stress.csv` (Fischer & Korzeniewski 2013,
 //!    Abkarian et al. 2007) concern the low-stress tumbling of cells whose shape memory
 //!    Keller–Skalak lacks, at stresses (≤ 0.9 Pa) a decade below these runs' µγ̇ = 1 Pa;
@@ -121,8 +122,9 @@ fn exact_u(topo: [Topology; 3], couette: Real) -> impl Fn(Vec3) -> Vec3 {
     }
 }
 
-/// The smooth viscosity ratio, between 0.5 and 1.5 times... 3:1 overall.
-fn exact_m(x: Vec3) -> Real {
+/// The smooth viscosity ratio of the manufactured solutions, between 0.5 and 1.5 times a
+/// factor up to 1.3 (3:1 overall), periodic on the unit box.
+pub fn exact_m(x: Vec3) -> Real {
     1.0 + 0.5
         * (2.0 * PI * x[0] + 0.3).sin()
         * (2.0 * PI * x[1] + 0.7).sin()
@@ -186,8 +188,11 @@ fn max_error(g: &Grid, u: &MacVector, exact: &dyn Fn(Vec3) -> Vec3) -> Real {
     err
 }
 
-/// Section 1: `(I − αA)u = f` for the manufactured `u`; error and GMRES iterations.
-fn mms_error(n: usize, topo: [Topology; 3], alpha: Real) -> Result<(Real, usize), String> {
+/// Section 1: `(I − αA)u = f` for the manufactured `u` on `n` cells a side of the unit box
+/// with topology `topo`; the max error over the unknown faces and the GMRES iterations.
+///
+/// Errors: a grid or solver that cannot be built, a solve that does not converge.
+pub fn mms_error(n: usize, topo: [Topology; 3], alpha: Real) -> Result<(Real, usize), String> {
     let g = unit_grid([n; 3], topo)?;
     let couette = 0.7;
     let ue = exact_u(topo, couette);
@@ -230,7 +235,12 @@ fn topo_name(t: [Topology; 3]) -> String {
 
 fn mms_section(report: &mut Report, quick: bool) -> Result<(), String> {
     let cases: Vec<([Topology; 3], [usize; 3])> = if quick {
-        vec![([P, B, F], [8, 16, 32]), ([P, B, P], [8, 12, 16])]
+        vec![
+            ([P, B, F], [16, 32, 64]),
+            ([B, B, F], [16, 32, 64]),
+            ([P, B, P], [8, 16, 32]),
+            ([P, P, P], [8, 16, 32]),
+        ]
     } else {
         vec![
             ([P, B, F], [16, 32, 64]),
@@ -764,6 +774,14 @@ const TST_YOUNG: [(f64, f64, f64); 3] =
 /// The 60³ grid's frequency error at λ = 1 (tank-treading report, γ̇ = 20 1/s: 4.888 on
 /// 60³ against the three-grid limit 4.780).
 const GRID_ERROR_60: f64 = 0.023;
+/// The λ sweep about Keller–Skalak's critical λ_c: (λ/λ_c, whether the cell must tumble).
+/// The factor-2 points were the first report's (then on 40³, 1.2 s; both passed); 0.8 and
+/// 1.25 were added after it, and the sweep moved to the grid λ_c is computed on, with the
+/// criteria set before these runs.
+const SWEEP: [(f64, bool); 4] = [(0.5, false), (0.8, false), (1.25, true), (2.0, true)];
+/// Length of each sweep run (s): near λ_c the tumbling period grows; by Keller–Skalak's
+/// rates for the simulated shape a half-turn takes 1.04 s at 1.25 λ_c and 0.65 s at 2 λ_c.
+const SWEEP_TIME: f64 = 1.6;
 /// The cytoplasm of the runs in the 35 cP medium.
 const INTERIOR: &str = "cells.0.interior_viscosity=\"10 cP\"";
 /// λ = 10/35.
@@ -905,28 +923,24 @@ fn rbc_section(report: &mut Report) -> Result<(), String> {
         );
         return Ok(());
     }
-    let coarse = Resolution {
-        cells: 40,
-        vertices: 500,
-        dt: 1e-4,
-    };
+    let mut sweep_plot = Vec::new();
     let mut rows = Vec::new();
-    for (factor, tumbles) in [(0.5, false), (2.0, true)] {
+    for (factor, tumbles) in SWEEP {
         let lam = factor * lc;
         let ov = format!("cells.0.viscosity_ratio={lam}");
-        let r = run_rate(gd, coarse, 100.0, 1.2, &[ov.as_str()])?;
+        let r = run_rate(gd, res, 100.0, SWEEP_TIME, &[ov.as_str()])?;
         let th = &r.trace.theta;
         let fall = th.first().copied().unwrap_or(0.0) - th.last().copied().unwrap_or(0.0);
         let half_turns = fall / PI;
         if tumbles {
             report.check_ge(
-                format!("λ = 2 λ_c = {lam:.2}: the cell tumbles (θ falls by π or more in 1.2 s: half-turns)"),
+                format!("λ = {factor} λ_c = {lam:.2}: the cell tumbles (θ falls by π or more in {SWEEP_TIME} s: half-turns)"),
                 half_turns,
                 1.0,
             );
         } else {
             report.check_le(
-                format!("λ = λ_c/2 = {lam:.2}: the cell tank-treads (θ falls by less than π in 1.2 s: half-turns)"),
+                format!("λ = {factor} λ_c = {lam:.2}: the cell tank-treads (θ falls by less than π/2 in {SWEEP_TIME} s: half-turns)"),
                 half_turns,
                 0.5,
             );
@@ -938,10 +952,23 @@ fn rbc_section(report: &mut Report) -> Result<(), String> {
             format!("{:.2}", r.frequency),
             format!("{} / {:.0}", r.steps, r.wall),
         ]);
+        sweep_plot.push(Series::line(
+            format!("λ = {lam:.2}"),
+            r.trace.t.clone(),
+            r.trace.theta.iter().map(|v| v.to_degrees()).collect(),
+        ));
     }
+    report.plots.push(Plot {
+        title: "Tank-treading to tumbling: inclination θ(t) about Keller–Skalak's λ_c".into(),
+        x_label: "t (s)".into(),
+        y_label: "θ (deg)".into(),
+        log_x: false,
+        log_y: false,
+        series: sweep_plot,
+    });
     report.tables.push(Table {
         title: format!(
-            "Tank-treading to tumbling: Keller–Skalak's λ_c = {lc:.3} for the ellipsoid of the λ = 0.29 run at {gd} 1/s (a1, a2, a3 = {:.2}, {:.2}, {:.2} µm); runs at λ_c/2 and 2λ_c on 40³ / 500 vertices, 1.2 s",
+            "Tank-treading to tumbling: Keller–Skalak's λ_c = {lc:.3} for the ellipsoid of the λ = 0.29 run at {gd} 1/s (a1, a2, a3 = {:.2}, {:.2}, {:.2} µm); runs at 0.5, 0.8, 1.25 and 2 λ_c on the same 60³ / 1000 vertices, {SWEEP_TIME} s",
             axes[0], axes[1], axes[2]
         ),
         header: vec![
@@ -986,6 +1013,10 @@ pub fn viscosity_contrast(quick: bool) -> Result<Report, String> {
          node differs from grid to grid (errors 4.7e-2, 2.1e-3, 2.1e-3 on 16, 32, 64: no order \
          can be read), and is now a fixed fraction of a cell, y_i = 0.5 + 0.37 h; the time-step \
          ladders start at t/16 instead of t/8 (backward Euler was pre-asymptotic there: 0.84). \
+         Changed after the first full run (and stated): the transition sweep had two points \
+         (λ_c/2 and 2λ_c, on 40³ for 1.2 s; both passed) and now has four (0.5, 0.8, 1.25, \
+         2 λ_c) on the 60³ grid whose run gave λ_c, for 1.6 s, the criteria set before these \
+         runs; and the red cell's membrane-viscosity note (below) was written after that run. \
          No tolerance was changed."
             .into(),
     );
