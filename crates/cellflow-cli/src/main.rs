@@ -109,6 +109,10 @@ enum Command {
         /// Vertices per RBC for `many-cells`.
         #[arg(long, default_value_t = 500)]
         vertices: usize,
+        /// Interior-to-plasma viscosity ratio of every RBC for `many-cells` (1: one fluid;
+        /// otherwise the viscosity field and the contrast stage are timed too).
+        #[arg(long, default_value_t = 1.0)]
+        viscosity_ratio: f64,
         /// Grid sizes (cells per side) for `fluid`.
         #[arg(long, value_delimiter = ',', default_value = "64,128")]
         sizes: Vec<usize>,
@@ -218,6 +222,7 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             cells,
             grid,
             vertices,
+            viscosity_ratio,
         } => match name.as_str() {
             "fluid" => {
                 let (table, _) = cellflow_validation::bench_fluid::bench_fluid(&sizes, reps)?;
@@ -256,7 +261,13 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                         side_um: 63.0_f64.max((c as f64 * 94.0 / 0.30).cbrt().floor()),
                     })
                     .collect();
-                print_table(&bench_many_cells(&runs, grid, vertices, reps)?);
+                print_table(&bench_many_cells(
+                    &runs,
+                    grid,
+                    vertices,
+                    viscosity_ratio,
+                    reps,
+                )?);
                 Ok(ExitCode::SUCCESS)
             }
             other => Err(format!(

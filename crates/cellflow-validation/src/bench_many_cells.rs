@@ -36,18 +36,22 @@ pub struct ManyCellsRun {
 }
 
 /// Times the cell part and the full IB step on an `n³` grid for each run (`vertices` per
-/// RBC).
+/// RBC, interior viscosity ratio `ratio`: with `ratio ≠ 1` the step includes the cells'
+/// viscosity field and the contrast stage, `fluid.contrast`'s default).
+///
+/// Errors: a set-up the case file refuses (e.g. a non-positive ratio), a failed step.
 pub fn bench_many_cells(
     runs: &[ManyCellsRun],
     n: usize,
     vertices: usize,
+    ratio: f64,
     reps: usize,
 ) -> Result<Table, String> {
     let reps = reps.max(1);
     let mut rows = Vec::new();
     for run in runs {
         let l = run.side_um;
-        let overrides = vec![
+        let mut overrides = vec![
             format!("domain.cells=[{n}, {n}, {n}]"),
             format!("domain.length=[\"{l} um\", \"{l} um\", \"{l} um\"]"),
             format!(
@@ -61,6 +65,9 @@ pub fn bench_many_cells(
             "packing.attempts=20000".to_string(),
             "packing.method=\"compress\"".to_string(),
         ];
+        if ratio != 1.0 {
+            overrides.push(format!("packing.viscosity_ratio={ratio}"));
+        }
         let rc = parse_case_in(CASE, "cases/many-cells.toml", &overrides, None)
             .map_err(|e| e.to_string())?;
         let pack_s = rc.packing.as_ref().map(|p| p.seconds).unwrap_or(0.0);
@@ -186,7 +193,7 @@ pub fn bench_many_cells(
     }
     Ok(Table {
         title: format!(
-            "Many RBCs, {n}³ grid, {vertices} vertices per cell, explicit IB with contact, {} threads (mean of {reps})",
+            "Many RBCs, {n}³ grid, {vertices} vertices per cell, interior viscosity ratio {ratio}, explicit IB with contact, {} threads (mean of {reps})",
             rayon::current_num_threads()
         ),
         header: vec![
