@@ -424,9 +424,28 @@ fn two_layer_couette_flow_is_exact_through_the_fluid_step() {
 /// monolithic coupling rely on), walls moving, both viscous schemes.
 #[test]
 fn linear_response_with_a_viscosity_field_is_the_steps_dependence_on_its_force() {
-    for (topo, viscous) in [
-        ([P, B, P], ViscousScheme::BackwardEuler),
-        ([B, B, P], ViscousScheme::CrankNicolson),
+    use cellflow_core::fluid::viscosity::ContrastScheme;
+    for (topo, viscous, scheme) in [
+        (
+            [P, B, P],
+            ViscousScheme::BackwardEuler,
+            ContrastScheme::Gmres,
+        ),
+        (
+            [B, B, P],
+            ViscousScheme::CrankNicolson,
+            ContrastScheme::Gmres,
+        ),
+        (
+            [P, B, P],
+            ViscousScheme::BackwardEuler,
+            ContrastScheme::SemiImplicit,
+        ),
+        (
+            [B, B, P],
+            ViscousScheme::CrankNicolson,
+            ContrastScheme::SemiImplicit,
+        ),
     ] {
         let g = grid(10, topo);
         let bc = moving_walls(&g);
@@ -440,6 +459,7 @@ fn linear_response_with_a_viscosity_field_is_the_steps_dependence_on_its_force()
             },
         )
         .unwrap();
+        solver.set_contrast_scheme(scheme);
         solver
             .set_viscosity(Some(ViscosityField::from_fn(&g, exact_m).unwrap()))
             .unwrap();
@@ -474,10 +494,15 @@ fn linear_response_with_a_viscosity_field_is_the_steps_dependence_on_its_force()
             }
         }
         assert!(scale > 1e-4, "{topo:?}: no response");
-        // The two steps' GMRES solves each stop at rtol 1e-8 (1.1e-8 of the scale measured).
+        // GMRES: the two steps' solves each stop at rtol 1e-8 (1.1e-8 of the scale
+        // measured); semi-implicit: direct solves only, the difference is round-off.
+        let tol = match scheme {
+            ContrastScheme::Gmres => 1e-7,
+            ContrastScheme::SemiImplicit => 1e-11,
+        };
         assert!(
-            err <= 1e-7 * scale,
-            "{topo:?} {viscous:?}: |step difference − response| = {err:.2e} of {scale:.2e}"
+            err <= tol * scale,
+            "{topo:?} {viscous:?} {scheme:?}: |step difference − response| = {err:.2e} of {scale:.2e}"
         );
     }
 }

@@ -222,6 +222,14 @@ pub fn mms_error(n: usize, topo: [Topology; 3], alpha: Real) -> Result<(Real, us
     Ok((max_error(&g, &u, &ue), stats.iterations))
 }
 
+/// `"a.bcde-x, …"`: a list of errors for a table cell.
+fn sci_list(v: &[f64]) -> String {
+    v.iter()
+        .map(|v| format!("{v:.3e}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 fn topo_name(t: [Topology; 3]) -> String {
     t.iter()
         .map(|t| match t {
@@ -270,10 +278,7 @@ fn mms_section(report: &mut Report, quick: bool) -> Result<(), String> {
         rows.push(vec![
             name.clone(),
             format!("{ns:?}"),
-            e.iter()
-                .map(|v| format!("{v:.3e}"))
-                .collect::<Vec<_>>()
-                .join(", "),
+            sci_list(&e),
             format!("{p:.3}"),
             format!("{its:?}"),
         ]);
@@ -418,10 +423,7 @@ fn time_section(report: &mut Report, quick: bool) -> Result<(), String> {
         );
         rows.push(vec![
             name.clone(),
-            e.iter()
-                .map(|v| format!("{v:.3e}"))
-                .collect::<Vec<_>>()
-                .join(", "),
+            sci_list(&e),
             format!("{p:.3}"),
             format!("{expected}"),
         ]);

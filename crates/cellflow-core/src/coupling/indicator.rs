@@ -231,10 +231,12 @@ impl Indicator {
         if !self.boxes.is_empty() {
             self.changed.clear();
         }
-        for b in std::mem::take(&mut self.boxes) {
-            self.changed.add_box(b.lo, b.dims);
-            for_box(&b, n, |_, [i, j, k]| self.m.set(i, j, k, 1.0));
+        let (boxes, changed, m) = (&mut self.boxes, &mut self.changed, &mut self.m);
+        for b in boxes.iter() {
+            changed.add_box(b.lo, b.dims);
+            for_box(b, n, |_, [i, j, k]| m.set(i, j, k, 1.0));
         }
+        boxes.clear();
         self.stencils.resize_with(count, Stencils::default);
         self.normals.resize_with(count, Vec::new);
         let margin = transfer.kernel().half_width() + BOX_MARGIN as Real;

@@ -85,11 +85,6 @@ impl TileMask {
         (t * TILE, ((t + 1) * TILE).min(self.n[d]))
     }
 
-    /// Whether no tile is in the set.
-    pub fn is_empty(&self) -> bool {
-        !self.on.iter().any(|&v| v)
-    }
-
     /// Removes every tile.
     pub fn clear(&mut self) {
         self.on.iter_mut().for_each(|v| *v = false);
@@ -100,56 +95,46 @@ impl TileMask {
         self.on.iter_mut().for_each(|v| *v = true);
     }
 
-    /// Adds the tiles of `other` (of the same grid).
-    pub fn union(&mut self, other: &TileMask) {
-        debug_assert_eq!(self.tiles, other.tiles);
-        self.on
-            .iter_mut()
-            .zip(&other.on)
-            .for_each(|(a, &b)| *a |= b);
-    }
-
     /// Adds the tiles that hold a centre of the box from `lo` over `extent` centres
     /// (wrapped on periodic axes, clipped to bounded and flat ones).
     pub fn add_box(&mut self, lo: [isize; 3], extent: [usize; 3]) {
-        let ranges: [Vec<usize>; 3] = std::array::from_fn(|d| {
+        // Per axis at most two tile intervals (a periodic box that wraps), no allocation.
+        let ranges: [[(usize, usize); 2]; 3] = std::array::from_fn(|d| {
             let n = self.n[d] as isize;
-            let mut ts = Vec::new();
+            let last = self.tiles[d] - 1;
+            let tiles =
+                |a: isize, b: isize| ((a as usize / TILE).min(last), (b as usize / TILE).min(last));
+            const NONE: (usize, usize) = (1, 0);
             if self.periodic[d] && extent[d] as isize >= n {
-                ts.extend(0..self.tiles[d]);
+                [(0, last), NONE]
             } else if self.periodic[d] {
-                let mut q = lo[d];
-                while q < lo[d] + extent[d] as isize {
-                    let t = (q.rem_euclid(n) as usize / TILE).min(self.tiles[d] - 1);
-                    if ts.last() != Some(&t) {
-                        ts.push(t);
-                    }
-                    q += 1;
+                let start = lo[d].rem_euclid(n);
+                let end = start + extent[d] as isize - 1;
+                if end < n {
+                    [tiles(start, end), NONE]
+                } else {
+                    [tiles(start, n - 1), tiles(0, end - n)]
                 }
-                ts.sort_unstable();
-                ts.dedup();
             } else {
-                let a = lo[d].clamp(0, n - 1) as usize;
-                let b = (lo[d] + extent[d] as isize - 1).clamp(0, n - 1) as usize;
-                ts.extend(a / TILE..=(b / TILE).min(self.tiles[d] - 1));
+                let a = lo[d].clamp(0, n - 1);
+                let b = (lo[d] + extent[d] as isize - 1).clamp(0, n - 1);
+                [tiles(a, b), NONE]
             }
-            ts
         });
-        for &tz in &ranges[2] {
-            for &ty in &ranges[1] {
-                for &tx in &ranges[0] {
-                    let i = self.index([tx, ty, tz]);
-                    self.on[i] = true;
+        for &(z0, z1) in &ranges[2] {
+            for tz in z0..=z1 {
+                for &(y0, y1) in &ranges[1] {
+                    for ty in y0..=y1 {
+                        for &(x0, x1) in &ranges[0] {
+                            for tx in x0..=x1 {
+                                let i = self.index([tx, ty, tz]);
+                                self.on[i] = true;
+                            }
+                        }
+                    }
                 }
             }
         }
-    }
-
-    /// The set grown by one tile in every direction (wrapped on periodic axes).
-    pub fn dilated(&self) -> TileMask {
-        let mut out = self.clone();
-        self.dilate_into(&mut out);
-        out
     }
 
     /// Writes the set grown by one tile in every direction into `out` (a mask of the same
@@ -230,7 +215,8 @@ mod tests {
         let on: Vec<_> = m.iter().collect();
         // x: centres 18, 19, 0, 1, 2 → tiles 4 and 0; y: 3, 4 → tiles 0 and 1.
         assert_eq!(on, vec![[0, 0, 0], [4, 0, 0], [0, 1, 0], [4, 1, 0]]);
-        let d = m.dilated();
+        let mut d = TileMask::none(&g);
+        m.dilate_into(&mut d);
         // x wraps (tiles 3, 4, 0, 1), y grows to tile 2 and is clipped below; z is flat.
         assert_eq!(d.iter().count(), 12);
         assert!(d.contains([1, 2, 0]) && d.contains([3, 0, 0]));

@@ -709,7 +709,7 @@ impl Stresses {
 
 /// `out = ∇·[m(∇u + ∇uᵀ)]` at every unknown face (wall faces and ghosts of `out` are left
 /// zero). `u` needs its ghosts filled ([`fill_ghosts_velocity`]). Allocates its
-/// workspace; [`ViscousSolve::apply`] does the same in a kept one.
+/// workspace; [`ViscousSolve`] applies the operator in a kept one inside its iterations.
 pub fn stress_divergence(grid: &Grid, m: &ViscosityField, u: &MacVector, out: &mut MacVector) {
     let mut tau = Stresses::new(grid);
     tau.compute(grid, m, [View::of(&u.x), View::of(&u.y), View::of(&u.z)]);
@@ -754,17 +754,6 @@ impl Default for ViscousSolveOptions {
             restart: 30,
             max_iterations: 300,
         }
-    }
-}
-
-impl ViscousSolve {
-    /// `out = A u = ∇·[m(∇u + ∇uᵀ)]` at the unknown faces, as [`stress_divergence`] but
-    /// in this workspace's buffers (no allocation). `u` needs its ghosts.
-    pub fn apply(&mut self, grid: &Grid, m: &ViscosityField, u: &MacVector, out: &mut MacVector) {
-        let off = self.offsets;
-        apply_flat(&mut self.tau, grid, m, u, &self.specs, &off, &mut self.b);
-        out.clear();
-        scatter(&self.specs, &off, &self.b, out);
     }
 }
 
