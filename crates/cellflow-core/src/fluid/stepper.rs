@@ -681,7 +681,9 @@ fn add_wall_lift<L: Location>(
 /// ∇uⁿᵀ)]` (`excess`, [`ViscosityField::add_excess_divergence`]) on the right-hand side,
 /// and the implicit solve. `A = L + G D + E` and `D uⁿ = 0` (the previous projection), so
 /// `A uⁿ = L uⁿ + E uⁿ`: the explicit terms cost one Laplacian (which the constant step
-/// has anyway) and the excess on the tiles the cells occupy.
+/// has anyway) and the excess on the tiles the cells occupy. That holds after every step and
+/// after a restart; an initial velocity that is not divergence-free loses `w G D u⁰` (`w` =
+/// `excess`) on the first step only (its gradient part is projected out there anyway).
 #[derive(Debug, Clone, Copy)]
 struct ViscousPlan {
     lap: Real,
