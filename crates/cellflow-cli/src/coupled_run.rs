@@ -160,6 +160,31 @@ pub fn print_cells(rc: &ResolvedCase) {
                         cell.viscosity_ratio
                     );
                 }
+                let mv = cell.membrane_viscosity;
+                if !mv.is_zero() {
+                    // The scheme's bounds (cellflow_core::coupling::membrane_viscosity): the
+                    // grid scale is implicit; the cell scale needs η_s ≲ 3 (µ_in + µ_out) a.
+                    let mu = 1.0 / rc.params.reynolds;
+                    let h = rc.grid.h();
+                    let h = (h[0] * h[1] * h[2]).cbrt();
+                    let n = cell.positions.len().max(1) as f64;
+                    let g = cell.positions.iter().copied().sum::<cellflow_core::Vec3>() / n;
+                    let a = cell
+                        .positions
+                        .iter()
+                        .map(|p| (*p - g).length())
+                        .sum::<f64>()
+                        / n;
+                    let eta = mv.shear + mv.dilatational;
+                    let grid_ratio = eta / (mu * cell.viscosity_ratio.min(1.0) * h);
+                    let cell_ratio = eta / (mu * (1.0 + cell.viscosity_ratio) * a);
+                    println!(
+                        "#   membrane visc. η_s = {:.4e}, η_d = {:.4e} (solver units); (η_s + η_d)/(µ_min h) = {grid_ratio:.3} (implicit at the grid scale: the explicit force fails from about 9), (η_s + η_d)/((µ_in + µ_out) a) = {cell_ratio:.3} (the lagged force's bound: 3{})",
+                        mv.shear,
+                        mv.dilatational,
+                        if cell_ratio > 3.0 { "; EXCEEDED: expect the step to diverge" } else { "" }
+                    );
+                }
             }
             Err(e) => println!("# cell {i}: cannot build the membrane model: {e}"),
         }

@@ -493,6 +493,26 @@ fn interior_viscosity_restart_is_bit_identical() {
     }
 }
 
+/// A viscous membrane restarts bit for bit: its lagged force `F_vⁿ⁻¹` is part of the state
+/// and travels in the checkpoint (`cells.<c>.viscous`); without it the first step after the
+/// restart would differ.
+#[test]
+fn membrane_viscosity_restart_is_bit_identical() {
+    let a = restart_round_trip(
+        "membrane-viscosity",
+        "tank-treading.toml",
+        &[
+            "domain.cells=[24, 24, 24]",
+            "cells.0.vertices=300",
+            "cells.0.interior_viscosity=\"10 cP\"",
+            "cells.0.membrane.shear_viscosity=\"0.96e-7 N*s/m\"",
+        ],
+        "4e-4 s",
+        "8e-4 s",
+    );
+    let _ = std::fs::remove_dir_all(a.parent().unwrap());
+}
+
 /// Runs shipped case `case` with `sets` (plus diagnostics every step, checkpoints every 4)
 /// to `full` in one go and to `half` then restarted to `full`; asserts the same state and
 /// the same cells.csv and coupling.csv (timings aside). Returns the one-go run directory.

@@ -5,20 +5,8 @@
 mod coupling_common;
 
 use cellflow_core::coupling::CouplingParams;
-use cellflow_core::real::{Real, Vec3};
-use coupling_common::{capsule, Setup};
-
-/// The capsule's deformation `(L − B)/(L + B)` from its extent along x and y.
-fn deformation(s: &Setup) -> Real {
-    let x = &s.state.cells[0].x;
-    let c = x.iter().copied().sum::<Vec3>() / x.len() as Real;
-    let (mut lx, mut ly) = (0.0 as Real, 0.0 as Real);
-    for p in x {
-        lx = lx.max((p.x - c.x).abs());
-        ly = ly.max((p.y - c.y).abs());
-    }
-    (lx - ly) / (lx + ly)
-}
+use cellflow_core::real::Real;
+use coupling_common::{capsule, deformation, Setup};
 
 fn relax(ratio: Option<Real>, steps: usize) -> (Setup, Real) {
     let mut s = capsule(CouplingParams::ib(), 24, 500, 1.0);

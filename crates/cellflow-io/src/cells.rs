@@ -40,6 +40,7 @@ use cellflow_core::coupling::{
 use cellflow_core::grid::{Grid, Topology};
 use cellflow_core::membrane::generate::{self, EvansFung};
 use cellflow_core::membrane::params::Terms;
+use cellflow_core::membrane::viscosity::MembraneViscosity;
 use cellflow_core::membrane::{MembraneParameters, TriMesh};
 use cellflow_core::{Real, Vec3};
 use serde::{Deserialize, Serialize};
@@ -263,6 +264,11 @@ pub struct MembraneSpec {
     pub global_area_modulus: Option<Quantity>,
     /// Volume modulus k_v (Pa).
     pub volume_modulus: Option<Quantity>,
+    /// Surface shear viscosity η_s of the membrane (N·s/m, e.g. "0.7e-7 N*s/m"; default 0:
+    /// purely elastic). Explicit IB only.
+    pub shear_viscosity: Option<Quantity>,
+    /// Surface dilatational viscosity η_d of the membrane (N·s/m; default 0).
+    pub dilatational_viscosity: Option<Quantity>,
     /// Bending model.
     #[serde(default)]
     pub bending: BendingName,
@@ -553,6 +559,8 @@ pub struct ResolvedCell {
     pub rigid: Option<RigidMotion>,
     /// Interior-to-exterior viscosity ratio λ (1: the fluid's own).
     pub viscosity_ratio: Real,
+    /// The membrane's surface viscosities in solver units (force × time / length).
+    pub membrane_viscosity: MembraneViscosity,
 }
 
 /// Resolves `[coupling]` into the core's parameters.
@@ -968,7 +976,51 @@ pub fn resolve_cells(
         };
         let viscosity_ratio =
             interior_viscosity_ratio(c, &key, file, dimless, fluid_viscosity, rigid.is_some())?;
+        // Membrane viscosity: N·s/m → solver force × time / length = force · (1/velocity).
+        let to_solver_viscosity = if dimless {
+            1.0
+        } else {
+            velocity_scale / force_scale_n
+        };
+        let mut membrane_viscosity = MembraneViscosity::NONE;
+        for (name, q, slot) in [
+            (
+                "shear_viscosity",
+                &m.shear_viscosity,
+                &mut membrane_viscosity.shear,
+            ),
+            (
+                "dilatational_viscosity",
+                &m.dilatational_viscosity,
+                &mut membrane_viscosity.dilatational,
+            ),
+        ] {
+            let Some(v) = opt_si(q, file, &mk(name), Dim::SURFACE_VISCOSITY, dimless)? else {
+                continue;
+            };
+            let v = non_negative(v, name)?;
+            if v != 0.0 && rigid.is_some() {
+                return Err(cerr(
+                    file,
+                    &mk(name),
+                    "a rigid cell has no deforming membrane to dissipate in",
+                ));
+            }
+            if v != 0.0 && coupling.scheme != CouplingScheme::Ib {
+                return Err(cerr(
+                    file,
+                    &mk(name),
+                    format!(
+                        "a membrane viscosity needs coupling.scheme = \"ib\" (the {} solid \
+                         solve does not carry it)",
+                        coupling.scheme.name()
+                    ),
+                ));
+            }
+            *slot = v * to_solver_viscosity;
+        }
         out.push(ResolvedCell {
+            membrane_viscosity,
             viscosity_ratio,
             mesh,
             parameters: p,

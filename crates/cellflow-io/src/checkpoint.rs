@@ -10,7 +10,8 @@
 //!   array with its ghost layer, exactly as stored;
 //! * coupled runs ([`CoupledState`]): per cell `x`, `x_prev`, `lambda`, `lambda_prev`,
 //!   `constraint`, `constraint_prev` (a rigid cell's multiplier at its constraint points;
-//!   empty for other cells), and `dt_prev`;
+//!   empty for other cells), `viscous` (the membrane-viscosity force of the last step,
+//!   written only for cells with a membrane viscosity), and `dt_prev`;
 //! * the run: the time step actually used (`run.dt`, so a run whose `time.end` or
 //!   `time.steps` was changed keeps its step bit for bit), the accumulated wall-clock
 //!   seconds (`run.wall_s`), and the state of the output writers that a continued file
@@ -47,7 +48,7 @@
 //! Array names: `fluid.time`, `fluid.u.{x,y,z}`, `fluid.p`, `fluid.advection_prev.{x,y,z}`,
 //! `coupled.dt_prev`, `cells.<c>.{x,x_prev,lambda,lambda_prev}` (3 per vertex, xyz
 //! interleaved), `cells.<c>.{constraint,constraint_prev}` (3 per constraint point; may be
-//! empty; optional when read), `run.dt`, `run.wall_s`, `output.*`, and for coupled runs the health
+//! empty; optional when read), `cells.<c>.viscous` (3 per vertex; optional), `run.dt`, `run.wall_s`, `output.*`, and for coupled runs the health
 //! guard's `health.level` (halvings of the step in use) and `health.streak` (good steps at
 //! that level). Readers ignore arrays they do not know.
 //!
@@ -243,6 +244,9 @@ impl Checkpoint {
                 &format!("cells.{i}.constraint_prev"),
                 vec3s_to_flat(&cs.constraint_prev),
             );
+            if !cs.viscous.is_empty() {
+                c.push(&format!("cells.{i}.viscous"), vec3s_to_flat(&cs.viscous));
+            }
         }
         c.push("run.dt", vec![dt]);
         c
@@ -439,7 +443,8 @@ impl Checkpoint {
                     .collect())
             };
             // A rigid cell's constraint-point multiplier: any length (the solver's point
-            // count), absent in checkpoints written before it was kept (no history).
+            // count), absent in checkpoints written before it was kept (no history); the
+            // membrane-viscosity lag, absent for cells without one.
             let optional = |what: &str| -> Result<Vec<Vec3>, CheckpointError> {
                 let Some(v) = self.get(&format!("cells.{c}.{what}")) else {
                     return Ok(Vec::new());
@@ -461,6 +466,7 @@ impl Checkpoint {
                 lambda_prev: get("lambda_prev")?,
                 constraint: optional("constraint")?,
                 constraint_prev: optional("constraint_prev")?,
+                viscous: optional("viscous")?,
             });
         }
         Ok(CoupledState {

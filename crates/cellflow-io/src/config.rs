@@ -960,6 +960,21 @@ fn resolve(
         }
         None => None,
     };
+    if params.viscous != cellflow_core::fluid::stepper::ViscousScheme::BackwardEuler {
+        if let Some(c) = cells.iter().position(|c| !c.membrane_viscosity.is_zero()) {
+            let k = if cells[c].membrane_viscosity.shear != 0.0 {
+                "shear_viscosity"
+            } else {
+                "dilatational_viscosity"
+            };
+            return Err(cerr(
+                file,
+                &format!("cells[{c}].membrane.{k}"),
+                "a membrane viscosity needs fluid.viscous = \"backward-euler\" (Crank–Nicolson's \
+                 ringing grid modes make its lagged force diverge)",
+            ));
+        }
+    }
     if let Some(why) = coupling.rigid_correction.refusal(
         params.viscous,
         cells.len(),
@@ -1538,6 +1553,18 @@ fn core_reference() -> Vec<(&'static str, &'static str, &'static str, &'static s
             "pressure",
             "5.81e4 Pa",
             "volume modulus k_v",
+        ),
+        (
+            "cells[].membrane.shear_viscosity",
+            "surface viscosity",
+            "0",
+            "surface shear viscosity η_s of a Boussinesq–Scriven viscous membrane (e.g. \"0.96e-7 N*s/m\", Tran-Son-Tay 1984's red cell); coupling.scheme = ib and fluid.viscous = backward-euler only; implicit at the grid scale, stable while (η_s + η_d) ≲ 3 (µ_in + µ_out) a (`cellflow check` prints both ratios)",
+        ),
+        (
+            "cells[].membrane.dilatational_viscosity",
+            "surface viscosity",
+            "0",
+            "surface dilatational viscosity η_d (N*s/m); the area constraints already hold the area, so it rarely matters",
         ),
         (
             "cells[].membrane.bending",

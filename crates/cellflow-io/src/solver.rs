@@ -80,6 +80,12 @@ pub fn build_coupled_solver(rc: &ResolvedCase) -> Result<CoupledSolver, String> 
             .set_interior_viscosity(&ratios)
             .map_err(|e| e.to_string())?;
     }
+    let viscosities: Vec<_> = rc.cells.iter().map(|c| c.membrane_viscosity).collect();
+    if viscosities.iter().any(|v| !v.is_zero()) {
+        solver
+            .set_membrane_viscosity(&viscosities)
+            .map_err(|e| e.to_string())?;
+    }
     if let Some(p) = rc.contact {
         let ct = Contact::new(&rc.grid, p).map_err(|e| format!("contact: {e}"))?;
         solver

@@ -39,6 +39,8 @@ impl Dim {
     pub const ENERGY: Dim = Dim(2, -2, 1, 0);
     /// Tension or 2D modulus (N/m).
     pub const TENSION: Dim = Dim(0, -2, 1, 0);
+    /// Surface (membrane) viscosity (N·s/m).
+    pub const SURFACE_VISCOSITY: Dim = Dim(0, -1, 1, 0);
 
     fn add(self, o: Dim, sign: i8) -> Dim {
         Dim(
@@ -66,6 +68,7 @@ impl Dim {
             Dim::FORCE => "pN",
             Dim::ENERGY => "J",
             Dim::TENSION => "N/m",
+            Dim::SURFACE_VISCOSITY => "N*s/m",
             _ => "(dimensionless)",
         }
     }
@@ -210,6 +213,7 @@ pub fn dim_name(d: Dim) -> &'static str {
         Dim::FORCE => "force",
         Dim::ENERGY => "energy",
         Dim::TENSION => "tension",
+        Dim::SURFACE_VISCOSITY => "surface viscosity",
         _ => "quantity",
     }
 }

@@ -111,6 +111,7 @@ fn coupled_state(g: &Grid) -> CoupledState {
             lambda_prev: v.iter().map(|p| *p * 4.0).collect(),
             constraint: v[..n / 2].iter().map(|p| *p * 5.0).collect(),
             constraint_prev: v[..n / 2].iter().map(|p| *p * 6.0).collect(),
+            viscous: v.iter().map(|p| *p * 7.0).collect(),
         }
     };
     CoupledState {

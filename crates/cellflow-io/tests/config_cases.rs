@@ -682,3 +682,70 @@ fn interior_viscosity_resolves_to_a_ratio_and_bad_input_is_refused() {
     let rc = parse_case(&many, "case.toml", &set(&["packing.viscosity_ratio=0.25"])).unwrap();
     assert!(!rc.cells.is_empty() && rc.cells.iter().all(|c| c.viscosity_ratio == 0.25));
 }
+
+/// `[cells.membrane] shear_viscosity` resolves to solver units (checked through the
+/// unit-free ratio η_s/(µ L) of the physical values), the solver gets it with its local
+/// mobility, and bad input is refused naming the file and key.
+#[test]
+fn membrane_viscosity_resolves_and_bad_input_is_refused() {
+    let case = |name: &str| {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../cases/{name}"));
+        std::fs::read_to_string(&path).unwrap()
+    };
+    let tt = case("tank-treading.toml");
+    let set = |o: &[&str]| o.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    let visc = "cells.0.membrane.shear_viscosity=\"0.96e-7 N*s/m\"";
+    let rc = parse_case(&tt, "case.toml", &set(&[visc])).unwrap();
+    // Solver units have ρ = 1, µ = 1/Re: η/(µ L) is the same number in both unit systems
+    // (the case's outer fluid: 35 cP).
+    let eta = rc.cells[0].membrane_viscosity.shear;
+    let mu = 1.0 / rc.params.reynolds;
+    let physical = 0.96e-7 / (35e-3 * rc.length_scale);
+    assert!(
+        (eta / mu - physical).abs() < 1e-12 * physical,
+        "{} vs {physical}",
+        eta / mu
+    );
+    assert_eq!(rc.cells[0].membrane_viscosity.dilatational, 0.0);
+    let solver = cellflow_io::solver::build_coupled_solver(&rc).unwrap();
+    let v: Vec<_> = solver.membrane_viscosity().collect();
+    assert!(v[0].is_some_and(|m| m.mobility > 0.0));
+    let no = parse_case(&tt, "case.toml", &[]).unwrap();
+    assert!(no.cells[0].membrane_viscosity.is_zero());
+    for (o, needle) in [
+        (
+            vec!["cells.0.membrane.shear_viscosity=\"-1e-7 N*s/m\""],
+            "case.toml: cells[0].membrane.shear_viscosity: must be ≥ 0",
+        ),
+        (
+            vec!["cells.0.membrane.shear_viscosity=\"1e-7 N/m\""],
+            "cells[0].membrane.shear_viscosity",
+        ),
+        (
+            vec![visc, "coupling.scheme=\"dlm\""],
+            "cells[0].membrane.shear_viscosity: a membrane viscosity needs coupling.scheme = \"ib\"",
+        ),
+        (
+            vec![visc, "fluid.viscous=\"crank-nicolson\""],
+            "cells[0].membrane.shear_viscosity: a membrane viscosity needs fluid.viscous = \"backward-euler\"",
+        ),
+        (
+            vec!["cells.0.membrane.dilatational_viscosity=\"1e-7 N*s/m\"", "fluid.viscous=\"crank-nicolson\""],
+            "cells[0].membrane.dilatational_viscosity",
+        ),
+    ] {
+        let e = parse_case(&tt, "case.toml", &set(&o))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(needle), "{o:?}: {e}");
+    }
+    let rigid = case("platelet-rigid.toml");
+    let e = parse_case(
+        &rigid,
+        "case.toml",
+        &set(&["cells.0.membrane.shear_viscosity=\"1e-7 N*s/m\""]),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("cells[0].membrane"), "{e}");
+}

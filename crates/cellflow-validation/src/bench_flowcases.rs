@@ -23,19 +23,27 @@ const CASE: &str = include_str!("../../../cases/tank-treading.toml");
 pub fn bench_tank_treading(reps: usize) -> Result<Table, String> {
     let reps = reps.max(1);
     let mut rows = Vec::new();
-    for (label, bending, interior) in [
-        ("julicher", "julicher", None),
-        ("level-set", "level-set", None),
-        ("off", "off", None),
+    for (label, bending, interior, membrane_viscosity) in [
+        ("julicher", "julicher", None, false),
+        ("level-set", "level-set", None, false),
+        ("off", "off", None, false),
         (
             "julicher, λ = 0.29, gmres",
             "julicher",
             Some(("10 cP", "gmres")),
+            false,
         ),
         (
             "julicher, λ = 0.29, semi-implicit",
             "julicher",
             Some(("10 cP", "semi-implicit")),
+            false,
+        ),
+        (
+            "julicher, λ = 0.29, semi-implicit, η_s = 0.96e-7 N·s/m",
+            "julicher",
+            Some(("10 cP", "semi-implicit")),
+            true,
         ),
     ] {
         let mut overrides = vec![
@@ -47,6 +55,9 @@ pub fn bench_tank_treading(reps: usize) -> Result<Table, String> {
         if let Some((mu, scheme)) = interior {
             overrides.push(format!("cells.0.interior_viscosity=\"{mu}\""));
             overrides.push(format!("fluid.contrast=\"{scheme}\""));
+        }
+        if membrane_viscosity {
+            overrides.push("cells.0.membrane.shear_viscosity=\"0.96e-7 N*s/m\"".to_string());
         }
         let rc = parse_case_in(CASE, "cases/tank-treading.toml", &overrides, None)
             .map_err(|e| e.to_string())?;

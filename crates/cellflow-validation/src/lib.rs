@@ -19,6 +19,7 @@ pub mod ellipsoid_curvature;
 pub mod grid_convergence;
 pub mod jeffery;
 pub mod keller_skalak;
+pub mod membrane_viscosity;
 pub mod report;
 pub mod rigid;
 pub mod sedimentation;
@@ -115,6 +116,16 @@ pub fn registry() -> Vec<Validation> {
             "viscosity-contrast",
             "interior viscosity: manufactured solutions (space and time orders), a sharp two-viscosity layer, a capsule at λ = 0.2, 1, 5, the red cell at λ = 0.29 vs Tran-Son-Tay and Keller–Skalak, the transition to tumbling",
             viscosity_contrast::viscosity_contrast,
+        ),
+        (
+            "membrane-viscosity",
+            "membrane viscosity: a capsule's deformation with and without it, the red cell at λ = 0.29 with Tran-Son-Tay's membrane viscosity vs their tank-treading frequencies",
+            membrane_viscosity::membrane_viscosity,
+        ),
+        (
+            "membrane-viscosity-calibrated",
+            "membrane viscosity, calibrated: the lagged force's fixed point in a coupled capsule run; the red cell's η_s calibrated at 28.6 1/s on Tran-Son-Tay's frequency, predicted at 42.9 and 57.1 1/s",
+            membrane_viscosity::membrane_viscosity_calibrated,
         ),
     ]
 }
@@ -235,6 +246,22 @@ mod tests {
     #[test]
     fn viscosity_contrast_quick_passes() {
         let r = crate::viscosity_contrast::viscosity_contrast(true).unwrap();
+        assert!(r.passed(), "{}", r.markdown());
+    }
+
+    /// The quick membrane-viscosity run (a capsule in shear with and without a membrane
+    /// viscosity): the report's verdict.
+    #[test]
+    fn membrane_viscosity_quick_passes() {
+        let r = crate::membrane_viscosity::membrane_viscosity(true).unwrap();
+        assert!(r.passed(), "{}", r.markdown());
+    }
+
+    /// The quick calibrated membrane-viscosity run (the lagged force's fixed point in a
+    /// steadily tank-treading capsule): the report's verdict.
+    #[test]
+    fn membrane_viscosity_calibrated_quick_passes() {
+        let r = crate::membrane_viscosity::membrane_viscosity_calibrated(true).unwrap();
         assert!(r.passed(), "{}", r.markdown());
     }
 

@@ -51,6 +51,8 @@ pub struct ShearTrace {
     pub da: Vec<f64>,
     /// Unwrapped marker angles, one series per marker (rad).
     pub markers: Vec<Vec<f64>>,
+    /// The membrane viscosity's dissipation rate at each sample (W; 0 without one).
+    pub membrane_power: Vec<f64>,
     /// Largest slip of the run.
     pub max_slip: f64,
     /// Smallest triangle area over its initial area, over the samples (the mesh quality
@@ -203,6 +205,10 @@ pub fn run_shear_case(
         ..Default::default()
     };
     sampler.sample(&state, 0.0, &mut tr);
+    tr.membrane_power.push(0.0);
+    // Solver power (force × velocity) in W: the cells' force unit (pN) × the velocity unit.
+    let power_unit =
+        rc.cells.first().map_or(0.0, |c| c.force_unit) * 1e-12 * (rc.length_scale / ts);
     let start = std::time::Instant::now();
     let t_limit = match stop {
         StopRule::Time(t) | StopRule::Revolutions(_, t) | StopRule::HalfTurns(_, t) => t,
@@ -221,6 +227,7 @@ pub fn run_shear_case(
         let t = state.fluid.time * ts;
         if n % sample_every == 0 {
             sampler.sample(&state, t, &mut tr);
+            tr.membrane_power.push(st.membrane_dissipation * power_unit);
             let done = match stop {
                 StopRule::Time(_) => false,
                 StopRule::Revolutions(r, _) => tr
@@ -238,6 +245,7 @@ pub fn run_shear_case(
         if t >= t_limit * (1.0 - 1e-12) {
             if n % sample_every != 0 {
                 sampler.sample(&state, t, &mut tr);
+                tr.membrane_power.push(st.membrane_dissipation * power_unit);
             }
             break;
         }

@@ -93,6 +93,8 @@ pub struct RateResult {
     pub ks: [(f64, f64); 2],
     /// Largest |ΔV/V₀| and |ΔA/A₀|.
     pub drift: [f64; 2],
+    /// Time-mean membrane-viscosity dissipation over the analysis window (W).
+    pub membrane_power: f64,
     /// Largest slip.
     pub max_slip: f64,
     /// Steps and wall seconds.
@@ -246,6 +248,8 @@ pub fn run_rate(
         axes,
         ks,
         drift,
+        membrane_power: window.iter().map(|&i| tr.membrane_power[i]).sum::<f64>()
+            / window.len().max(1) as f64,
         max_slip: tr.max_slip,
         steps: tr.steps,
         wall: tr.wall,
@@ -1024,6 +1028,7 @@ mod tests {
             axes,
             ks,
             drift: [1e-4, 1e-4],
+            membrane_power: 0.0,
             max_slip: 1e-3,
             steps: 1,
             wall: 1.0,

@@ -560,34 +560,35 @@ fn layer_section(report: &mut Report, quick: bool) -> Result<(), String> {
 }
 
 /// The capsule case file (sphere of radius 1 in an 8³ box, walls at ±4 moving ±4: γ̇ = 1).
-const CAPSULE: &str = include_str!("../../../cases/capsule-shear.toml");
+pub(crate) const CAPSULE: &str = include_str!("../../../cases/capsule-shear.toml");
 /// Fluid viscosity of the capsule runs: Re = 0.1.
-const CAPSULE_MU: f64 = 10.0;
+pub(crate) const CAPSULE_MU: f64 = 10.0;
 
 /// One capsule run's result.
-struct CapsuleRun {
+pub(crate) struct CapsuleRun {
     /// Taylor deformation averaged over the last quarter.
-    d: f64,
+    pub(crate) d: f64,
     /// Inclination (deg) averaged over the last quarter.
-    theta: f64,
+    pub(crate) theta: f64,
     /// D's spread over the last quarter, relative to `d`.
     spread: f64,
     /// Wall time (s).
-    wall: f64,
+    pub(crate) wall: f64,
     /// Time and D after each step.
     t: Vec<f64>,
     d_t: Vec<f64>,
 }
 
-/// One capsule run at `Ca`, `λ`, with the contrast `scheme`.
-fn capsule_run(
+/// One capsule run at `Ca`, `λ`, with the contrast `scheme` and the `extra` overrides.
+pub(crate) fn capsule_run(
     ca: f64,
     lambda: f64,
     scheme: &str,
     steps: usize,
     dt: f64,
+    extra: &[String],
 ) -> Result<CapsuleRun, String> {
-    let overrides = vec![
+    let mut overrides = vec![
         "fluid.reynolds=0.1".to_string(),
         "coupling.scheme=\"ib\"".to_string(),
         "cells.0.vertices=500".to_string(),
@@ -600,6 +601,7 @@ fn capsule_run(
         format!("fluid.contrast=\"{scheme}\""),
         format!("time.dt={dt}"),
     ];
+    overrides.extend_from_slice(extra);
     let rc = parse_case_in(CAPSULE, "cases/capsule-shear.toml", &overrides, None)
         .map_err(|e| e.to_string())?;
     let mut solver = build_coupled_solver(&rc)?;
@@ -645,7 +647,7 @@ fn capsule_section(report: &mut Report, quick: bool) -> Result<(), String> {
     for &ca in &cas {
         let mut res = Vec::new();
         for &lam in &lambdas {
-            let r = capsule_run(ca, lam, "semi-implicit", steps, dt)?;
+            let r = capsule_run(ca, lam, "semi-implicit", steps, dt, &[])?;
             rows.push(vec![
                 format!("{ca}"),
                 format!("{lam}"),
@@ -711,8 +713,8 @@ fn capsule_section(report: &mut Report, quick: bool) -> Result<(), String> {
     if !quick {
         // The default scheme against the full solve over the first 200 steps (the transient,
         // where the semi-implicit lag shows).
-        let a = capsule_run(0.05, 5.0, "semi-implicit", 200, dt)?;
-        let b = capsule_run(0.05, 5.0, "gmres", 200, dt)?;
+        let a = capsule_run(0.05, 5.0, "semi-implicit", 200, dt, &[])?;
+        let b = capsule_run(0.05, 5.0, "gmres", 200, dt, &[])?;
         let da = a.d_t.last().copied().unwrap_or(f64::NAN);
         let db = b.d_t.last().copied().unwrap_or(f64::NAN);
         report.check_rel(
@@ -771,11 +773,22 @@ fn capsule_section(report: &mut Report, quick: bool) -> Result<(), String> {
 }
 
 /// Young cells of Tran-Son-Tay et al. (1984), Table I: (γ̇, f, SD) in 1/s and rad/s.
-const TST_YOUNG: [(f64, f64, f64); 3] =
+pub(crate) const TST_YOUNG: [(f64, f64, f64); 3] =
     [(28.6, 6.22, 0.31), (42.9, 9.42, 0.57), (57.1, 12.7, 0.57)];
+/// Tran-Son-Tay's young cells as a plot series with their SD bars.
+pub(crate) fn tst_young_series() -> Series {
+    Series::error_bars(
+        "Tran-Son-Tay 1984 (young)",
+        TST_YOUNG.iter().map(|v| v.0).collect(),
+        TST_YOUNG.iter().map(|v| v.1).collect(),
+        TST_YOUNG.iter().map(|v| v.1 - v.2).collect(),
+        TST_YOUNG.iter().map(|v| v.1 + v.2).collect(),
+    )
+}
+
 /// The 60³ grid's frequency error at λ = 1 (tank-treading report, γ̇ = 20 1/s: 4.888 on
 /// 60³ against the three-grid limit 4.780).
-const GRID_ERROR_60: f64 = 0.023;
+pub(crate) const GRID_ERROR_60: f64 = 0.023;
 /// The λ sweep about Keller–Skalak's critical λ_c: (λ/λ_c, whether the cell must tumble).
 /// The factor-2 points were the first report's (then on 40³, 1.2 s; both passed); 0.8 and
 /// 1.25 were added after it, and the sweep moved to the grid λ_c is computed on, with the
@@ -785,7 +798,7 @@ const SWEEP: [(f64, bool); 4] = [(0.5, false), (0.8, false), (1.25, true), (2.0,
 /// rates for the simulated shape a half-turn takes 1.04 s at 1.25 λ_c and 0.65 s at 2 λ_c.
 const SWEEP_TIME: f64 = 1.6;
 /// The cytoplasm of the runs in the 35 cP medium.
-const INTERIOR: &str = "cells.0.interior_viscosity=\"10 cP\"";
+pub(crate) const INTERIOR: &str = "cells.0.interior_viscosity=\"10 cP\"";
 /// λ = 10/35.
 const LAMBDA_RBC: f64 = 10.0 / 35.0;
 
@@ -867,8 +880,10 @@ fn rbc_section(report: &mut Report) -> Result<(), String> {
          80 % of the outer fluid's work at 28.6 1/s and the 10 cP cytoplasm the other 20 %. \
          A cell without that dissipation must tank-tread faster than the rheoscope cells (the \
          first run of this report: +41–43 %, while within 12–15 % of Keller–Skalak's ν* at \
-         λ = 0.29 for its own ellipsoid); matching the frequencies needs a membrane viscosity, \
-         which cellflow does not have."
+         λ = 0.29 for its own ellipsoid); matching the frequencies needs a membrane viscosity. \
+         This report's red cell keeps the purely elastic membrane; `cellflow validate \
+         membrane-viscosity` runs the same cells with a viscous membrane \
+         ([cells.membrane] shear_viscosity) at Tran-Son-Tay's own value."
             .into(),
     );
     report.tables.push(Table {
@@ -897,13 +912,7 @@ fn rbc_section(report: &mut Report) -> Result<(), String> {
                 f_sim.iter().map(|v| v.0).collect(),
                 f_sim.iter().map(|v| v.1).collect(),
             ),
-            Series::error_bars(
-                "Tran-Son-Tay 1984 (young)",
-                TST_YOUNG.iter().map(|v| v.0).collect(),
-                TST_YOUNG.iter().map(|v| v.1).collect(),
-                TST_YOUNG.iter().map(|v| v.1 - v.2).collect(),
-                TST_YOUNG.iter().map(|v| v.1 + v.2).collect(),
-            ),
+            tst_young_series(),
         ],
     });
     // Section 6: the transition, around KS's λ_c for the simulated ellipsoid at 28.6 1/s.

@@ -14,6 +14,8 @@
 //! * [`rigid`]: rigid cells (body model, pose, inertia) for the rigid-body constraint;
 //! * [`gmres`]: restarted flexible GMRES for linear systems given by their action;
 //! * [`contact`]: short-range cell–cell and cell–wall repulsion through cell lists;
+//! * [`membrane_viscosity`]: the membrane's viscous force in the IB step (implicit with a
+//!   local mobility, lagged one step);
 //! * [`stepper`]: the coupled step — DLM-IE (default), the paper's literal scheme, explicit IB.
 //! * [`stability`]: the measured time-step bound of a set-up (tangent-map power iteration).
 
@@ -24,6 +26,7 @@ pub mod gmres;
 pub mod health;
 pub mod indicator;
 pub mod kernel;
+pub mod membrane_viscosity;
 pub mod newton;
 pub mod precond;
 pub mod rigid;

@@ -81,6 +81,7 @@ use super::forcing::ActiveForcing;
 use super::gmres::GmresOptions;
 use super::indicator::{Indicator, InteriorCell};
 use super::kernel::Kernel;
+use super::membrane_viscosity::{ViscousError, ViscousMembrane, ViscousWork};
 use super::newton::{NewtonFailure, NewtonKrylov, NewtonOptions};
 use super::precond::StiffnessPreconditioner;
 use super::transfer::{PlacementError, Stencils, Transfer};
@@ -89,6 +90,7 @@ use crate::field::MacVector;
 use crate::fluid::stepper::{FluidSolver, FluidState, StepStats, ViscousScheme};
 use crate::fluid::viscosity::{EdgeAverage, ViscosityField};
 use crate::grid::Topology;
+use crate::membrane::viscosity::MembraneViscosity;
 use crate::real::{Real, Vec3};
 
 /// Which coupling scheme.
@@ -432,6 +434,10 @@ pub struct CellState {
     pub constraint: Vec<Vec3>,
     /// `Λⁿ⁻¹` at the constraint points.
     pub constraint_prev: Vec<Vec3>,
+    /// With a membrane viscosity ([`CoupledSolver::set_membrane_viscosity`]): the viscous
+    /// force `F_vⁿ⁻¹` the last step spread (its lag, [`super::membrane_viscosity`]); empty
+    /// otherwise and before the first step.
+    pub viscous: Vec<Vec3>,
 }
 
 /// Fluid plus cells.
@@ -487,6 +493,9 @@ pub struct CoupledStepStats {
     pub rigid_fluid_solves: usize,
     /// Wall-clock seconds of the rigid-body constraint (part of `seconds[1]`).
     pub rigid_seconds: Real,
+    /// The membranes' viscous dissipation rate `Σ_c Uⁿ·K Uⁿ` at `Uⁿ = I(Xⁿ)uⁿ` (solver units:
+    /// force × velocity; 0 without membrane viscosity), summed in cell order.
+    pub membrane_dissipation: Real,
 }
 
 /// What a too-large step of a vertex says of its cell: a membrane's explicit stiffness
@@ -561,6 +570,14 @@ pub enum CouplingError {
         /// The point and why.
         error: PlacementError,
     },
+    /// The membrane-viscosity force could not be formed.
+    #[error("cell {cell}: membrane viscosity: {error}")]
+    MembraneViscosity {
+        /// Cell index.
+        cell: usize,
+        /// Why.
+        error: ViscousError,
+    },
     /// The rigid-body constraint did not converge.
     #[error(
         "rigid cells (first: cell {cell}): the rigid-body constraint did not converge: relative \
@@ -617,6 +634,14 @@ struct Work {
     /// Whether `st_old` holds the stencils of `x_new` (set when a step commits `x_new`; the
     /// next step then reuses them if the state's positions still equal `x_new`).
     st_old_is_x_new: bool,
+    /// The cell's membrane viscosity with its local mobility (`None`: none).
+    viscous: Option<ViscousMembrane>,
+    /// Its scratch, the force `F_vⁿ` of this step and a failure found in stage 1.
+    viscous_work: ViscousWork,
+    viscous_force: Vec<Vec3>,
+    viscous_error: Option<ViscousError>,
+    /// `Uⁿ·K Uⁿ` of this step.
+    viscous_dissipation: Real,
 }
 
 /// The coupled solver: a fluid solver, the transfer operators and the cells' mechanics.
@@ -798,6 +823,7 @@ impl CoupledSolver {
         }
         if ratios.iter().all(|&r| r == 1.0) {
             self.interior = None;
+            self.refresh_viscous_mobility();
             return self.fluid.set_viscosity(None);
         }
         let grid = self.fluid.grid().clone();
@@ -808,7 +834,112 @@ impl CoupledSolver {
             ratios: ratios.to_vec(),
             indicator: Indicator::new(&grid)?,
         }));
+        self.refresh_viscous_mobility();
         Ok(())
+    }
+
+    /// Sets each cell's membrane (surface) viscosity (one per cell; [`MembraneViscosity::NONE`]
+    /// for none). With any non-zero viscosity the explicit-IB step adds the membrane's viscous
+    /// force `F_v = −K(Xⁿ) U`, implicit against a local mobility and lagged one step
+    /// ([`super::membrane_viscosity`]); with none the step is unchanged bit for bit.
+    ///
+    /// Errors (naming the cell): a count other than the cells', a viscosity that is negative
+    /// or not finite, a viscosity on a rigid cell or on a cell without triangles, a coupling
+    /// scheme other than `ib` (the DLM schemes' solid solve does not carry it), or a viscous
+    /// step other than backward Euler.
+    pub fn set_membrane_viscosity(
+        &mut self,
+        viscosities: &[MembraneViscosity],
+    ) -> Result<(), BuildError> {
+        if viscosities.len() != self.cells.len() {
+            return Err(BuildError::invalid(
+                "membrane viscosity",
+                format!(
+                    "{} viscosities for {} cells",
+                    viscosities.len(),
+                    self.cells.len()
+                ),
+            ));
+        }
+        for (c, (v, cell)) in viscosities.iter().zip(&self.cells).enumerate() {
+            for (name, value) in [
+                ("shear_viscosity", v.shear),
+                ("dilatational_viscosity", v.dilatational),
+            ] {
+                let key = format!("cells[{c}].membrane.{name}");
+                if !(value.is_finite() && value >= 0.0) {
+                    return Err(BuildError::invalid(
+                        key,
+                        format!("must be non-negative and finite, got {value}"),
+                    ));
+                }
+                if value != 0.0 && cell.rigid().is_some() {
+                    return Err(BuildError::invalid(
+                        key,
+                        "a rigid cell has no deforming membrane to dissipate in",
+                    ));
+                }
+                if value != 0.0 && cell.triangles().is_none() {
+                    return Err(BuildError::invalid(
+                        key,
+                        "the cell has no triangulated surface to carry a membrane viscosity",
+                    ));
+                }
+                if value != 0.0 && self.fluid.params().viscous != ViscousScheme::BackwardEuler {
+                    return Err(BuildError::invalid(
+                        key,
+                        "a membrane viscosity needs fluid.viscous = \"backward-euler\" \
+                         (Crank–Nicolson's ringing grid modes make its lagged force diverge)",
+                    ));
+                }
+                if value != 0.0 && self.params.scheme != CouplingScheme::Ib {
+                    return Err(BuildError::invalid(
+                        key,
+                        format!(
+                            "a membrane viscosity needs coupling.scheme = \"ib\" (the {} \
+                             solid solve does not carry it)",
+                            self.params.scheme.name()
+                        ),
+                    ));
+                }
+            }
+        }
+        for (w, v) in self.work.iter_mut().zip(viscosities) {
+            w.viscous = (!v.is_zero()).then_some(ViscousMembrane {
+                viscosity: *v,
+                mobility: 0.0,
+            });
+        }
+        self.refresh_viscous_mobility();
+        Ok(())
+    }
+
+    /// The cells' membrane viscosities with their local mobilities (`None`: a cell without).
+    pub fn membrane_viscosity(&self) -> impl Iterator<Item = Option<ViscousMembrane>> + '_ {
+        self.work.iter().map(|w| w.viscous)
+    }
+
+    /// Overrides the local mobility of cell `c`'s implicit viscous force (0: the explicit
+    /// force). For studies of the scheme's stability; the default is
+    /// `1/(6π µ min(1, λ) h)`. Nothing happens for a cell without membrane viscosity.
+    pub fn set_viscous_mobility(&mut self, c: usize, mobility: Real) {
+        if let Some(v) = self.work.get_mut(c).and_then(|w| w.viscous.as_mut()) {
+            v.mobility = mobility;
+        }
+    }
+
+    /// The local mobility `m = 1/(6π µ min(1, λ_c) h)` of every cell with a membrane
+    /// viscosity (µ = 1/Re in solver units, λ_c its interior ratio).
+    fn refresh_viscous_mobility(&mut self) {
+        let mu = 1.0 / self.fluid.params().reynolds;
+        let h = self.h;
+        let ratios = self.interior.as_ref().map(|i| i.ratios.clone());
+        for (c, w) in self.work.iter_mut().enumerate() {
+            if let Some(v) = w.viscous.as_mut() {
+                let lambda = ratios.as_ref().map_or(1.0, |r| r[c]);
+                v.mobility = 1.0 / (6.0 * std::f64::consts::PI * mu * lambda.min(1.0) * h);
+            }
+        }
     }
 
     /// How the fluid step solves the interior viscosities' field
@@ -1011,6 +1142,7 @@ impl CoupledSolver {
                 lambda: f,
                 constraint: Vec::new(),
                 constraint_prev: Vec::new(),
+                viscous: Vec::new(),
             });
         }
         Ok(CoupledState {

@@ -25,6 +25,8 @@
 //! * [`model`]: [`MembraneModel`], the switchable composition of the terms;
 //! * [`forces`]: the fused (serial or rayon-parallel, bitwise-identical) kernel that
 //!   evaluates all terms' forces and energies in five passes over precomputed topology;
+//! * [`viscosity`]: the membrane's surface viscosity (Boussinesq–Scriven), its dissipation
+//!   and nodal forces;
 //! * [`equilibrium`]: static equilibrium under external loads (L-BFGS) and the damped
 //!   dynamics it replaces.
 
@@ -37,6 +39,7 @@ pub mod mesh;
 pub mod model;
 pub mod params;
 pub mod reference;
+pub mod viscosity;
 
 pub use generate::{EvansFung, GenerateError, MeshQuality};
 pub use mesh::{MeshError, TriMesh};

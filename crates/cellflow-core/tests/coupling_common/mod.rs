@@ -78,3 +78,15 @@ pub fn capsule_in(
         triangles: mesh.triangles().to_vec(),
     }
 }
+
+/// The capsule's deformation `(L − B)/(L + B)` from its extent along x and y.
+pub fn deformation(s: &Setup) -> Real {
+    let x = &s.state.cells[0].x;
+    let c = x.iter().copied().sum::<Vec3>() / x.len() as Real;
+    let (mut lx, mut ly) = (0.0 as Real, 0.0 as Real);
+    for p in x {
+        lx = lx.max((p.x - c.x).abs());
+        ly = ly.max((p.y - c.y).abs());
+    }
+    (lx - ly) / (lx + ly)
+}

@@ -132,6 +132,7 @@ impl CoupledSolver {
             let forcings = &self.forcings;
             let transfer = &self.transfer;
             let contact = self.contact.as_ref();
+            let u = &state.fluid.u;
             self.work
                 .par_iter_mut()
                 .zip(state.cells.par_iter())
@@ -186,7 +187,6 @@ impl CoupledSolver {
                             }
                         }
                     }
-                    w.non_finite = w.lambda_star.iter().position(|v| !v.is_finite());
                     // The last step located Xⁿ⁺¹ = these positions: reuse its stencils if
                     // the state was not changed since (the stencils depend on x alone).
                     let reuse = std::mem::take(&mut w.st_old_is_x_new) && w.x_new == cs.x;
@@ -195,6 +195,35 @@ impl CoupledSolver {
                     } else {
                         transfer.locate(&cs.x, &mut w.st_old).err()
                     };
+                    // The membrane viscosity (IB): F_vⁿ from Uⁿ = I(Xⁿ)uⁿ and F_vⁿ⁻¹,
+                    // spread with the elastic force (`membrane_viscosity.rs`).
+                    w.viscous_error = None;
+                    w.viscous_dissipation = 0.0;
+                    if let (Some(vm), Predictor::ElasticForce, None, Some(tris)) =
+                        (w.viscous, rule, &w.located, mech.triangles())
+                    {
+                        w.ju.resize(n, Vec3::ZERO);
+                        w.viscous_force.resize(n, Vec3::ZERO);
+                        transfer.interpolate(&w.st_old, u, &mut w.ju);
+                        match vm.force(
+                            tris,
+                            &cs.x,
+                            &w.ju,
+                            &cs.viscous,
+                            &mut w.viscous_force,
+                            &mut w.viscous_work,
+                        ) {
+                            Ok(()) => {
+                                for (l, f) in w.lambda_star.iter_mut().zip(&w.viscous_force) {
+                                    *l += *f;
+                                }
+                                w.viscous_dissipation =
+                                    vm.dissipation(tris, &w.ju, &w.viscous_work);
+                            }
+                            Err(e) => w.viscous_error = Some(e),
+                        }
+                    }
+                    w.non_finite = w.lambda_star.iter().position(|v| !v.is_finite());
                     let (mut fsum, mut tsum) = (Vec3::ZERO, Vec3::ZERO);
                     for (p, l) in cs.x.iter().zip(&w.lambda_star) {
                         fsum += *l;
@@ -217,6 +246,10 @@ impl CoupledSolver {
             if let Some(error) = w.located.take() {
                 return Err(CouplingError::Placement { cell: c, error });
             }
+            if let Some(error) = w.viscous_error.take() {
+                return Err(CouplingError::MembraneViscosity { cell: c, error });
+            }
+            stats.membrane_dissipation += w.viscous_dissipation;
             stats.net_force += w.net.0;
             stats.net_torque += w.net.1;
             if w.forced {
@@ -647,6 +680,13 @@ impl CoupledSolver {
             cs.x.copy_from_slice(&w.x_new);
             std::mem::swap(&mut cs.lambda_prev, &mut cs.lambda);
             cs.lambda.copy_from_slice(&w.lambda_new);
+            // The viscous force of this step: the next step's lag.
+            if w.viscous.is_some() && !w.rigid {
+                cs.viscous.clear();
+                cs.viscous.extend_from_slice(&w.viscous_force);
+            } else {
+                cs.viscous.clear();
+            }
             // st_trial holds the stencils at Xⁿ⁺¹ (both schemes): the next step's Xⁿ.
             std::mem::swap(&mut w.st_old, &mut w.st_trial);
             w.st_old_is_x_new = true;
