@@ -36,7 +36,9 @@
 //! singular at `ρ_r = 1` (kept to demonstrate this, `reference/coupling.md` §3).
 //!
 //! **Explicit IB** ([`CouplingScheme::Ib`], Peskin 2002): spread `F(Xⁿ)`, fluid step to
-//! `uⁿ⁺¹`, move `Xⁿ⁺¹ = Xⁿ + Δt I(Xⁿ)uⁿ⁺¹`. Massless membrane.
+//! `uⁿ⁺¹`, move `Xⁿ⁺¹ = Xⁿ + Δt I(Xⁿ)uⁿ⁺¹`. Massless membrane. A viscous membrane
+//! ([`CoupledSolver::set_membrane_viscosity`]) adds `F_vⁿ` to the spread force, implicit
+//! against a local mobility and lagged one step ([`super::membrane_viscosity`]).
 //!
 //! **Active forcing** ([`CoupledSolver::set_forcing`], [`super::forcing`]): per cell, extra
 //! nodal forces `F^a(Xⁿ)` and fluid point forces `g(Xⁿ)` at points `p(Xⁿ)`, both evaluated

@@ -3,7 +3,7 @@
 //!
 //! | stage | function | what it does |
 //! |---|---|---|
-//! | 1 | [`CoupledSolver::predict`] | contact at `Xⁿ`; per cell the predictor nodal force (IB: `F(Xⁿ) + F^a + F^c`; DLM: `Λ*`), kernel weights at `Xⁿ`, active point forces; all spread onto the face force |
+//! | 1 | [`CoupledSolver::predict`] | contact at `Xⁿ`; per cell the predictor nodal force (IB: `F(Xⁿ) + F^a + F^c`, plus the lagged implicit membrane-viscosity force `F_vⁿ` from `I(Xⁿ)uⁿ` where a cell has one; DLM: `Λ*`), kernel weights at `Xⁿ`, active point forces; all spread onto the face force |
 //! | 1b | [`CoupledSolver::predict_rigid`] | rigid cells: pose and constraint points at `Xⁿ`, their kernel weights; the multiplier's first guess `Λ_g` (extrapolated from the state's `Λⁿ`, `Λⁿ⁻¹`) spread onto the face force |
 //! | 1c | [`CoupledSolver::update_viscosity`] | with interior viscosities: the cells' viscosity-ratio field at `Xⁿ` on stage 1's kernel weights (indicator: spread `−(λ − 1) n dA`, one Poisson solve), handed to the fluid's viscous stage |
 //! | 2 | [`CoupledSolver::advance_fluid`] | the projection step with that force → `u*`, `pⁿ⁺¹`; the force field cleared where written |
