@@ -167,14 +167,7 @@ pub fn print_cells(rc: &ResolvedCase) {
                     let mu = 1.0 / rc.params.reynolds;
                     let h = rc.grid.h();
                     let h = (h[0] * h[1] * h[2]).cbrt();
-                    let n = cell.positions.len().max(1) as f64;
-                    let g = cell.positions.iter().copied().sum::<cellflow_core::Vec3>() / n;
-                    let a = cell
-                        .positions
-                        .iter()
-                        .map(|p| (*p - g).length())
-                        .sum::<f64>()
-                        / n;
+                    let a = cellflow_io::config::mean_radius(&cell.positions);
                     let eta = mv.shear + mv.dilatational;
                     let grid_ratio = eta / (mu * cell.viscosity_ratio.min(1.0) * h);
                     let cell_ratio = eta / (mu * (1.0 + cell.viscosity_ratio) * a);

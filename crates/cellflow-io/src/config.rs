@@ -1126,6 +1126,13 @@ pub fn imposed_shear_rate(grid: &Grid, bc: &FluidBoundaries, params: &FluidParam
     (best > 0.0 && best.is_finite()).then_some(best)
 }
 
+/// The mean distance of `positions` from their centroid (solver units; 0 for none).
+pub fn mean_radius(positions: &[Vec3]) -> Real {
+    let n = positions.len().max(1) as Real;
+    let g = positions.iter().copied().sum::<Vec3>() / n;
+    positions.iter().map(|p| (*p - g).length()).sum::<Real>() / n
+}
+
 /// The deformable cell of smallest capillary number `Ca = µ γ̇ a / k_s` (solver units:
 /// `µ = 1/Re`, `γ̇` [`imposed_shear_rate`], `a` the mean distance of the vertices from
 /// their centroid, `k_s` the shear modulus) and that number; `None` without an imposed
@@ -1142,9 +1149,7 @@ pub fn stiffest_membrane(
         if c.rigid.is_some() || c.positions.is_empty() {
             continue;
         }
-        let n = c.positions.len() as Real;
-        let g = c.positions.iter().copied().sum::<Vec3>() / n;
-        let a = c.positions.iter().map(|p| (*p - g).length()).sum::<Real>() / n;
+        let a = mean_radius(&c.positions);
         let ks = c.parameters.shear_modulus * c.length_unit / c.force_unit;
         if !(ks > 0.0) {
             continue;

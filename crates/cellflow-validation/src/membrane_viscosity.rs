@@ -27,10 +27,10 @@
 
 use serde_json::json;
 
-use crate::report::{Plot, Report, Series, Table};
+use crate::report::{Report, Series, Table};
 use crate::tank_treading::{run_rate, Resolution};
 use crate::viscosity_contrast::{
-    capsule_run, tst_young_series, CAPSULE_MU, GRID_ERROR_60, INTERIOR, TST_YOUNG,
+    capsule_case, capsule_run, frequency_plot, CAPSULE_MU, GRID_ERROR_60, INTERIOR, TST_YOUNG,
 };
 
 /// Tran-Son-Tay et al. 1984, Table III, young cells at 28.6 1/s (N·s/m).
@@ -133,13 +133,9 @@ fn rbc_section(report: &mut Report) -> Result<(), String> {
         ],
         rows,
     });
-    report.plots.push(Plot {
-        title: "Red cell with a viscous membrane: tank-treading frequency".into(),
-        x_label: "γ̇ (1/s)".into(),
-        y_label: "f (rad/s)".into(),
-        log_x: false,
-        log_y: false,
-        series: vec![
+    report.plots.push(frequency_plot(
+        "Red cell with a viscous membrane: tank-treading frequency",
+        vec![
             Series::points(
                 "cellflow, viscous membrane, λ = 0.29",
                 f_sim.iter().map(|v| v.0).collect(),
@@ -150,9 +146,8 @@ fn rbc_section(report: &mut Report) -> Result<(), String> {
                 TST_YOUNG.iter().map(|v| v.0).collect(),
                 ELASTIC_F.to_vec(),
             ),
-            tst_young_series(),
         ],
-    });
+    ));
     Ok(())
 }
 
@@ -198,39 +193,23 @@ const CALIBRATION: [f64; 2] = [2.0e-7, 3.0e-7];
 fn fixed_point_section(report: &mut Report) -> Result<(), String> {
     use cellflow_core::coupling::{Stencils, Transfer};
     use cellflow_core::Vec3;
-    use cellflow_io::config::parse_case_in;
     use cellflow_io::solver::{build_coupled_solver, initial_coupled_state};
-    let ca = 0.05;
-    let overrides = vec![
-        "fluid.reynolds=0.1".to_string(),
+    let extra = [
         "fluid.viscous=\"backward-euler\"".to_string(),
-        "coupling.scheme=\"ib\"".to_string(),
-        "cells.0.vertices=500".to_string(),
-        format!("cells.0.membrane.shear_modulus={}", CAPSULE_MU / ca),
-        format!(
-            "cells.0.membrane.bending_modulus={}",
-            0.02 * CAPSULE_MU / ca
-        ),
         format!("cells.0.membrane.shear_viscosity={CAPSULE_MU}"),
-        "time.dt=0.01".to_string(),
     ];
-    let rc = parse_case_in(
-        crate::viscosity_contrast::CAPSULE,
-        "cases/capsule-shear.toml",
-        &overrides,
-        None,
-    )
-    .map_err(|e| e.to_string())?;
+    let rc = capsule_case(0.05, 1.0, "semi-implicit", 0.01, &extra)?;
     let mut solver = build_coupled_solver(&rc)?;
     let mut state = initial_coupled_state(&rc, &solver)?;
     let transfer = Transfer::new(&rc.grid, rc.coupling.kernel);
     let mut st = Stencils::new();
     let (steps, last) = (300, 50);
     let (mut power, mut exact) = (0.0, 0.0);
+    let mut u = vec![Vec3::ZERO; state.cells[0].x.len()];
     for k in 0..steps {
-        let x = state.cells[0].x.clone();
-        let mut u = vec![Vec3::ZERO; x.len()];
-        transfer.locate(&x, &mut st).map_err(|e| e.to_string())?;
+        transfer
+            .locate(&state.cells[0].x, &mut st)
+            .map_err(|e| e.to_string())?;
         transfer.interpolate(&st, &state.fluid.u, &mut u);
         let s = solver
             .step(&mut state, 0.01)
@@ -312,21 +291,14 @@ fn calibrated_section(report: &mut Report) -> Result<(), String> {
         header: rate_header(),
         rows,
     });
-    report.plots.push(Plot {
-        title: "Red cell, calibrated membrane viscosity: tank-treading frequency".into(),
-        x_label: "γ̇ (1/s)".into(),
-        y_label: "f (rad/s)".into(),
-        log_x: false,
-        log_y: false,
-        series: vec![
-            Series::points(
-                "cellflow, calibrated η_s, λ = 0.29",
-                f_sim.iter().map(|v| v.0).collect(),
-                f_sim.iter().map(|v| v.1).collect(),
-            ),
-            tst_young_series(),
-        ],
-    });
+    report.plots.push(frequency_plot(
+        "Red cell, calibrated membrane viscosity: tank-treading frequency",
+        vec![Series::points(
+            "cellflow, calibrated η_s, λ = 0.29",
+            f_sim.iter().map(|v| v.0).collect(),
+            f_sim.iter().map(|v| v.1).collect(),
+        )],
+    ));
     Ok(())
 }
 

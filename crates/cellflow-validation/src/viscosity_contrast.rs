@@ -560,7 +560,7 @@ fn layer_section(report: &mut Report, quick: bool) -> Result<(), String> {
 }
 
 /// The capsule case file (sphere of radius 1 in an 8³ box, walls at ±4 moving ±4: γ̇ = 1).
-pub(crate) const CAPSULE: &str = include_str!("../../../cases/capsule-shear.toml");
+const CAPSULE: &str = include_str!("../../../cases/capsule-shear.toml");
 /// Fluid viscosity of the capsule runs: Re = 0.1.
 pub(crate) const CAPSULE_MU: f64 = 10.0;
 
@@ -579,15 +579,15 @@ pub(crate) struct CapsuleRun {
     d_t: Vec<f64>,
 }
 
-/// One capsule run at `Ca`, `λ`, with the contrast `scheme` and the `extra` overrides.
-pub(crate) fn capsule_run(
+/// The capsule case at `Ca`, `λ`, with the contrast `scheme`, step `dt` and the `extra`
+/// overrides (cases/capsule-shear.toml at Re = 0.1, IB, 500 vertices).
+pub(crate) fn capsule_case(
     ca: f64,
     lambda: f64,
     scheme: &str,
-    steps: usize,
     dt: f64,
     extra: &[String],
-) -> Result<CapsuleRun, String> {
+) -> Result<cellflow_io::config::ResolvedCase, String> {
     let mut overrides = vec![
         "fluid.reynolds=0.1".to_string(),
         "coupling.scheme=\"ib\"".to_string(),
@@ -602,8 +602,19 @@ pub(crate) fn capsule_run(
         format!("time.dt={dt}"),
     ];
     overrides.extend_from_slice(extra);
-    let rc = parse_case_in(CAPSULE, "cases/capsule-shear.toml", &overrides, None)
-        .map_err(|e| e.to_string())?;
+    parse_case_in(CAPSULE, "cases/capsule-shear.toml", &overrides, None).map_err(|e| e.to_string())
+}
+
+/// One capsule run of [`capsule_case`] for `steps` steps.
+pub(crate) fn capsule_run(
+    ca: f64,
+    lambda: f64,
+    scheme: &str,
+    steps: usize,
+    dt: f64,
+    extra: &[String],
+) -> Result<CapsuleRun, String> {
+    let rc = capsule_case(ca, lambda, scheme, dt, extra)?;
     let mut solver = build_coupled_solver(&rc)?;
     let mut state = initial_coupled_state(&rc, &solver)?;
     let start = std::time::Instant::now();
@@ -775,6 +786,19 @@ fn capsule_section(report: &mut Report, quick: bool) -> Result<(), String> {
 /// Young cells of Tran-Son-Tay et al. (1984), Table I: (γ̇, f, SD) in 1/s and rad/s.
 pub(crate) const TST_YOUNG: [(f64, f64, f64); 3] =
     [(28.6, 6.22, 0.31), (42.9, 9.42, 0.57), (57.1, 12.7, 0.57)];
+/// A plot of tank-treading frequency against shear rate with Tran-Son-Tay's young cells.
+pub(crate) fn frequency_plot(title: &str, mut series: Vec<Series>) -> Plot {
+    series.push(tst_young_series());
+    Plot {
+        title: title.into(),
+        x_label: "γ̇ (1/s)".into(),
+        y_label: "f (rad/s)".into(),
+        log_x: false,
+        log_y: false,
+        series,
+    }
+}
+
 /// Tran-Son-Tay's young cells as a plot series with their SD bars.
 pub(crate) fn tst_young_series() -> Series {
     Series::error_bars(
@@ -900,21 +924,14 @@ fn rbc_section(report: &mut Report) -> Result<(), String> {
         ],
         rows,
     });
-    report.plots.push(Plot {
-        title: "Red cell at λ = 0.29: tank-treading frequency".into(),
-        x_label: "γ̇ (1/s)".into(),
-        y_label: "f (rad/s)".into(),
-        log_x: false,
-        log_y: false,
-        series: vec![
-            Series::points(
-                "cellflow, λ = 0.29",
-                f_sim.iter().map(|v| v.0).collect(),
-                f_sim.iter().map(|v| v.1).collect(),
-            ),
-            tst_young_series(),
-        ],
-    });
+    report.plots.push(frequency_plot(
+        "Red cell at λ = 0.29: tank-treading frequency",
+        vec![Series::points(
+            "cellflow, λ = 0.29",
+            f_sim.iter().map(|v| v.0).collect(),
+            f_sim.iter().map(|v| v.1).collect(),
+        )],
+    ));
     // Section 6: the transition, around KS's λ_c for the simulated ellipsoid at 28.6 1/s.
     let Some(axes) = main_axes else {
         return Ok(());

@@ -206,11 +206,10 @@ impl MembraneViscosity {
         sum
     }
 
-    /// The largest diagonal entry of `K` over the vertices, `max_k Σ_{T∋k} A_T (η_s + η_d)
-    /// |∂D/∂v_k|²`-type bound: `max_k Σ_{T∋k} A_T (2η_s + 2η_d) |gᵏ_T|²` with `gᵏ` the
-    /// gradient of vertex `k`'s hat function on `T` (`g¹`, `g²`, `−g¹ − g²`). An upper bound
-    /// of the diagonal of `K` in any direction; used to state the stiffness of the membrane
-    /// viscosity against the fluid's.
+    /// An upper bound of the diagonal of `K` in any direction over the vertices,
+    /// `max_k Σ_{T∋k} 2(η_s + η_d) A_T |gᵏ_T|²` with `gᵏ` the gradient of vertex `k`'s hat
+    /// function on `T` (`g¹`, `g²`, `−g¹ − g²`): the scale of `K`, against which a mobility
+    /// `m` is measured (`m K_max`). Allocates one value per vertex; not for the step.
     pub fn diagonal_bound(
         &self,
         triangles: &[[u32; 3]],

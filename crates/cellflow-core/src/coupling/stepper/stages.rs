@@ -681,11 +681,9 @@ impl CoupledSolver {
             std::mem::swap(&mut cs.lambda_prev, &mut cs.lambda);
             cs.lambda.copy_from_slice(&w.lambda_new);
             // The viscous force of this step: the next step's lag.
+            cs.viscous.clear();
             if w.viscous.is_some() && !w.rigid {
-                cs.viscous.clear();
                 cs.viscous.extend_from_slice(&w.viscous_force);
-            } else {
-                cs.viscous.clear();
             }
             // st_trial holds the stencils at Xⁿ⁺¹ (both schemes): the next step's Xⁿ.
             std::mem::swap(&mut w.st_old, &mut w.st_trial);
